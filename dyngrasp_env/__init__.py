@@ -1,0 +1,1 @@
+"""dyngrasp_env: Gymnasium environments on MuJoCo for dynamic catching and grasping."""
