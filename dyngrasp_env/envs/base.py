@@ -1,0 +1,469 @@
+"""The shared environment of the approach–collide–roll–catch/grasp tasks (Table I).
+
+Subclasses (:mod:`.catch`, :mod:`.grasp`) only say what "held" means and add actions; the palm,
+its velocity interface, the observation, the phase detector, the catch-quality measures, the
+failure modes and the rewards live here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+from gymnasium import logger, spaces, utils
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
+from dyngrasp_env.randomization import RandomizationConfig, make_config, sample
+from dyngrasp_env.scene import (
+    OBJECT_JOINTS,
+    PALM_JOINTS,
+    SCENE_XML,
+    SceneParams,
+    apply_params,
+    build_model,
+)
+from dyngrasp_env.tasks import TaskSpec, get_object, get_task, upright_object_pose
+
+APPROACH, COLLIDE, ROLL, HOLD = 0, 1, 2, 3
+"""Phase indices of ``info["phase"]``; names in :attr:`DynGraspEnv.phase_names` (task's Table I phases)."""
+
+FAILURES = ("none", "hard_landing", "fell_on_table", "fell_off_palm", "palm_hit_table", "timeout")
+"""Names of ``info["failure"]`` codes."""
+
+DEFAULT_CAMERA_CONFIG = {
+    "trackbodyid": -1,
+    "distance": 0.62,
+    "lookat": np.array([-0.03, 0.0, 0.07]),
+    "azimuth": 90.0,
+    "elevation": -8.0,
+}
+
+OBS_NAMES_BASE = (
+    "palm_x", "palm_z", "palm_angle", "palm_vx", "palm_vz", "palm_spin",
+    "object_x", "object_z", "object_angle", "object_vx", "object_vz", "object_spin",
+    "rel_x", "rel_z", "rel_angle", "rel_vx", "rel_vz", "rel_spin",
+    "servo_err_x", "servo_err_z", "servo_err_angle",
+    "contact_palm_object", "contact_object_table", "palm_object_force",
+    "time",
+)
+_POS_DIMS = (0, 1, 2, 6, 7, 8, 12, 13, 14)
+_VEL_DIMS = (3, 4, 5, 9, 10, 11, 15, 16, 17)
+
+
+OBS_LIMITS = {"position": 2.0, "angle": math.pi, "speed": 20.0, "spin": 200.0, "servo_err": 1.0, "force": 1e3}
+"""Observation bounds: physical limits of the scene (table 2 m long, servo ranges), not normalisation."""
+
+
+def observation_bounds(n_extra: int) -> tuple[np.ndarray, np.ndarray]:
+    """Finite per-entry bounds of the observation Box (:data:`OBS_NAMES_BASE` order, then extras)."""
+    lim = OBS_LIMITS
+    pose = [lim["position"], lim["position"], lim["angle"]]
+    vel = [lim["speed"], lim["speed"], lim["spin"]]
+    flags = [1.0, 1.0, lim["force"], 1.0]
+    extra = [lim["angle"], lim["spin"], 1.0][:n_extra]
+    high = np.array(pose + vel + pose + vel + pose + vel + [lim["servo_err"]] * 3 + flags + extra)
+    low = -high
+    low[21:25] = 0.0
+    if n_extra:
+        low[27] = 0.0
+    return low, high
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to [-π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class DynGraspEnv(MujocoEnv, utils.EzPickle):
+    """Base class; see :class:`dyngrasp_env.envs.catch.CatchEnv` for the documentation of the spaces."""
+
+    strategy: ClassVar[str] = ""
+    extra_obs_names: ClassVar[tuple[str, ...]] = ()
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
+
+    def __init__(
+        self,
+        task: str = "catch-low",
+        object: str | None = None,  # noqa: A002 - the paper's word, and the issue's kwarg
+        object_mass: float | None = None,
+        object_length: float | None = None,
+        object_thickness: float | None = None,
+        object_friction: float | None = None,
+        table_friction: float = 0.5,
+        servo_kp: tuple[float, float, float] = (2.0e4, 2.0e4, 300.0),
+        servo_kv: tuple[float, float, float] = (300.0, 300.0, 6.0),
+        frame_skip: int = 10,
+        max_episode_seconds: float = 1.5,
+        max_palm_speed: float = 2.0,
+        max_palm_spin: float = 12.0,
+        reward_type: str = "dense",
+        randomization: str | dict[str, Any] | RandomizationConfig = "none",
+        soft_landing_tol: float = 2.0,
+        hold_time: float = 0.2,
+        landing_angle: float = 0.05,
+        attitude_tol: float = 0.12,
+        rest_speed_tol: float = 0.05,
+        rest_spin_tol: float = 0.3,
+        palm_table_force_tol: float = 5.0,
+        lost_contact_time: float = 0.1,
+        collide_duration: float = 0.02,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_id: int | None = None,
+        camera_name: str | None = None,
+        default_camera_config: dict[str, Any] | None = None,
+    ) -> None:
+        utils.EzPickle.__init__(
+            self, task, object, object_mass, object_length, object_thickness, object_friction,
+            table_friction, servo_kp, servo_kv, frame_skip, max_episode_seconds, max_palm_speed,
+            max_palm_spin, reward_type, randomization, soft_landing_tol, hold_time, landing_angle,
+            attitude_tol, rest_speed_tol, rest_spin_tol, palm_table_force_tol, lost_contact_time,
+            collide_duration, render_mode, width, height, camera_id, camera_name, default_camera_config,
+        )
+        self.task: TaskSpec = get_task(task)
+        if self.task.strategy != self.strategy:
+            raise ValueError(
+                f"task {task!r} uses strategy {self.task.strategy!r} but {type(self).__name__} is for "
+                f"{self.strategy!r}; use the env registered for it ({self.task.env_id})"
+            )
+        obj = get_object(self.task, object)
+        overrides = {"mass": object_mass, "length": object_length, "thickness": object_thickness,
+                     "friction": object_friction}
+        for key, val in overrides.items():
+            if val is not None:
+                if not (math.isfinite(val) and val > 0):
+                    raise ValueError(f"object_{key} must be a positive finite number, got {val!r}")
+                obj = dataclasses.replace(obj, **{key: float(val)})
+        if reward_type not in ("dense", "sparse"):
+            raise ValueError(f"unknown reward_type {reward_type!r}; valid: 'dense', 'sparse'")
+        if frame_skip < 1:
+            raise ValueError(f"frame_skip must be >= 1, got {frame_skip!r}")
+        positive = {"max_episode_seconds": max_episode_seconds, "soft_landing_tol": soft_landing_tol,
+                    "max_palm_speed": max_palm_speed, "max_palm_spin": max_palm_spin}
+        for name, val in positive.items():
+            if not (math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {val!r}")
+        self.nominal_params = SceneParams(
+            object=obj, palm=self.task.palm, finger=self.task.finger, table_friction=float(table_friction),
+            servo_kp=tuple(float(k) for k in servo_kp), servo_kv=tuple(float(k) for k in servo_kv),
+        )
+        self.randomization = make_config(randomization)
+        self.params: SceneParams = self.nominal_params
+        self.reward_type = reward_type
+        self.max_episode_seconds = float(max_episode_seconds)
+        self.action_scale = np.array([max_palm_speed, max_palm_speed, max_palm_spin])
+        self.soft_landing_tol = float(soft_landing_tol)
+        self.hold_time = float(hold_time)
+        self.landing_angle = float(landing_angle)
+        self.attitude_tol = float(attitude_tol)
+        self.rest_speed_tol = float(rest_speed_tol)
+        self.rest_spin_tol = float(rest_spin_tol)
+        self.palm_table_force_tol = float(palm_table_force_tol)
+        self.lost_contact_time = float(lost_contact_time)
+        self.collide_duration = float(collide_duration)
+        self.target_attitude = float(self.task.resolved_boundary()[3][0][2])  # Table I γ_r = γ_o at the end
+        self.phase_names = self.task.phases
+
+        low, high = observation_bounds(len(self.extra_obs_names))
+        MujocoEnv.__init__(
+            self, str(SCENE_XML), frame_skip, observation_space=spaces.Box(low, high, dtype=np.float64),
+            render_mode=render_mode, width=width, height=height, camera_id=camera_id,
+            camera_name=camera_name,
+            default_camera_config=default_camera_config or DEFAULT_CAMERA_CONFIG,
+        )
+        self.metadata = {**type(self).metadata, "render_fps": int(np.round(1.0 / self.dt))}
+        self._index_model()
+        self._params_dirty = False
+        self._reset_episode_state()
+
+    # ------------------------------------------------------------------ MuJoCo plumbing
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        model = build_model(self.nominal_params)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
+
+    def _set_action_space(self) -> spaces.Box:
+        n = 3 + (1 if self.task.finger is not None else 0)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        return self.action_space
+
+    def _index_model(self) -> None:
+        m = self.model
+        self._qp = np.array([m.joint(j).qposadr[0] for j in PALM_JOINTS])
+        self._qo = np.array([m.joint(j).qposadr[0] for j in OBJECT_JOINTS])
+        self._vp = np.array([m.joint(j).dofadr[0] for j in PALM_JOINTS])
+        self._vo = np.array([m.joint(j).dofadr[0] for j in OBJECT_JOINTS])
+        self._act = np.array([m.actuator(f"{j}_pos").actadr[0] for j in PALM_JOINTS])
+        self._ctrl_palm = np.array([m.actuator(f"{j}_{k}").id for k in ("pos", "vel") for j in PALM_JOINTS])
+        self._sens = {s: int(m.sensor(s).adr[0]) for s in ("palm_object", "object_table", "palm_table")}
+
+    def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
+        """Step substep by substep, reading the contact monitors after each (catch quality at 1 ms)."""
+        m, d = self.model, self.data
+        d.ctrl[:] = ctrl
+        sd, qpos, qvel = d.sensordata, d.qpos, d.qvel
+        po, pt = self._sens["palm_object"], self._sens["palm_table"]
+        track = self._phase >= ROLL
+        watch_landing = self._phase >= COLLIDE and not self._landed
+        q_or, q_pr, v_or, v_pr = self._qo[2], self._qp[2], self._vo[2], self._vp[2]
+        for _ in range(n_frames):
+            mujoco.mj_step(m, d)
+            if sd[po] > 0.0:
+                if self._first_contact_time is None:
+                    self._first_contact_time = d.time
+                    watch_landing = True
+                if track:
+                    f = math.sqrt(sd[po + 1] ** 2 + sd[po + 2] ** 2 + sd[po + 3] ** 2)
+                    if f > self._peak_force:
+                        self._peak_force = f
+            if sd[pt] > 0.0:
+                f = math.sqrt(sd[pt + 1] ** 2 + sd[pt + 2] ** 2 + sd[pt + 3] ** 2)
+                if f > self._palm_table_peak:
+                    self._palm_table_peak = f
+            if watch_landing and abs(wrap_angle(qpos[q_or] - qpos[q_pr])) < self.landing_angle:
+                self._landed = True
+                self._landing_time = d.time
+                self._landing_spin = abs(qvel[v_or] - qvel[v_pr])
+                watch_landing = False
+                track = True
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset_model(self) -> np.ndarray:
+        self._reset_episode_state()
+        obj_dx, palm_off = 0.0, (0.0, 0.0, 0.0)
+        if not self.randomization.is_trivial:
+            draw = sample(self.randomization, self.nominal_params, self.np_random)
+            self.params = draw.params
+            obj_dx, palm_off = draw.object_x_offset, draw.palm_offset
+        elif self.params is not self.nominal_params:
+            self.params = self.nominal_params
+        if not self.randomization.is_trivial or self._params_dirty:
+            apply_params(self.model, self.params, self.data)
+            mujoco.mj_resetData(self.model, self.data)
+            self._params_dirty = not self.randomization.is_trivial
+        qpos = self.init_qpos.copy()
+        qvel = np.zeros_like(self.init_qvel)
+        ox, oz, og = upright_object_pose(self.params.object)
+        qpos[self._qo] = (ox + obj_dx, oz, og)
+        px, pz, pg = self.task.palm_start
+        qpos[self._qp] = (px + palm_off[0], pz + palm_off[1], pg + palm_off[2])
+        self._init_finger(qpos)
+        self.set_state(qpos, qvel)
+        self.data.act[self._act] = qpos[self._qp]  # the servo reference starts at the palm's pose
+        mujoco.mj_forward(self.model, self.data)
+        return self._get_obs()
+
+    def _init_finger(self, qpos: np.ndarray) -> None:
+        """Strategy II opens its finger here."""
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action has shape {a.shape}, expected {self.action_space.shape} for {self.task.env_id}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains non-finite values: {a.tolist()}")
+        clipped = np.clip(a, -1.0, 1.0)
+        self._action_clipped = bool(np.any(np.abs(clipped - a) > 1e-6))
+        if self._action_clipped and not self._warned_clip:
+            logger.warn(f"action {a.tolist()} is outside [-1, 1] and was clipped (info['action_clipped'])")
+            self._warned_clip = True
+        ctrl = self._action_to_ctrl(clipped)
+        self.do_simulation(ctrl, self.frame_skip)
+        self._update_phase()
+        terminated, failure = self._check_outcome()
+        truncated = False
+        if not terminated and self.data.time >= self.max_episode_seconds - 1e-9:
+            truncated, failure = True, FAILURES.index("timeout")
+        self._failure = failure
+        obs = self._get_obs()
+        reward = self._reward()
+        info = self._get_info()
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def _action_to_ctrl(self, a: np.ndarray) -> np.ndarray:
+        ctrl = np.zeros(self.model.nu)
+        v = a[:3] * self.action_scale
+        ctrl[self._ctrl_palm] = np.concatenate([v, v])
+        return ctrl
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return self._get_info()
+
+    # ------------------------------------------------------------------ measurements
+    def palm_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Palm pose ``(x_r, z_r, γ_r)`` and velocity, the paper's x_r."""
+        return self.data.qpos[self._qp].copy(), self.data.qvel[self._vp].copy()
+
+    def object_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Object centroid pose ``(x_o, z_o, γ_o)`` and velocity."""
+        return self.data.qpos[self._qo].copy(), self.data.qvel[self._vo].copy()
+
+    def relative_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Object pose and velocity in the palm frame: ``(x, z, γ_o − γ_r)`` and ``(v_x, v_z, ω_o − ω_r)``."""
+        (pr, vr), (po, vo) = self.palm_state(), self.object_state()
+        c, s = math.cos(pr[2]), math.sin(pr[2])
+        dp = po[:2] - pr[:2]
+        dv = vo[:2] - vr[:2] - vr[2] * np.array([-dp[1], dp[0]])
+        rot_t = np.array([[c, s], [-s, c]])
+        return (np.array([*(rot_t @ dp), wrap_angle(po[2] - pr[2])]),
+                np.array([*(rot_t @ dv), vo[2] - vr[2]]))
+
+    def _contact(self, sensor: str) -> tuple[bool, float]:
+        adr = self._sens[sensor]
+        sd = self.data.sensordata
+        return bool(sd[adr] > 0.0), float(np.linalg.norm(sd[adr + 1: adr + 4]))
+
+    def _get_obs(self) -> np.ndarray:
+        (pr, vr), (po, vo) = self.palm_state(), self.object_state()
+        rel_p, rel_v = self.relative_state()
+        c_po, f_po = self._contact("palm_object")
+        c_ot, _ = self._contact("object_table")
+        servo_err = self.data.act[self._act] - pr
+        weight = self.params.object.mass * 9.81
+        po[2] = wrap_angle(po[2])
+        obs = np.concatenate([
+            pr, vr, po, vo, rel_p, rel_v, servo_err,
+            [float(c_po), float(c_ot), f_po / weight, self.data.time / self.max_episode_seconds],
+            self._extra_obs(),
+        ])
+        cfg = self.randomization
+        if cfg.obs_noise_pos > 0.0:
+            obs[list(_POS_DIMS)] += self.np_random.normal(0.0, cfg.obs_noise_pos, len(_POS_DIMS))
+        if cfg.obs_noise_vel > 0.0:
+            obs[list(_VEL_DIMS)] += self.np_random.normal(0.0, cfg.obs_noise_vel, len(_VEL_DIMS))
+        return obs
+
+    def _extra_obs(self) -> np.ndarray:
+        return np.zeros(0)
+
+    @property
+    def phase_name(self) -> str:
+        return self.phase_names[self._phase]
+
+    @property
+    def failure_name(self) -> str:
+        return FAILURES[self._failure]
+
+    def _get_info(self) -> dict[str, Any]:
+        rel_p, rel_v = self.relative_state()
+        _, f_po = self._contact("palm_object")
+        obj = self.params.object
+        return {
+            "phase": self._phase,
+            "is_success": self._success,
+            "failure": self._failure,
+            "landed": self._landed,
+            "landing_spin": self._landing_spin,
+            "relative_angle": float(rel_p[2]),
+            "relative_velocity": rel_v[:2].copy(),
+            "relative_spin": float(rel_v[2]),
+            "contact_force": f_po,
+            "peak_contact_force": self._peak_force,
+            "time": float(self.data.time),
+            "action_clipped": self._action_clipped,
+            "object_mass": obj.mass,
+            "object_length": obj.length,
+            "object_thickness": obj.thickness,
+            "object_friction": obj.friction,
+        }
+
+    # ------------------------------------------------------------------ phases and outcome
+    def _reset_episode_state(self) -> None:
+        self._phase = APPROACH
+        self._first_contact_time: float | None = None
+        self._landed = False
+        self._landing_time = math.nan
+        self._landing_spin = -1.0  # sentinel: not landed yet (NaN would break info equality checks)
+        self._peak_force = 0.0
+        self._palm_table_peak = 0.0
+        self._hold = 0.0
+        self._no_contact = 0.0
+        self._success = False
+        self._failure = 0
+        self._action_clipped = False
+        if not hasattr(self, "_warned_clip"):
+            self._warned_clip = False
+
+    def _update_phase(self) -> None:
+        """Phase from contacts (monotonic): approach → collide (first palm–object contact, for
+        ``collide_duration``) → roll → catch/grasp (the object lands flat on the palm)."""
+        t = self.data.time
+        if self._phase == APPROACH and self._first_contact_time is not None:
+            self._phase = COLLIDE
+        if self._phase == COLLIDE and t - self._first_contact_time >= self.collide_duration - 1e-9:
+            self._phase = ROLL
+        if self._landed and self._phase < HOLD:
+            self._phase = HOLD
+
+    def _check_outcome(self) -> tuple[bool, int]:
+        """``(terminated, failure code)``; success sets ``self._success``."""
+        c_po, _ = self._contact("palm_object")
+        c_ot, _ = self._contact("object_table")
+        po, _ = self.object_state()
+        if self._palm_table_peak > self.palm_table_force_tol:
+            return True, FAILURES.index("palm_hit_table")
+        if self._landed and self._landing_spin > self.soft_landing_tol:
+            return True, FAILURES.index("hard_landing")
+        self._no_contact = 0.0 if c_po else self._no_contact + self.dt
+        tipped = abs(wrap_angle(po[2] - math.pi / 2.0)) > 0.6
+        if self._phase >= ROLL and c_ot and not c_po and tipped:
+            return True, FAILURES.index("fell_off_palm" if self._landed else "fell_on_table")
+        if self._landed and self._no_contact > self.lost_contact_time + 1e-9:
+            return True, FAILURES.index("fell_off_palm")
+        if self._landed and self._held():
+            self._hold += self.dt
+        else:
+            self._hold = 0.0
+        if self._hold >= self.hold_time - 1e-9:
+            self._success = True
+            return True, 0
+        return False, 0
+
+    def _held(self) -> bool:
+        """Object at rest on the palm at the target attitude, palm at rest (Table I, last stage)."""
+        c_po, _ = self._contact("palm_object")
+        c_ot, _ = self._contact("object_table")
+        pr, vr = self.palm_state()
+        rel_p, rel_v = self.relative_state()
+        return (
+            c_po and not c_ot
+            and abs(rel_p[2]) < self.attitude_tol
+            and 0.0 <= rel_p[0] <= self.params.palm.length
+            and abs(wrap_angle(pr[2] - self.target_attitude)) < self.attitude_tol
+            and float(np.hypot(vr[0], vr[1])) < self.rest_speed_tol
+            and abs(vr[2]) < self.rest_spin_tol
+            and float(np.hypot(rel_v[0], rel_v[1])) < self.rest_speed_tol
+            and abs(rel_v[2]) < self.rest_spin_tol
+        )
+
+    def _reward(self) -> float:
+        """Sparse: 1 on the success step. Dense (per step, see the env docstring for the terms)."""
+        if self.reward_type == "sparse":
+            return 1.0 if self._success else 0.0
+        pr, vr = self.palm_state()
+        po, vo = self.object_state()
+        rel_p, _ = self.relative_state()
+        cost = 0.0
+        if self._phase == APPROACH:
+            face_x = po[0] + self.params.object.thickness / 2.0
+            cost += abs(pr[0] - face_x) + abs(pr[1] - self.params.palm.clearance)
+        else:
+            g = self.target_attitude
+            cost += abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(rel_p[2])
+            if self._phase == HOLD:
+                cost += 0.5 * (float(np.linalg.norm(vr[:2])) + float(np.linalg.norm(vo[:2])))
+        reward = -cost * self.dt
+        if self._success:
+            reward += 10.0
+        elif self._failure and FAILURES[self._failure] != "timeout":
+            reward -= 5.0
+        return float(reward)
