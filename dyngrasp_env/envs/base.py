@@ -51,6 +51,7 @@ OBS_NAMES_BASE = (
 )
 _POS_DIMS = (0, 1, 2, 6, 7, 8, 12, 13, 14)
 _VEL_DIMS = (3, 4, 5, 9, 10, 11, 15, 16, 17)
+_POS_DIMS_A, _VEL_DIMS_A = np.array(_POS_DIMS), np.array(_VEL_DIMS)
 
 
 OBS_LIMITS = {"position": 2.0, "angle": math.pi, "speed": 20.0, "spin": 200.0, "servo_err": 1.0, "force": 1e3}
@@ -194,13 +195,15 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
 
     def _index_model(self) -> None:
         m = self.model
-        self._qp = np.array([m.joint(j).qposadr[0] for j in PALM_JOINTS])
-        self._qo = np.array([m.joint(j).qposadr[0] for j in OBJECT_JOINTS])
-        self._vp = np.array([m.joint(j).dofadr[0] for j in PALM_JOINTS])
-        self._vo = np.array([m.joint(j).dofadr[0] for j in OBJECT_JOINTS])
-        self._act = np.array([m.actuator(f"{j}_pos").actadr[0] for j in PALM_JOINTS])
+        self._qp = [int(m.joint(j).qposadr[0]) for j in PALM_JOINTS]
+        self._qo = [int(m.joint(j).qposadr[0]) for j in OBJECT_JOINTS]
+        self._vp = [int(m.joint(j).dofadr[0]) for j in PALM_JOINTS]
+        self._vo = [int(m.joint(j).dofadr[0]) for j in OBJECT_JOINTS]
+        self._act = [int(m.actuator(f"{j}_pos").actadr[0]) for j in PALM_JOINTS]
         self._ctrl_palm = np.array([m.actuator(f"{j}_{k}").id for k in ("pos", "vel") for j in PALM_JOINTS])
         self._sens = {s: int(m.sensor(s).adr[0]) for s in ("palm_object", "object_table", "palm_table")}
+        self._ctrl = np.zeros(m.nu)
+        self._scale = self.action_scale.tolist()
 
     def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
         """Step substep by substep, reading the contact monitors after each (catch quality at 1 ms)."""
@@ -210,27 +213,33 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         po, pt = self._sens["palm_object"], self._sens["palm_table"]
         track = self._phase >= ROLL
         watch_landing = self._phase >= COLLIDE and not self._landed
-        q_or, q_pr, v_or, v_pr = self._qo[2], self._qp[2], self._vo[2], self._vp[2]
+        q_or, q_pr = self._qo[2], self._qp[2]
+        tol = self.landing_angle
+        two_pi = 2.0 * math.pi
+        peak, table_peak = self._peak_force, self._palm_table_peak
+        step = mujoco.mj_step
+        sqrt = math.sqrt
         for _ in range(n_frames):
-            mujoco.mj_step(m, d)
-            if sd[po] > 0.0:
+            step(m, d)
+            if sd[po]:
                 if self._first_contact_time is None:
                     self._first_contact_time = d.time
                     watch_landing = True
                 if track:
-                    f = math.sqrt(sd[po + 1] ** 2 + sd[po + 2] ** 2 + sd[po + 3] ** 2)
-                    if f > self._peak_force:
-                        self._peak_force = f
-            if sd[pt] > 0.0:
-                f = math.sqrt(sd[pt + 1] ** 2 + sd[pt + 2] ** 2 + sd[pt + 3] ** 2)
-                if f > self._palm_table_peak:
-                    self._palm_table_peak = f
-            if watch_landing and abs(wrap_angle(qpos[q_or] - qpos[q_pr])) < self.landing_angle:
+                    f = sqrt(sd[po + 1] ** 2 + sd[po + 2] ** 2 + sd[po + 3] ** 2)
+                    if f > peak:
+                        peak = f
+            if sd[pt]:
+                f = sqrt(sd[pt + 1] ** 2 + sd[pt + 2] ** 2 + sd[pt + 3] ** 2)
+                if f > table_peak:
+                    table_peak = f
+            if watch_landing and abs((qpos[q_or] - qpos[q_pr] + math.pi) % two_pi - math.pi) < tol:
                 self._landed = True
                 self._landing_time = d.time
-                self._landing_spin = abs(qvel[v_or] - qvel[v_pr])
+                self._landing_spin = abs(qvel[self._vo[2]] - qvel[self._vp[2]])
                 watch_landing = False
                 track = True
+        self._peak_force, self._palm_table_peak = peak, table_peak
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset_model(self) -> np.ndarray:
@@ -246,17 +255,39 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             apply_params(self.model, self.params, self.data)
             mujoco.mj_resetData(self.model, self.data)
             self._params_dirty = not self.randomization.is_trivial
+        ox, oz, og = upright_object_pose(self.params.object)
+        px, pz, pg = self.task.palm_start
+        self.set_scene_state(
+            palm_pose=(px + palm_off[0], pz + palm_off[1], pg + palm_off[2]),
+            object_pose=(ox + obj_dx, oz, og),
+        )
+        return self._get_obs()
+
+    def set_scene_state(
+        self,
+        palm_pose: tuple[float, float, float],
+        object_pose: tuple[float, float, float],
+        palm_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        object_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Put palm and object in a given planar state, the servo reference on the palm's pose.
+
+        For tests and for starting from a planned state; ``reset`` calls it with the task's start.
+        The episode's phase bookkeeping is not reset (``reset`` does that).
+        """
+        for name, v in (("palm_pose", palm_pose), ("object_pose", object_pose),
+                        ("palm_velocity", palm_velocity), ("object_velocity", object_velocity)):
+            if len(v) != 3 or not all(math.isfinite(x) for x in v):
+                raise ValueError(f"{name} must be 3 finite numbers (x, z, angle), got {v!r}")
         qpos = self.init_qpos.copy()
         qvel = np.zeros_like(self.init_qvel)
-        ox, oz, og = upright_object_pose(self.params.object)
-        qpos[self._qo] = (ox + obj_dx, oz, og)
-        px, pz, pg = self.task.palm_start
-        qpos[self._qp] = (px + palm_off[0], pz + palm_off[1], pg + palm_off[2])
+        qpos[self._qp], qpos[self._qo] = palm_pose, object_pose
+        qvel[self._vp], qvel[self._vo] = palm_velocity, object_velocity
         self._init_finger(qpos)
         self.set_state(qpos, qvel)
-        self.data.act[self._act] = qpos[self._qp]  # the servo reference starts at the palm's pose
+        self.data.act[self._act] = palm_pose  # the servo reference starts at the palm's pose
         mujoco.mj_forward(self.model, self.data)
-        return self._get_obs()
+        self._measure()
 
     def _init_finger(self, qpos: np.ndarray) -> None:
         """Strategy II opens its finger here."""
@@ -267,15 +298,17 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             raise ValueError(
                 f"action has shape {a.shape}, expected {self.action_space.shape} for {self.task.env_id}"
             )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains non-finite values: {a.tolist()}")
-        clipped = np.clip(a, -1.0, 1.0)
-        self._action_clipped = bool(np.any(np.abs(clipped - a) > 1e-6))
-        if self._action_clipped and not self._warned_clip:
-            logger.warn(f"action {a.tolist()} is outside [-1, 1] and was clipped (info['action_clipped'])")
-            self._warned_clip = True
-        ctrl = self._action_to_ctrl(clipped)
-        self.do_simulation(ctrl, self.frame_skip)
+        al = a.tolist()
+        if not all(map(math.isfinite, al)):
+            raise ValueError(f"action contains non-finite values: {al}")
+        self._action_clipped = min(al) < -1.0 - 1e-6 or max(al) > 1.0 + 1e-6
+        if self._action_clipped:
+            if not self._warned_clip:
+                logger.warn(f"action {al} outside [-1, 1] was clipped (info['action_clipped'])")
+                self._warned_clip = True
+            al = [min(1.0, max(-1.0, x)) for x in al]
+        self._step_mujoco_simulation(self._action_to_ctrl(al), self.frame_skip)
+        self._measure()
         self._update_phase()
         terminated, failure = self._check_outcome()
         truncated = False
@@ -289,61 +322,73 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def _action_to_ctrl(self, a: np.ndarray) -> np.ndarray:
-        ctrl = np.zeros(self.model.nu)
-        v = a[:3] * self.action_scale
-        ctrl[self._ctrl_palm] = np.concatenate([v, v])
+    def _action_to_ctrl(self, a: list[float]) -> np.ndarray:
+        """Normalised action (a list, already checked and clipped) → ctrl of all actuators."""
+        ctrl = self._ctrl
+        sx, sz, sg = self._scale
+        v = [a[0] * sx, a[1] * sz, a[2] * sg]
+        ctrl[self._ctrl_palm] = v + v
         return ctrl
 
     def _get_reset_info(self) -> dict[str, Any]:
         return self._get_info()
 
     # ------------------------------------------------------------------ measurements
+    def _measure(self) -> None:
+        """Read the state once per control step into plain floats (palm, object, relative, contacts)."""
+        d = self.data
+        q, v, sd, act = d.qpos.tolist(), d.qvel.tolist(), d.sensordata.tolist(), d.act.tolist()
+        qp, qo, vp, vo = self._qp, self._qo, self._vp, self._vo
+        pr = [q[qp[0]], q[qp[1]], q[qp[2]]]
+        vr = [v[vp[0]], v[vp[1]], v[vp[2]]]
+        po = [q[qo[0]], q[qo[1]], wrap_angle(q[qo[2]])]
+        vo_ = [v[vo[0]], v[vo[1]], v[vo[2]]]
+        c, s = math.cos(pr[2]), math.sin(pr[2])
+        dx, dz = po[0] - pr[0], po[1] - pr[1]
+        dvx = vo_[0] - vr[0] + vr[2] * dz
+        dvz = vo_[1] - vr[1] - vr[2] * dx
+        rel_p = [c * dx + s * dz, -s * dx + c * dz, wrap_angle(po[2] - pr[2])]
+        rel_v = [c * dvx + s * dvz, -s * dvx + c * dvz, vo_[2] - vr[2]]
+        a = self._sens["palm_object"]
+        f_po = math.sqrt(sd[a + 1] ** 2 + sd[a + 2] ** 2 + sd[a + 3] ** 2)
+        self._snap = {
+            "pr": pr, "vr": vr, "po": po, "vo": vo_, "rel_p": rel_p, "rel_v": rel_v,
+            "servo_err": [act[i] - x for i, x in zip(self._act, pr, strict=True)],
+            "c_po": sd[a] > 0.0, "f_po": f_po,
+            "c_ot": sd[self._sens["object_table"]] > 0.0,
+            "sd": sd, "q": q, "v": v,
+        }
+
     def palm_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Palm pose ``(x_r, z_r, γ_r)`` and velocity, the paper's x_r."""
-        return self.data.qpos[self._qp].copy(), self.data.qvel[self._vp].copy()
+        """Palm pose ``(x_r, z_r, γ_r)`` and velocity, the paper's x_r (at the last step or reset)."""
+        return np.array(self._snap["pr"]), np.array(self._snap["vr"])
 
     def object_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Object centroid pose ``(x_o, z_o, γ_o)`` and velocity."""
-        return self.data.qpos[self._qo].copy(), self.data.qvel[self._vo].copy()
+        """Object centroid pose ``(x_o, z_o, γ_o)`` (angle wrapped) and velocity."""
+        return np.array(self._snap["po"]), np.array(self._snap["vo"])
 
     def relative_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Object pose and velocity in the palm frame: ``(x, z, γ_o − γ_r)`` and ``(v_x, v_z, ω_o − ω_r)``."""
-        (pr, vr), (po, vo) = self.palm_state(), self.object_state()
-        c, s = math.cos(pr[2]), math.sin(pr[2])
-        dp = po[:2] - pr[:2]
-        dv = vo[:2] - vr[:2] - vr[2] * np.array([-dp[1], dp[0]])
-        rot_t = np.array([[c, s], [-s, c]])
-        return (np.array([*(rot_t @ dp), wrap_angle(po[2] - pr[2])]),
-                np.array([*(rot_t @ dv), vo[2] - vr[2]]))
-
-    def _contact(self, sensor: str) -> tuple[bool, float]:
-        adr = self._sens[sensor]
-        sd = self.data.sensordata
-        return bool(sd[adr] > 0.0), float(np.linalg.norm(sd[adr + 1: adr + 4]))
+        return np.array(self._snap["rel_p"]), np.array(self._snap["rel_v"])
 
     def _get_obs(self) -> np.ndarray:
-        (pr, vr), (po, vo) = self.palm_state(), self.object_state()
-        rel_p, rel_v = self.relative_state()
-        c_po, f_po = self._contact("palm_object")
-        c_ot, _ = self._contact("object_table")
-        servo_err = self.data.act[self._act] - pr
+        sn = self._snap
         weight = self.params.object.mass * 9.81
-        po[2] = wrap_angle(po[2])
-        obs = np.concatenate([
-            pr, vr, po, vo, rel_p, rel_v, servo_err,
-            [float(c_po), float(c_ot), f_po / weight, self.data.time / self.max_episode_seconds],
-            self._extra_obs(),
-        ])
+        obs = np.array(
+            sn["pr"] + sn["vr"] + sn["po"] + sn["vo"] + sn["rel_p"] + sn["rel_v"] + sn["servo_err"]
+            + [float(sn["c_po"]), float(sn["c_ot"]), sn["f_po"] / weight,
+               self.data.time / self.max_episode_seconds]
+            + self._extra_obs()
+        )
         cfg = self.randomization
         if cfg.obs_noise_pos > 0.0:
-            obs[list(_POS_DIMS)] += self.np_random.normal(0.0, cfg.obs_noise_pos, len(_POS_DIMS))
+            obs[_POS_DIMS_A] += self.np_random.normal(0.0, cfg.obs_noise_pos, len(_POS_DIMS))
         if cfg.obs_noise_vel > 0.0:
-            obs[list(_VEL_DIMS)] += self.np_random.normal(0.0, cfg.obs_noise_vel, len(_VEL_DIMS))
+            obs[_VEL_DIMS_A] += self.np_random.normal(0.0, cfg.obs_noise_vel, len(_VEL_DIMS))
         return obs
 
-    def _extra_obs(self) -> np.ndarray:
-        return np.zeros(0)
+    def _extra_obs(self) -> list[float]:
+        return []
 
     @property
     def phase_name(self) -> str:
@@ -354,8 +399,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         return FAILURES[self._failure]
 
     def _get_info(self) -> dict[str, Any]:
-        rel_p, rel_v = self.relative_state()
-        _, f_po = self._contact("palm_object")
+        sn = self._snap
         obj = self.params.object
         return {
             "phase": self._phase,
@@ -363,13 +407,13 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             "failure": self._failure,
             "landed": self._landed,
             "landing_spin": self._landing_spin,
-            "relative_angle": float(rel_p[2]),
-            "relative_velocity": rel_v[:2].copy(),
-            "relative_spin": float(rel_v[2]),
-            "contact_force": f_po,
+            "relative_angle": sn["rel_p"][2],
+            "relative_velocity": np.array(sn["rel_v"][:2]),
+            "relative_spin": sn["rel_v"][2],
+            "contact_force": sn["f_po"],
             "peak_contact_force": self._peak_force,
             "time": float(self.data.time),
-            "action_clipped": self._action_clipped,
+            "action_clipped": bool(self._action_clipped),
             "object_mass": obj.mass,
             "object_length": obj.length,
             "object_thickness": obj.thickness,
@@ -406,16 +450,14 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
 
     def _check_outcome(self) -> tuple[bool, int]:
         """``(terminated, failure code)``; success sets ``self._success``."""
-        c_po, _ = self._contact("palm_object")
-        c_ot, _ = self._contact("object_table")
-        po, _ = self.object_state()
+        sn = self._snap
         if self._palm_table_peak > self.palm_table_force_tol:
             return True, FAILURES.index("palm_hit_table")
         if self._landed and self._landing_spin > self.soft_landing_tol:
             return True, FAILURES.index("hard_landing")
-        self._no_contact = 0.0 if c_po else self._no_contact + self.dt
-        tipped = abs(wrap_angle(po[2] - math.pi / 2.0)) > 0.6
-        if self._phase >= ROLL and c_ot and not c_po and tipped:
+        self._no_contact = 0.0 if sn["c_po"] else self._no_contact + self.dt
+        tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
+        if self._phase >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
             return True, FAILURES.index("fell_off_palm" if self._landed else "fell_on_table")
         if self._landed and self._no_contact > self.lost_contact_time + 1e-9:
             return True, FAILURES.index("fell_off_palm")
@@ -430,18 +472,16 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
 
     def _held(self) -> bool:
         """Object at rest on the palm at the target attitude, palm at rest (Table I, last stage)."""
-        c_po, _ = self._contact("palm_object")
-        c_ot, _ = self._contact("object_table")
-        pr, vr = self.palm_state()
-        rel_p, rel_v = self.relative_state()
+        sn = self._snap
+        pr, vr, rel_p, rel_v = sn["pr"], sn["vr"], sn["rel_p"], sn["rel_v"]
         return (
-            c_po and not c_ot
+            sn["c_po"] and not sn["c_ot"]
             and abs(rel_p[2]) < self.attitude_tol
             and 0.0 <= rel_p[0] <= self.params.palm.length
             and abs(wrap_angle(pr[2] - self.target_attitude)) < self.attitude_tol
-            and float(np.hypot(vr[0], vr[1])) < self.rest_speed_tol
+            and math.hypot(vr[0], vr[1]) < self.rest_speed_tol
             and abs(vr[2]) < self.rest_spin_tol
-            and float(np.hypot(rel_v[0], rel_v[1])) < self.rest_speed_tol
+            and math.hypot(rel_v[0], rel_v[1]) < self.rest_speed_tol
             and abs(rel_v[2]) < self.rest_spin_tol
         )
 
@@ -449,18 +489,16 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         """Sparse: 1 on the success step. Dense (per step, see the env docstring for the terms)."""
         if self.reward_type == "sparse":
             return 1.0 if self._success else 0.0
-        pr, vr = self.palm_state()
-        po, vo = self.object_state()
-        rel_p, _ = self.relative_state()
-        cost = 0.0
+        sn = self._snap
+        pr, vr, po, vo = sn["pr"], sn["vr"], sn["po"], sn["vo"]
         if self._phase == APPROACH:
             face_x = po[0] + self.params.object.thickness / 2.0
-            cost += abs(pr[0] - face_x) + abs(pr[1] - self.params.palm.clearance)
+            cost = abs(pr[0] - face_x) + abs(pr[1] - self.params.palm.clearance)
         else:
             g = self.target_attitude
-            cost += abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(rel_p[2])
+            cost = abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(sn["rel_p"][2])
             if self._phase == HOLD:
-                cost += 0.5 * (float(np.linalg.norm(vr[:2])) + float(np.linalg.norm(vo[:2])))
+                cost += 0.5 * (math.hypot(vr[0], vr[1]) + math.hypot(vo[0], vo[1]))
         reward = -cost * self.dt
         if self._success:
             reward += 10.0

@@ -54,16 +54,18 @@ class GraspEnv(DynGraspEnv):
         self.data.ctrl[self._ctrl_finger] = self._finger_range[0]
         return obs
 
-    def _action_to_ctrl(self, a: np.ndarray) -> np.ndarray:
+    def _action_to_ctrl(self, a: list[float]) -> np.ndarray:
         ctrl = super()._action_to_ctrl(a)
         lo, hi = self._finger_range
         ctrl[self._ctrl_finger] = lo + (a[3] + 1.0) * 0.5 * (hi - lo)
         return ctrl
 
-    def _extra_obs(self) -> np.ndarray:
-        c_fo, _ = self._contact("finger_object")
-        return np.array([self.data.qpos[self._qf], self.data.qvel[self._vf], float(c_fo)])
+    def _extra_obs(self) -> list[float]:
+        sn = self._snap
+        return [sn["q"][self._qf], sn["v"][self._vf], float(self._finger_contact())]
+
+    def _finger_contact(self) -> bool:
+        return self._snap["sd"][self._sens["finger_object"]] > 0.0
 
     def _held(self) -> bool:
-        c_fo, _ = self._contact("finger_object")
-        return c_fo and super()._held()
+        return self._finger_contact() and super()._held()
