@@ -15,12 +15,13 @@ table_friction_scale          1           0.8 – 1.2        0.6 – 1.6
 object_x_offset (m)           0           ±0.005           ±0.01
 palm_x_offset (m)             0           ±0.003           ±0.005
 palm_z_offset (m)             0           0 – 0.0005       0 – 0.001
-palm_angle_offset (rad)       0           ±0.02            ±0.05
+palm_angle_offset (rad)       0           0 – 0.02         0 – 0.05
 servo_gain_scale              1           0.9 – 1.1        0.7 – 1.3
 obs_noise_pos (m, rad)        0           0.0005           0.001
 obs_noise_vel (m/s, rad/s)    0           0.005            0.01
 ============================  ==========  ===============  ===============
 
+The palm's start tilt is only ever raised at the rear (a lowered rear would start inside the table).
 Length and thickness of the object are scaled independently; ``servo_gain_scale`` is drawn once and
 multiplies both kp and kv of all three palm servos (a softer or stiffer arm).
 """
@@ -79,13 +80,13 @@ PRESETS: dict[str, RandomizationConfig] = {
     "default": RandomizationConfig(
         object_mass_scale=(0.85, 1.15), object_size_scale=(0.95, 1.05), palm_friction_scale=(0.85, 1.15),
         table_friction_scale=(0.8, 1.2), object_x_offset=(-0.005, 0.005), palm_x_offset=(-0.003, 0.003),
-        palm_z_offset=(0.0, 0.0005), palm_angle_offset=(-0.02, 0.02), servo_gain_scale=(0.9, 1.1),
+        palm_z_offset=(0.0, 0.0005), palm_angle_offset=(0.0, 0.02), servo_gain_scale=(0.9, 1.1),
         obs_noise_pos=0.0005, obs_noise_vel=0.005,
     ),
     "hard": RandomizationConfig(
         object_mass_scale=(0.667, 1.5), object_size_scale=(0.9, 1.1), palm_friction_scale=(0.727, 1.273),
         table_friction_scale=(0.6, 1.6), object_x_offset=(-0.01, 0.01), palm_x_offset=(-0.005, 0.005),
-        palm_z_offset=(0.0, 0.001), palm_angle_offset=(-0.05, 0.05), servo_gain_scale=(0.7, 1.3),
+        palm_z_offset=(0.0, 0.001), palm_angle_offset=(0.0, 0.05), servo_gain_scale=(0.7, 1.3),
         obs_noise_pos=0.001, obs_noise_vel=0.01,
     ),
 }

@@ -111,6 +111,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         palm_table_force_tol: float = 5.0,
         lost_contact_time: float = 0.1,
         collide_duration: float = 0.02,
+        landing_window: float = 0.03,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -118,13 +119,8 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         camera_name: str | None = None,
         default_camera_config: dict[str, Any] | None = None,
     ) -> None:
-        utils.EzPickle.__init__(
-            self, task, object, object_mass, object_length, object_thickness, object_friction,
-            table_friction, servo_kp, servo_kv, frame_skip, max_episode_seconds, max_palm_speed,
-            max_palm_spin, reward_type, randomization, soft_landing_tol, hold_time, landing_angle,
-            attitude_tol, rest_speed_tol, rest_spin_tol, palm_table_force_tol, lost_contact_time,
-            collide_duration, render_mode, width, height, camera_id, camera_name, default_camera_config,
-        )
+        ctor_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        utils.EzPickle.__init__(self, **ctor_kwargs)  # every kwarg, so pickling rebuilds the same env
         self.task: TaskSpec = get_task(task)
         if self.task.strategy != self.strategy:
             raise ValueError(
@@ -166,6 +162,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self.palm_table_force_tol = float(palm_table_force_tol)
         self.lost_contact_time = float(lost_contact_time)
         self.collide_duration = float(collide_duration)
+        self.landing_window = float(landing_window)
         self.target_attitude = float(self.task.resolved_boundary()[3][0][2])  # Table I γ_r = γ_o at the end
         self.phase_names = self.task.phases
 
@@ -223,7 +220,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             step(m, d)
             if sd[po]:
                 if self._first_contact_time is None:
-                    self._first_contact_time = d.time
+                    self._first_contact_time = float(d.time)
                     watch_landing = True
                 if track:
                     f = sqrt(sd[po + 1] ** 2 + sd[po + 2] ** 2 + sd[po + 3] ** 2)
@@ -235,8 +232,8 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
                     table_peak = f
             if watch_landing and abs((qpos[q_or] - qpos[q_pr] + math.pi) % two_pi - math.pi) < tol:
                 self._landed = True
-                self._landing_time = d.time
-                self._landing_spin = abs(qvel[self._vo[2]] - qvel[self._vp[2]])
+                self._landing_time = float(d.time)
+                self._landing_spin = float(abs(qvel[self._vo[2]] - qvel[self._vp[2]]))
                 watch_landing = False
                 track = True
         self._peak_force, self._palm_table_peak = peak, table_peak
@@ -454,7 +451,9 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         if self._palm_table_peak > self.palm_table_force_tol:
             return True, FAILURES.index("palm_hit_table")
         if self._landed and self._landing_spin > self.soft_landing_tol:
-            return True, FAILURES.index("hard_landing")
+            # the outcome is decided; terminate after the window, so that the slam's force is seen
+            done = self.data.time - self._landing_time >= self.landing_window - 1e-9
+            return done, FAILURES.index("hard_landing") if done else 0
         self._no_contact = 0.0 if sn["c_po"] else self._no_contact + self.dt
         tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
         if self._phase >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:

@@ -62,7 +62,8 @@ class CatchEnv(DynGraspEnv):
     down at 7–15 rad/s: that is a ``hard_landing``, not a success.
 
     **Failures** (``info["failure"]``, codes of :data:`~dyngrasp_env.envs.base.FAILURES`; all but
-    ``timeout`` terminate): 1 hard_landing, 2 fell_on_table (tipped and lying on the table before
+    ``timeout`` terminate): 1 hard_landing (terminates ``landing_window`` = 30 ms after the landing,
+    so that ``peak_contact_force`` includes the slam), 2 fell_on_table (tipped and lying on the table before
     landing), 3 fell_off_palm (after landing: on the table, or no palm contact for 0.1 s),
     4 palm_hit_table (palm–table force above ``palm_table_force_tol`` = 5 N), 5 timeout (truncated at
     ``max_episode_seconds`` = 1.5 s).
