@@ -1,0 +1,131 @@
+"""Env construction for training and evaluation, and the seed scheme.
+
+**Seeds.** Every episode is reset with an explicit integer seed, so each episode's randomised
+parameters and noise are a function of its seed, and the three sets below are disjoint:
+
+===========  ==========================================================  ===========================
+set          seed of episode ``k`` of env ``j``                           used by
+===========  ==========================================================  ===========================
+train        ``run_seed · 10⁶ + j · 10⁵ + k``  (run_seed < 1000, k < 10⁵)  training rollouts, DAgger
+validation   ``10⁹ + k``                                                 periodic evaluation (curves)
+test         ``2 · 10⁹ + k``                                             final evaluation (tables)
+===========  ==========================================================  ===========================
+
+Validation uses the same episodes at every evaluation (common random numbers, so curves compare);
+the test set is never seen during training or model selection.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+
+import dyngrasp_env  # noqa: F401  (registers the ids)
+from training.base_policy import make_base_policy
+from training.residual import ResidualActionWrapper
+
+VALIDATION_SEED0 = 1_000_000_000
+TEST_SEED0 = 2_000_000_000
+_TRAIN_RUN_STRIDE, _TRAIN_ENV_STRIDE = 1_000_000, 100_000
+
+
+def train_seed(run_seed: int, env_index: int, episode: int) -> int:
+    """Seed of training episode ``episode`` of env ``env_index`` in the run seeded ``run_seed``."""
+    if not (0 <= run_seed < 1000 and 0 <= env_index < 10 and 0 <= episode < _TRAIN_ENV_STRIDE):
+        raise ValueError(f"training seed out of range: run_seed={run_seed} (<1000), env={env_index} (<10), "
+                         f"episode={episode} (<{_TRAIN_ENV_STRIDE})")
+    return run_seed * _TRAIN_RUN_STRIDE + env_index * _TRAIN_ENV_STRIDE + episode
+
+
+def validation_seed(episode: int) -> int:
+    return VALIDATION_SEED0 + episode
+
+
+def test_seed(episode: int) -> int:
+    return TEST_SEED0 + episode
+
+
+class EpisodeSeedWrapper(gym.Wrapper):
+    """Reset every episode with ``seed_fn(episode)``, counting episodes (``episode`` is restorable);
+    ``info["episode_seed"]`` names the episode's seed."""
+
+    def __init__(self, env: gym.Env, seed_fn: Callable[[int], int], episode: int = 0) -> None:
+        super().__init__(env)
+        self.seed_fn = seed_fn
+        self.episode = episode
+        self.last_seed: int | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is None:
+            seed = self.seed_fn(self.episode)
+            self.episode += 1
+        self.last_seed = seed
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["episode_seed"] = self.last_seed
+        return obs, reward, terminated, truncated, info
+
+
+def make_env(env_id: str, seed_fn: Callable[[int], int], *, randomization: Any = "hard",
+             residual: dict[str, Any] | None = None, base: str = "expert",
+             base_kwargs: dict[str, Any] | None = None, env_kwargs: dict[str, Any] | None = None,
+             episode: int = 0) -> gym.Env:
+    """``gym.make`` → (ResidualActionWrapper) → EpisodeSeedWrapper → Monitor (logs ``is_success``).
+
+    ``residual`` (``{"scale": ..., "include_base_action": ...}``) turns the residual wrapper on, with
+    the base policy ``base``; ``None`` gives the plain env (from-scratch learning).
+    """
+    env = gym.make(env_id, randomization=randomization, **(env_kwargs or {}))
+    if residual is not None:
+        policy = make_base_policy(base, env, **(base_kwargs or {}))
+        env = ResidualActionWrapper(env, policy, scale=residual.get("scale", 0.3),
+                                    include_base_action=residual.get("include_base_action", True))
+    env = EpisodeSeedWrapper(env, seed_fn, episode=episode)
+    return Monitor(env, info_keywords=("is_success",))
+
+
+def make_vec_env(env_id: str, seed_fns: list[Callable[[int], int]], episodes: list[int] | None = None,
+                 **kwargs: Any) -> DummyVecEnv:
+    """A DummyVecEnv of :func:`make_env`, one per seed function (sync: the machine has 2 cores)."""
+    episodes = episodes or [0] * len(seed_fns)
+
+    def thunk(fn: Callable[[int], int], ep: int) -> Callable[[], gym.Env]:
+        return lambda: make_env(env_id, fn, episode=ep, **kwargs)
+
+    return DummyVecEnv([thunk(fn, ep) for fn, ep in zip(seed_fns, episodes, strict=True)])
+
+
+def train_seed_fns(run_seed: int, n_envs: int) -> list[Callable[[int], int]]:
+    return [lambda k, j=j: train_seed(run_seed, j, k) for j in range(n_envs)]
+
+
+def find_wrapper(env: gym.Env, cls: type) -> Any:
+    """The first wrapper of type ``cls`` in ``env``'s wrapper chain (``None`` if absent)."""
+    e: Any = env
+    while e is not None:
+        if isinstance(e, cls):
+            return e
+        e = getattr(e, "env", None)
+    return None
+
+
+def inner_envs(venv: VecEnv) -> list[gym.Env]:
+    """The gym envs inside a (VecNormalize-wrapped) DummyVecEnv."""
+    while isinstance(venv, VecNormalize) or not hasattr(venv, "envs"):
+        venv = venv.venv
+    return list(venv.envs)
+
+
+def episode_counters(venv: VecEnv) -> list[int]:
+    return [find_wrapper(e, EpisodeSeedWrapper).episode for e in inner_envs(venv)]
+
+
+def set_episode_counters(venv: VecEnv, counters: list[int]) -> None:
+    for e, k in zip(inner_envs(venv), counters, strict=True):
+        find_wrapper(e, EpisodeSeedWrapper).episode = int(k)

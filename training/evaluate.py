@@ -1,0 +1,235 @@
+"""Evaluation on held-out seeds: success rate with a Wilson 95 % interval, and catch quality from ``info``.
+
+Episodes are reset with the validation or test seeds of :mod:`training.envs` (never training seeds)
+and run with deterministic actions through SB3's ``evaluate_policy``. The base policy alone ("expert
+alone") is evaluated through the same residual wrapper with a zero residual, which is what a
+zero-initialised residual policy does at step 0.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
+
+from dyngrasp_env.envs.base import FAILURES
+from training.envs import EpisodeSeedWrapper, find_wrapper, inner_envs, make_vec_env, test_seed, validation_seed
+from training.runs import check_env_id, model_files, read_run, write_json
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for z = 1.96)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+class ZeroResidualAgent:
+    """An SB3-``predict``-compatible agent whose residual is zero: the base policy alone."""
+
+    def __init__(self, action_shape: tuple[int, ...]) -> None:
+        self.action_shape = action_shape
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        n = observation.shape[0] if observation.ndim > 1 else 1
+        return np.zeros((n, *self.action_shape), dtype=np.float32), None
+
+
+def reset_seed_counters(venv: VecEnv) -> None:
+    """Restart the seed sequence of every env (the same held-out episodes at each evaluation)."""
+    for e in inner_envs(venv):
+        find_wrapper(e, EpisodeSeedWrapper).episode = 0
+
+
+def run_episodes(agent: Any, venv: VecEnv, n_episodes: int) -> dict[str, Any]:
+    """``n_episodes`` deterministic episodes with ``evaluate_policy``; per-episode outcomes and a summary."""
+    episodes: list[dict[str, Any]] = []
+
+    def collect(locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        i = locals_["i"]
+        if locals_["dones"][i] and locals_["episode_counts"][i] < locals_["episode_count_targets"][i]:
+            info = locals_["infos"][i]
+            if "episode" not in info:  # a Monitor-wrapped env counts only real episode ends
+                return
+            episodes.append({
+                "seed": info.get("episode_seed"),
+                "success": bool(info["is_success"]),
+                "failure": FAILURES[int(info["failure"])],
+                "landing_spin": float(info["landing_spin"]),
+                "peak_contact_force": float(info["peak_contact_force"]),
+                "return": float(info["episode"]["r"]),
+                "length": int(info["episode"]["l"]),
+            })
+
+    reset_seed_counters(venv)
+    t0 = time.perf_counter()
+    evaluate_policy(agent, venv, n_eval_episodes=n_episodes, deterministic=True, callback=collect, warn=False)
+    wall = time.perf_counter() - t0
+    return summarize(episodes, wall_s=wall)
+
+
+def summarize(episodes: list[dict[str, Any]], wall_s: float | None = None) -> dict[str, Any]:
+    """Success rate, Wilson 95 % CI, failure counts and catch quality of a list of episodes."""
+    n = len(episodes)
+    k = sum(e["success"] for e in episodes)
+    lo, hi = wilson_interval(k, n)
+    landed = [e["landing_spin"] for e in episodes if e["landing_spin"] >= 0]
+    failures: dict[str, int] = {}
+    for e in episodes:
+        failures[e["failure"]] = failures.get(e["failure"], 0) + 1
+    out = {
+        "episodes": n,
+        "successes": k,
+        "success_rate": k / n if n else float("nan"),
+        "success_ci95": [lo, hi],
+        "failures": failures,
+        "landed_rate": len(landed) / n if n else float("nan"),
+        "mean_landing_spin": float(np.mean(landed)) if landed else None,
+        "mean_peak_contact_force": float(np.mean([e["peak_contact_force"] for e in episodes])) if n else None,
+        "mean_return": float(np.mean([e["return"] for e in episodes])) if n else None,
+        "mean_length": float(np.mean([e["length"] for e in episodes])) if n else None,
+        "per_episode": episodes,
+    }
+    if wall_s is not None:
+        out["wall_s"] = wall_s
+    return out
+
+
+def seed_fn(seed_set: str) -> Callable[[int], int]:
+    if seed_set == "validation":
+        return validation_seed
+    if seed_set == "test":
+        return test_seed
+    raise ValueError(f"unknown seed set {seed_set!r}; valid: 'validation', 'test' (training seeds are never "
+                     "used for evaluation)")
+
+
+def make_eval_env(env_id: str, *, residual: dict[str, Any] | None, base: str, randomization: Any,
+                  seed_set: str = "validation", n_envs: int = 1, base_kwargs: dict | None = None,
+                  env_kwargs: dict | None = None) -> VecEnv:
+    """A DummyVecEnv over held-out seeds; with ``n_envs`` > 1 the seeds are interleaved (k·n + j)."""
+    fn = seed_fn(seed_set)
+    fns = [lambda k, j=j: fn(k * n_envs + j) for j in range(n_envs)]
+    return make_vec_env(env_id, fns, randomization=randomization, residual=residual, base=base,
+                        base_kwargs=base_kwargs, env_kwargs=env_kwargs)
+
+
+def evaluate_base(env_id: str, base: str, n_episodes: int, randomization: Any = "hard",
+                  seed_set: str = "test", base_kwargs: dict | None = None) -> dict[str, Any]:
+    """The base policy alone (zero residual) on held-out seeds."""
+    venv = make_eval_env(env_id, residual={"scale": 0.0, "include_base_action": True}, base=base,
+                         randomization=randomization, seed_set=seed_set, base_kwargs=base_kwargs)
+    res = run_episodes(ZeroResidualAgent(venv.action_space.shape), venv, n_episodes)
+    venv.close()
+    return {"env_id": env_id, "label": f"{base} alone", "base": base, "randomization": randomization,
+            "seed_set": seed_set, **res}
+
+
+def load_trained(run_dir: str | Path, env_id: str | None = None, which: str | int = "final",
+                 randomization: Any = None, seed_set: str = "test") -> tuple[BaseAlgorithm, VecEnv, dict]:
+    """Load a run's model with an eval env over held-out seeds (its VecNormalize statistics frozen)."""
+    from training.algos import algo_class
+
+    meta = read_run(run_dir)
+    check_env_id(meta, env_id, run_dir)
+    files = model_files(run_dir, which)
+    venv = make_eval_env(meta["env_id"], residual=meta["residual"], base=meta["base"],
+                         randomization=meta["randomization"] if randomization is None else randomization,
+                         seed_set=seed_set, base_kwargs=meta.get("base_kwargs"), env_kwargs=meta.get("env_kwargs"))
+    if meta["config"].get("normalize"):
+        if not files["vecnormalize"].is_file():
+            raise FileNotFoundError(f"{files['vecnormalize']} is missing: the model of {run_dir} was trained "
+                                    "with VecNormalize and needs its statistics")
+        venv = VecNormalize.load(str(files["vecnormalize"]), venv)
+        venv.training, venv.norm_reward = False, False
+    model = algo_class(meta["algo"]).load(str(files["model"]), env=venv, device="cpu")
+    return model, venv, meta
+
+
+def evaluate_run(run_dir: str | Path, env_id: str | None = None, n_episodes: int = 100,
+                 randomization: Any = None, which: str | int = "final", seed_set: str = "test",
+                 write: bool = True) -> dict[str, Any]:
+    """Evaluate a trained run on held-out seeds; writes ``test_eval.json`` in the run (test seeds)."""
+    model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
+    res = run_episodes(model, venv, n_episodes)
+    venv.close()
+    out = {"env_id": meta["env_id"], "label": meta.get("label"), "algo": meta["algo"], "seed": meta["seed"],
+           "residual": meta["residual"] is not None, "base": meta["base"], "model": str(which),
+           "timesteps": int(model.num_timesteps), "seed_set": seed_set,
+           "randomization": meta["randomization"] if randomization is None else randomization, **res}
+    if write and seed_set == "test":
+        write_json(Path(run_dir) / "test_eval.json", out)
+    return out
+
+
+class HeldOutEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps (and at step 0), ``n_episodes`` on the validation seeds.
+
+    Logs ``eval/success_rate`` and friends to SB3's logger (TensorBoard), appends to ``history``
+    (written to ``log_path``) and saves the best model and normaliser to ``best_dir``. Its schedule
+    follows ``num_timesteps``, so a resumed run evaluates where the interrupted one would have.
+    """
+
+    def __init__(self, eval_env: VecEnv, n_episodes: int, eval_freq: int, log_path: str | Path,
+                 best_dir: str | Path | None = None, history: list[dict] | None = None, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.eval_env, self.n_episodes, self.eval_freq = eval_env, int(n_episodes), int(eval_freq)
+        self.log_path = Path(log_path)
+        self.best_dir = Path(best_dir) if best_dir is not None else None
+        self.history: list[dict[str, Any]] = list(history or [])
+        self.eval_seconds = 0.0
+
+    @property
+    def best(self) -> float:
+        return max((h["success_rate"] for h in self.history), default=-1.0)
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps == 0 and not self.history:
+            self.evaluate()
+
+    def _on_step(self) -> bool:
+        last = self.history[-1]["timesteps"] if self.history else -1
+        if self.eval_freq > 0 and self.num_timesteps // self.eval_freq > max(last, 0) // self.eval_freq:
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> dict[str, Any]:
+        t0 = time.perf_counter()
+        if self.model.get_vec_normalize_env() is not None:
+            sync_envs_normalization(self.model.get_env(), self.eval_env)
+        best_before = self.best
+        res = run_episodes(self.model, self.eval_env, self.n_episodes)
+        entry = {k: v for k, v in res.items() if k != "per_episode"}
+        entry["timesteps"] = int(self.model.num_timesteps)
+        self.history.append(entry)
+        write_json(self.log_path, self.history)
+        for key in ("success_rate", "landed_rate", "mean_return", "mean_length"):
+            self.logger.record(f"eval/{key}", entry[key])
+        self.logger.record("eval/success_ci95_low", entry["success_ci95"][0])
+        self.logger.record("eval/success_ci95_high", entry["success_ci95"][1])
+        if self.num_timesteps > 0:
+            self.logger.dump(self.num_timesteps)
+        if self.best_dir is not None and entry["success_rate"] > best_before:
+            self.best_dir.mkdir(parents=True, exist_ok=True)
+            self.model.save(self.best_dir / "model.zip")
+            if self.model.get_vec_normalize_env() is not None:
+                self.model.get_vec_normalize_env().save(str(self.best_dir / "vecnormalize.pkl"))
+        if self.verbose:
+            lo, hi = entry["success_ci95"]
+            print(f"eval @ {entry['timesteps']} steps: success {entry['success_rate']:.2f} [{lo:.2f}, {hi:.2f}] "
+                  f"over {entry['episodes']} validation episodes")
+        self.eval_seconds += time.perf_counter() - t0
+        return entry

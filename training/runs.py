@@ -1,0 +1,99 @@
+"""The layout of a training run directory, and loading a trained model with clear errors.
+
+::
+
+    DIR/run.json                      what was trained (env id, algo, residual, base, seed, config, ...)
+    DIR/model.zip, vecnormalize.pkl   the final (or latest interrupted) model and normaliser
+    DIR/best/                         the best model on the validation seeds
+    DIR/checkpoints/rl_model_{N}_steps.zip, rl_model_{vecnormalize,replay_buffer,state}_{N}_steps.pkl
+    DIR/evaluations.json              periodic validation results (the learning curve)
+    DIR/test_eval.json                the last ``dyngrasp eval`` on the test seeds
+    DIR/tb/                           TensorBoard logs;  DIR/progress.csv  SB3's CSV log
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+RUN_JSON = "run.json"
+CKPT_DIR = "checkpoints"
+PREFIX = "rl_model"
+_CKPT_RE = re.compile(rf"^{PREFIX}_(\d+)_steps\.zip$")
+
+
+def read_run(run_dir: str | Path) -> dict[str, Any]:
+    """``run.json`` of ``run_dir``; ``FileNotFoundError`` with what is missing otherwise."""
+    path = Path(run_dir) / RUN_JSON
+    if not Path(run_dir).is_dir():
+        raise FileNotFoundError(f"run directory {run_dir} does not exist")
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a training run: {RUN_JSON} is missing")
+    with open(path) as f:
+        return json.load(f)
+
+
+def write_json(path: str | Path, obj: Any) -> None:
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=2, default=_jsonable)
+    tmp.replace(path)
+
+
+def _jsonable(x: Any) -> Any:
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def check_env_id(meta: dict[str, Any], env_id: str | None, run_dir: str | Path) -> None:
+    """Refuse a model trained for one env id on another (spaces may even agree: CatchLow/CatchHigh)."""
+    if env_id is not None and meta["env_id"] != env_id:
+        raise ValueError(f"the model in {run_dir} was trained on {meta['env_id']}, not {env_id}; "
+                         f"evaluate it with --env {meta['env_id']} or train one for {env_id}")
+
+
+def checkpoints(run_dir: str | Path) -> dict[int, Path]:
+    """Env steps → model zip of every checkpoint in ``run_dir/checkpoints``."""
+    d = Path(run_dir) / CKPT_DIR
+    out = {}
+    if d.is_dir():
+        for p in d.iterdir():
+            m = _CKPT_RE.match(p.name)
+            if m:
+                out[int(m.group(1))] = p
+    return dict(sorted(out.items()))
+
+
+def checkpoint_files(run_dir: str | Path, steps: int) -> dict[str, Path]:
+    d = Path(run_dir) / CKPT_DIR
+    return {
+        "model": d / f"{PREFIX}_{steps}_steps.zip",
+        "vecnormalize": d / f"{PREFIX}_vecnormalize_{steps}_steps.pkl",
+        "replay_buffer": d / f"{PREFIX}_replay_buffer_{steps}_steps.pkl",
+        "state": d / f"{PREFIX}_state_{steps}_steps.pkl",
+    }
+
+
+def model_files(run_dir: str | Path, which: str | int = "final") -> dict[str, Path]:
+    """Paths of a model and its normaliser: ``final``, ``best``, ``latest`` checkpoint or a step count."""
+    run_dir = Path(run_dir)
+    if which == "final":
+        files = {"model": run_dir / "model.zip", "vecnormalize": run_dir / "vecnormalize.pkl"}
+    elif which == "best":
+        files = {"model": run_dir / "best" / "model.zip", "vecnormalize": run_dir / "best" / "vecnormalize.pkl"}
+    else:
+        ckpts = checkpoints(run_dir)
+        if not ckpts:
+            raise FileNotFoundError(f"no checkpoint in {run_dir / CKPT_DIR}")
+        steps = max(ckpts) if which == "latest" else int(which)
+        if steps not in ckpts:
+            raise FileNotFoundError(f"no checkpoint at {steps} steps in {run_dir / CKPT_DIR}; "
+                                    f"available: {list(ckpts)}")
+        files = checkpoint_files(run_dir, steps)
+    if not files["model"].is_file():
+        raise FileNotFoundError(f"checkpoint {files['model']} is missing (run {run_dir}, model {which!r})")
+    return files
