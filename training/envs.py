@@ -45,13 +45,17 @@ def validation_seed(episode: int) -> int:
     return VALIDATION_SEED0 + episode
 
 
-def test_seed(episode: int) -> int:
+def eval_test_seed(episode: int) -> int:
     return TEST_SEED0 + episode
 
 
 class EpisodeSeedWrapper(gym.Wrapper):
     """Reset every episode with ``seed_fn(episode)``, counting episodes (``episode`` is restorable);
-    ``info["episode_seed"]`` names the episode's seed."""
+    ``info["episode_seed"]`` names the episode's seed.
+
+    A seed passed to ``reset`` is ignored: SB3 seeds its VecEnv with the run seed (``env.seed(seed)``
+    before the first reset), which would otherwise replace the first episode's seed of the scheme.
+    """
 
     def __init__(self, env: gym.Env, seed_fn: Callable[[int], int], episode: int = 0) -> None:
         super().__init__(env)
@@ -60,9 +64,8 @@ class EpisodeSeedWrapper(gym.Wrapper):
         self.last_seed: int | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is None:
-            seed = self.seed_fn(self.episode)
-            self.episode += 1
+        seed = self.seed_fn(self.episode)
+        self.episode += 1
         self.last_seed = seed
         return self.env.reset(seed=seed, options=options)
 

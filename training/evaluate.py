@@ -21,7 +21,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from dyngrasp_env.envs.base import FAILURES
-from training.envs import EpisodeSeedWrapper, find_wrapper, inner_envs, make_vec_env, test_seed, validation_seed
+from training.envs import EpisodeSeedWrapper, find_wrapper, inner_envs, make_vec_env, eval_test_seed, validation_seed
 from training.runs import check_env_id, model_files, read_run, write_json
 
 
@@ -112,7 +112,7 @@ def seed_fn(seed_set: str) -> Callable[[int], int]:
     if seed_set == "validation":
         return validation_seed
     if seed_set == "test":
-        return test_seed
+        return eval_test_seed
     raise ValueError(f"unknown seed set {seed_set!r}; valid: 'validation', 'test' (training seeds are never "
                      "used for evaluation)")
 

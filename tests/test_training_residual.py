@@ -1,0 +1,129 @@
+"""Residual formulation: zero-initialised residual = base policy exactly, composition, critic burn-in."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import VecNormalize
+
+from training.algos import CriticBurnIn, actor_parameters, build_model, load_config
+from training.base_policy import BasePolicy, ZeroPolicy, make_base_policy
+from training.envs import (
+    TEST_SEED0,
+    VALIDATION_SEED0,
+    EpisodeSeedWrapper,
+    make_vec_env,
+    eval_test_seed,
+    train_seed,
+    validation_seed,
+)
+from training.residual import ResidualActionWrapper
+from training.scripted import SpinMatchPolicy
+
+ENV = "dyngrasp/CatchLow-v0"
+torch.set_num_threads(1)
+
+
+def _residual_venv(env_id: str = ENV, seed: int = 7):
+    venv = make_vec_env(env_id, [lambda k: validation_seed(seed + k)], randomization="hard",
+                        residual={"scale": 0.3, "include_base_action": True}, base="spin_match")
+    return VecNormalize(venv, norm_reward=False)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_untrained_residual_policy_is_the_base_policy_exactly(algo: str) -> None:
+    venv = _residual_venv()
+    model = build_model(algo, venv, load_config(algo, ENV), residual=True, seed=0)
+    # reference: the same episode with the scripted policy alone, on the bare env
+    ref_env = gym.make(ENV, randomization="hard")
+    ref_obs, ref_info = ref_env.reset(seed=validation_seed(7))
+    ref = SpinMatchPolicy(ref_env)
+    ref.reset(ref_obs, ref_info)
+    obs = venv.reset()
+    steps = 0
+    while True:
+        action, _ = model.predict(obs, deterministic=True)
+        assert np.array_equal(action, np.zeros_like(action))
+        ref_action = ref.act(ref_obs, ref_info)
+        obs, _, dones, infos = venv.step(action)
+        info = infos[0]
+        assert np.array_equal(info["applied_action"], info["base_action"])
+        assert np.array_equal(info["applied_action"], ref_action)
+        ref_obs, _, te, tr, ref_info = ref_env.step(ref_action)
+        steps += 1
+        if dones[0]:
+            assert te or tr
+            assert info["is_success"] == ref_info["is_success"] and info["failure"] == ref_info["failure"]
+            break
+        assert np.array_equal(venv.get_original_obs()[0][:25], ref_obs)
+    assert steps > 20
+
+
+def test_wrapper_composes_clips_and_exposes_the_base_action() -> None:
+    class Const:
+        def reset(self, obs, info):
+            self.n = 0
+
+        def act(self, obs, info):
+            return np.array([0.9, -0.5, 0.0], np.float32)
+
+    env = ResidualActionWrapper(gym.make(ENV), Const(), scale=[0.5, 0.1, 0.2], include_base_action=True)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (28,) and env.observation_space.shape == (28,)
+    assert np.array_equal(obs[25:], np.array([0.9, -0.5, 0.0], np.float32).astype(np.float64))
+    _, _, _, _, info = env.step(np.array([1.0, 1.0, -1.0], np.float32))
+    np.testing.assert_allclose(info["applied_action"], [1.0, -0.4, -0.2], rtol=0, atol=1e-7)  # 0.9 + 0.5 clipped
+    assert not info["action_clipped"]  # the wrapper clipped, not the env
+    plain = ResidualActionWrapper(gym.make(ENV), ZeroPolicy(gym.make(ENV).action_space), include_base_action=False)
+    assert plain.reset(seed=0)[0].shape == (25,)
+    with pytest.raises(ValueError, match="non-negative"):
+        ResidualActionWrapper(gym.make(ENV), Const(), scale=-1.0)
+
+
+def test_critic_burn_in_freezes_the_actor_exactly_then_releases_it() -> None:
+    venv = _residual_venv()
+    cfg = load_config("sac", ENV, overrides={"residual": {"hyperparams": {"learning_starts": 50, "batch_size": 32}}})
+    model = build_model("sac", venv, cfg, residual=True, seed=0)
+    actor0 = [p.detach().clone() for p in actor_parameters(model)]
+    critic0 = [p.detach().clone() for p in model.critic.parameters()]
+    burn = CriticBurnIn(250)
+    model.learn(200, callback=burn)
+    assert model.num_timesteps == 200 and model._n_updates > 100
+    assert all(torch.equal(a, p) for a, p in zip(actor0, actor_parameters(model), strict=True))
+    assert not all(torch.equal(a, p) for a, p in zip(critic0, model.critic.parameters(), strict=True))
+    model.learn(150, callback=CriticBurnIn(250), reset_num_timesteps=False)
+    assert model.num_timesteps == 350
+    assert not all(torch.equal(a, p) for a, p in zip(actor0, actor_parameters(model), strict=True))
+
+
+def test_base_policy_registry() -> None:
+    env = gym.make("dyngrasp/GraspLow-v0")
+    for name in ("zero", "slide_under", "spin_match"):
+        pol = make_base_policy(name, env)
+        assert isinstance(pol, BasePolicy)
+        obs, info = env.reset(seed=0)
+        pol.reset(obs, info)
+        assert env.action_space.contains(pol.act(obs, info))
+    with pytest.raises(ValueError, match="unknown base policy"):
+        make_base_policy("oracle", env)
+    try:
+        import expert.policy  # noqa: F401
+    except ImportError:
+        with pytest.raises(RuntimeError, match="expert.policy.ExpertPolicy"):
+            make_base_policy("expert", env)
+
+
+def test_seed_sets_are_disjoint_and_each_episode_is_reseeded() -> None:
+    assert train_seed(999, 9, 99_999) < VALIDATION_SEED0 <= validation_seed(10**6 - 1) < TEST_SEED0 == eval_test_seed(0)
+    with pytest.raises(ValueError):
+        train_seed(1000, 0, 0)
+    env = EpisodeSeedWrapper(gym.make(ENV, randomization="hard"), lambda k: train_seed(3, 0, k))
+    masses = []
+    for _ in range(3):
+        _, info = env.reset()
+        masses.append(info["object_mass"])
+    assert env.episode == 3 and env.last_seed == train_seed(3, 0, 2)
+    _, info = gym.make(ENV, randomization="hard").reset(seed=train_seed(3, 0, 1))
+    assert info["object_mass"] == masses[1]

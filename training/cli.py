@@ -1,0 +1,168 @@
+"""The ``train``, ``eval`` and ``compare`` subcommands (``dyngrasp`` registers them through
+:func:`add_subcommands`; ``python -m training.cli`` runs them on their own)::
+
+    dyngrasp train --env dyngrasp/CatchLow-v0 --algo sac --residual --steps 50000 --seed 0 --out runs/res0
+    dyngrasp train --resume runs/res0 [--steps 80000]
+    dyngrasp eval --env dyngrasp/CatchLow-v0 --model runs/res0 --episodes 100 --randomization hard --json
+    dyngrasp eval --env dyngrasp/CatchLow-v0 --base expert --episodes 100 --out runs/expert
+    dyngrasp compare runs/expert runs/res* runs/sac* --out runs/compare
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from training.algos import ALGOS
+from training.base_policy import BASE_POLICIES
+
+
+def _randomization(s: str) -> Any:
+    """A preset name, or a JSON/YAML dict of ranges."""
+    if s in ("none", "default", "hard"):
+        return s
+    try:
+        val = yaml.safe_load(s)
+    except yaml.YAMLError as e:
+        raise argparse.ArgumentTypeError(f"--randomization: not a preset or a dict: {e}") from e
+    if not isinstance(val, dict):
+        raise argparse.ArgumentTypeError("--randomization must be none, default, hard or a dict of ranges")
+    return val
+
+
+def _set(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs (dotted keys nest, values parsed as YAML) → a nested overrides dict."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise SystemExit(f"--set expects KEY=VALUE, got {item!r}")
+        key, val = item.split("=", 1)
+        d = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = yaml.safe_load(val)
+    return out
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from training.train import train
+
+    torch.set_num_threads(1)
+    if args.resume is None and (args.env is None or args.out is None):
+        raise SystemExit("dyngrasp train: --env and --out are required (or --resume DIR)")
+    meta = train(args.env, args.resume or args.out, algo=args.algo, residual=args.residual, steps=args.steps,
+                 seed=args.seed, base=args.base, randomization=args.randomization, config=args.config,
+                 overrides=_set(args.set), bc_dataset=args.bc_dataset, bc_epochs=args.bc_epochs,
+                 dagger_iterations=args.dagger, dagger_episodes=args.dagger_episodes,
+                 resume=args.resume is not None, progress_bar=not args.no_progress_bar, label=args.label)
+    return 0 if meta["status"] == "done" else 1
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from training.evaluate import evaluate_base, evaluate_run
+    from training.runs import write_json
+
+    torch.set_num_threads(1)
+    if (args.model is None) == (args.base is None):
+        raise SystemExit("dyngrasp eval: give exactly one of --model DIR or --base NAME")
+    if args.model is not None:
+        res = evaluate_run(args.model, args.env, args.episodes, args.randomization, which=args.which,
+                           seed_set=args.seed_set)
+    else:
+        res = evaluate_base(args.env, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set)
+        if args.label:
+            res["label"] = args.label
+        if args.out:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            write_json(Path(args.out) / "test_eval.json", res)
+    if args.json:
+        print(json.dumps({k: v for k, v in res.items() if k != "per_episode" or args.per_episode}))
+    else:
+        lo, hi = res["success_ci95"]
+        spin = res["mean_landing_spin"]
+        print(f"{res['env_id']}  {res.get('label')}  ({res['seed_set']} seeds, randomization {res['randomization']})")
+        print(f"  success      : {res['successes']}/{res['episodes']} = {res['success_rate']:.2f} "
+              f"[{lo:.2f}, {hi:.2f}] (Wilson 95 %)")
+        print(f"  failures     : {res['failures']}")
+        print(f"  landing spin : {spin:.2f} rad/s (mean over landed)" if spin is not None else "  landing spin : –")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from training.compare import compare
+
+    res = compare(args.runs, args.out, args.title)
+    print(res["table"])
+    print(f"plot: {res['plot']}")
+    return 0
+
+
+def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``train``, ``eval`` and ``compare`` on an argparse subparsers object."""
+    p = subparsers.add_parser("train", help="train a residual or from-scratch policy (SB3)",
+                              description="Train a residual (--residual) or from-scratch policy with SB3.")
+    p.add_argument("--env", help="env id, e.g. dyngrasp/CatchLow-v0")
+    p.add_argument("--algo", default="sac", choices=ALGOS)
+    p.add_argument("--residual", action="store_true", help="learn a residual on top of --base")
+    p.add_argument("--base", default="expert", choices=BASE_POLICIES, help="base policy (residual, DAgger labeller)")
+    p.add_argument("--steps", type=int, default=None, help="env steps (default: the config's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, help="run seed, 0-999 (training seeds: training.envs)")
+    p.add_argument("--out", help="run directory")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
+    p.add_argument("--randomization", type=_randomization, default="hard")
+    p.add_argument("--config", help="YAML config file (default training/configs/<algo>.yaml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set residual.scale=0.5 --set eval.freq=2000")
+    p.add_argument("--bc-dataset", help="Minari dataset id for a behaviour-cloning warm start")
+    p.add_argument("--bc-epochs", type=int, default=50)
+    p.add_argument("--dagger", type=int, default=0, metavar="N", help="DAgger iterations with --base as labeller")
+    p.add_argument("--dagger-episodes", type=int, default=10)
+    p.add_argument("--label", help="method name in tables (default from the options)")
+    p.add_argument("--no-progress-bar", action="store_true")
+    p.set_defaults(func=_cmd_train)
+
+    p = subparsers.add_parser("eval", help="evaluate a trained run or a base policy on held-out seeds")
+    p.add_argument("--env", required=True)
+    p.add_argument("--model", metavar="DIR", help="run directory")
+    p.add_argument("--base", choices=BASE_POLICIES, help="evaluate this base policy alone instead")
+    p.add_argument("--which", default="final", help="final, best, latest or a checkpoint's step count")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--randomization", type=_randomization, default=None,
+                   help="default: the run's (hard for --base)")
+    p.add_argument("--seed-set", default="test", choices=("test", "validation"))
+    p.add_argument("--out", help="with --base: write DIR/test_eval.json (an input of compare)")
+    p.add_argument("--label", help="with --base: method name (default '<base> alone')")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--per-episode", action="store_true", help="with --json: include every episode")
+    p.set_defaults(func=_cmd_eval)
+
+    p = subparsers.add_parser("compare", help="table and learning-curve plot of runs and base policies")
+    p.add_argument("runs", nargs="+", help="run directories and base-policy result directories")
+    p.add_argument("--out", required=True)
+    p.add_argument("--title")
+    p.set_defaults(func=_cmd_compare)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.cli", description=__doc__.splitlines()[0])
+    add_subcommands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
