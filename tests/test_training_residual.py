@@ -14,8 +14,8 @@ from training.envs import (
     TEST_SEED0,
     VALIDATION_SEED0,
     EpisodeSeedWrapper,
-    make_vec_env,
     eval_test_seed,
+    make_vec_env,
     train_seed,
     validation_seed,
 )
@@ -27,8 +27,13 @@ torch.set_num_threads(1)
 
 
 def _residual_venv(env_id: str = ENV, seed: int = 7):
-    venv = make_vec_env(env_id, [lambda k: validation_seed(seed + k)], randomization="hard",
-                        residual={"scale": 0.3, "include_base_action": True}, base="spin_match")
+    venv = make_vec_env(
+        env_id,
+        [lambda k: validation_seed(seed + k)],
+        randomization="hard",
+        residual={"scale": 0.3, "include_base_action": True},
+        base="spin_match",
+    )
     return VecNormalize(venv, norm_reward=False)
 
 
@@ -74,9 +79,13 @@ def test_wrapper_composes_clips_and_exposes_the_base_action() -> None:
     assert obs.shape == (28,) and env.observation_space.shape == (28,)
     assert np.array_equal(obs[25:], np.array([0.9, -0.5, 0.0], np.float32).astype(np.float64))
     _, _, _, _, info = env.step(np.array([1.0, 1.0, -1.0], np.float32))
-    np.testing.assert_allclose(info["applied_action"], [1.0, -0.4, -0.2], rtol=0, atol=1e-7)  # 0.9 + 0.5 clipped
+    np.testing.assert_allclose(
+        info["applied_action"], [1.0, -0.4, -0.2], rtol=0, atol=1e-7
+    )  # 0.9 + 0.5 clipped
     assert not info["action_clipped"]  # the wrapper clipped, not the env
-    plain = ResidualActionWrapper(gym.make(ENV), ZeroPolicy(gym.make(ENV).action_space), include_base_action=False)
+    plain = ResidualActionWrapper(
+        gym.make(ENV), ZeroPolicy(gym.make(ENV).action_space), include_base_action=False
+    )
     assert plain.reset(seed=0)[0].shape == (25,)
     with pytest.raises(ValueError, match="non-negative"):
         ResidualActionWrapper(gym.make(ENV), Const(), scale=-1.0)
@@ -84,7 +93,9 @@ def test_wrapper_composes_clips_and_exposes_the_base_action() -> None:
 
 def test_critic_burn_in_freezes_the_actor_exactly_then_releases_it() -> None:
     venv = _residual_venv()
-    cfg = load_config("sac", ENV, overrides={"residual": {"hyperparams": {"learning_starts": 50, "batch_size": 32}}})
+    cfg = load_config(
+        "sac", ENV, overrides={"residual": {"hyperparams": {"learning_starts": 50, "batch_size": 32}}}
+    )
     model = build_model("sac", venv, cfg, residual=True, seed=0)
     actor0 = [p.detach().clone() for p in actor_parameters(model)]
     critic0 = [p.detach().clone() for p in model.critic.parameters()]
@@ -116,7 +127,13 @@ def test_base_policy_registry() -> None:
 
 
 def test_seed_sets_are_disjoint_and_each_episode_is_reseeded() -> None:
-    assert train_seed(999, 9, 99_999) < VALIDATION_SEED0 <= validation_seed(10**6 - 1) < TEST_SEED0 == eval_test_seed(0)
+    assert (
+        train_seed(999, 9, 99_999)
+        < VALIDATION_SEED0
+        <= validation_seed(10**6 - 1)
+        < TEST_SEED0
+        == eval_test_seed(0)
+    )
     with pytest.raises(ValueError):
         train_seed(1000, 0, 0)
     env = EpisodeSeedWrapper(gym.make(ENV, randomization="hard"), lambda k: train_seed(3, 0, k))

@@ -17,17 +17,31 @@ from training.runs import checkpoint_files, checkpoints, read_run
 from training.train import train
 
 ENV = "dyngrasp/CatchLow-v0"
-SMALL = {"eval": {"freq": 150, "episodes": 3}, "checkpoint": {"freq": 150},
-         "residual": {"burn_in_steps": 100, "hyperparams": {"learning_starts": 64, "batch_size": 64}},
-         "batch_size": 64, "learning_starts": 64}
+SMALL = {
+    "eval": {"freq": 150, "episodes": 3},
+    "checkpoint": {"freq": 150},
+    "residual": {"burn_in_steps": 100, "hyperparams": {"learning_starts": 64, "batch_size": 64}},
+    "batch_size": 64,
+    "learning_starts": 64,
+}
 torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("runs") / "res"
-    train(ENV, out, algo="sac", residual=True, steps=300, seed=3, base="spin_match", overrides=SMALL,
-          progress_bar=False, verbose=0)
+    train(
+        ENV,
+        out,
+        algo="sac",
+        residual=True,
+        steps=300,
+        seed=3,
+        base="spin_match",
+        overrides=SMALL,
+        progress_bar=False,
+        verbose=0,
+    )
     return out
 
 
@@ -119,8 +133,24 @@ def test_cli_eval_json_and_compare(run_dir: Path, tmp_path: Path, capsys: pytest
     res = json.loads(capsys.readouterr().out)
     assert res["episodes"] == 2 and res["label"] == "residual SAC"
     base_dir = tmp_path / "base"
-    assert main(["eval", "--env", ENV, "--base", "spin_match", "--episodes", "2", "--out", str(base_dir),
-                 "--label", "expert alone"]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--env",
+                ENV,
+                "--base",
+                "spin_match",
+                "--episodes",
+                "2",
+                "--out",
+                str(base_dir),
+                "--label",
+                "expert alone",
+            ]
+        )
+        == 0
+    )
     out = compare([base_dir, run_dir], tmp_path / "cmp")
     assert (tmp_path / "cmp" / "learning_curve.png").stat().st_size > 1000
     labels = [r["label"] for r in out["rows"]]

@@ -25,7 +25,16 @@ from stable_baselines3.common.vec_env import VecEnv
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 ALGOS = ("sac", "td3", "ppo", "tqc")
-_META_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "action_noise", "residual", "eval", "checkpoint")
+_META_KEYS = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "normalize",
+    "action_noise",
+    "residual",
+    "eval",
+    "checkpoint",
+)
 
 
 def algo_class(algo: str) -> type[BaseAlgorithm]:
@@ -48,12 +57,17 @@ def algo_class(algo: str) -> type[BaseAlgorithm]:
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(base)
     for k, v in (over or {}).items():
-        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+        out[k] = (
+            _deep_merge(out[k], v)
+            if isinstance(v, dict) and isinstance(out.get(k), dict)
+            else copy.deepcopy(v)
+        )
     return out
 
 
-def load_config(algo: str, env_id: str, path: str | Path | None = None,
-                overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+def load_config(
+    algo: str, env_id: str, path: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The hyperparameters of ``algo`` on ``env_id``: ``default`` ⊕ the env's entry ⊕ ``overrides``."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; valid: {', '.join(ALGOS)}")
@@ -79,9 +93,18 @@ def algo_kwargs(cfg: dict[str, Any], residual: bool) -> dict[str, Any]:
     return kw
 
 
-def build_model(algo: str, env: VecEnv, cfg: dict[str, Any], *, residual: bool, seed: int,
-                tensorboard_log: str | None = None, verbose: int = 0, device: str = "cpu") -> BaseAlgorithm:
-    """Construct the SB3 model; for a residual policy, zero its action output (see :func:`zero_init_action_layer`)."""
+def build_model(
+    algo: str,
+    env: VecEnv,
+    cfg: dict[str, Any],
+    *,
+    residual: bool,
+    seed: int,
+    tensorboard_log: str | None = None,
+    verbose: int = 0,
+    device: str = "cpu",
+) -> BaseAlgorithm:
+    """Construct the SB3 model; a residual one gets a zero action output (see zero_init_action_layer)."""
     cls = algo_class(algo)
     kw = algo_kwargs(cfg, residual)
     noise_cfg = cfg.get("action_noise")
@@ -95,8 +118,15 @@ def build_model(algo: str, env: VecEnv, cfg: dict[str, Any], *, residual: bool, 
     log_std = cfg.get("residual", {}).get("log_std_init") if residual else None
     if algo == "ppo" and log_std is not None:
         kw.setdefault("policy_kwargs", {})["log_std_init"] = float(log_std)
-    model = cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=tensorboard_log,
-                verbose=verbose, device=device, **kw)
+    model = cls(
+        cfg.get("policy", "MlpPolicy"),
+        env,
+        seed=seed,
+        tensorboard_log=tensorboard_log,
+        verbose=verbose,
+        device=device,
+        **kw,
+    )
     if residual:
         zero_init_action_layer(model, log_std_init=log_std)
     return model

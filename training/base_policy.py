@@ -72,5 +72,7 @@ def make_base_policy(name: str, env: gym.Env, **kwargs: Any) -> BasePolicy:
     else:
         raise ValueError(f"unknown base policy {name!r}; valid: {', '.join(BASE_POLICIES)}")
     if not isinstance(policy, BasePolicy):
-        raise TypeError(f"{type(policy).__name__} does not implement BasePolicy (reset(obs, info), act(obs, info))")
+        raise TypeError(
+            f"{type(policy).__name__} does not implement BasePolicy (reset(obs, info), act(obs, info))"
+        )
     return policy

@@ -30,10 +30,19 @@ DAGGER_SEED_OFFSET = 50_000
 
 
 # ---------------------------------------------------------------------------------------- datasets
-def collect_demos(env_id: str, dataset_id: str, n_episodes: int, *, base: str = "spin_match",
-                  randomization: Any = "hard", seed_fn: Callable[[int], int] | None = None,
-                  base_kwargs: dict[str, Any] | None = None, only_successful: bool = False,
-                  max_attempts: int | None = None, description: str | None = None) -> Any:
+def collect_demos(
+    env_id: str,
+    dataset_id: str,
+    n_episodes: int,
+    *,
+    base: str = "spin_match",
+    randomization: Any = "hard",
+    seed_fn: Callable[[int], int] | None = None,
+    base_kwargs: dict[str, Any] | None = None,
+    only_successful: bool = False,
+    max_attempts: int | None = None,
+    description: str | None = None,
+) -> Any:
     """Roll out a base policy and write a Minari dataset with ``create_dataset_from_buffers``.
 
     Written under ``$MINARI_DATASETS_PATH`` (Minari's default: ``~/.minari/datasets``). Seeds default
@@ -68,23 +77,42 @@ def collect_demos(env_id: str, dataset_id: str, n_episodes: int, *, base: str = 
             done = te or tr
         if only_successful and not info["is_success"]:
             continue
-        buffers.append(EpisodeBuffer(id=len(buffers), seed=seed, observations=np.array(observations),
-                                     actions=np.array(actions), rewards=rewards, terminations=terms,
-                                     truncations=truncs, infos={"is_success": np.array(success)}))
+        buffers.append(
+            EpisodeBuffer(
+                id=len(buffers),
+                seed=seed,
+                observations=np.array(observations),
+                actions=np.array(actions),
+                rewards=rewards,
+                terminations=terms,
+                truncations=truncs,
+                infos={"is_success": np.array(success)},
+            )
+        )
     if len(buffers) < n_episodes:
-        raise RuntimeError(f"only {len(buffers)} of {n_episodes} episodes collected in {k} attempts "
-                           f"(only_successful={only_successful})")
+        raise RuntimeError(
+            f"only {len(buffers)} of {n_episodes} episodes collected in {k} attempts "
+            f"(only_successful={only_successful})"
+        )
     ds = minari.create_dataset_from_buffers(
-        dataset_id, buffers, env=env, algorithm_name=f"dyngrasp base policy {base!r}",
-        description=description or f"{n_episodes} episodes of base policy {base!r} on {env_id}, "
-        f"randomization {randomization!r}", author="dyngrasp", author_email="dyngrasp@example.org",
+        dataset_id,
+        buffers,
+        env=env,
+        eval_env=env,
+        algorithm_name=f"dyngrasp base policy {base!r}",
+        description=description
+        or f"{n_episodes} episodes of base policy {base!r} on {env_id}, randomization {randomization!r}",
+        author="dyngrasp",
+        author_email="dyngrasp@example.org",
         code_permalink="https://example.org/dyngrasp",
     )
     env.close()
     return ds
 
 
-def load_demos(dataset_id: str, env: gym.Env | None = None, env_id: str | None = None) -> dict[str, np.ndarray]:
+def load_demos(
+    dataset_id: str, env: gym.Env | None = None, env_id: str | None = None
+) -> dict[str, np.ndarray]:
     """Observations and actions of a Minari dataset, checked against ``env``'s raw spaces.
 
     A dataset whose observation or action space differs raises ``ValueError`` naming both; one recorded
@@ -98,11 +126,15 @@ def load_demos(dataset_id: str, env: gym.Env | None = None, env_id: str | None =
         where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
         raise FileNotFoundError(f"Minari dataset {dataset_id!r} not found under {where}: {e}") from e
     if env is not None:
-        for name, ds_space, env_space in (("observation", ds.observation_space, env.observation_space),
-                                          ("action", ds.action_space, env.action_space)):
+        for name, ds_space, env_space in (
+            ("observation", ds.observation_space, env.observation_space),
+            ("action", ds.action_space, env.action_space),
+        ):
             if ds_space != env_space:
-                raise ValueError(f"dataset {dataset_id!r} has {name} space {ds_space}, but the env "
-                                 f"{env_id or ''} has {env_space}: it was recorded on another task or env version")
+                raise ValueError(
+                    f"dataset {dataset_id!r} has {name} space {ds_space}, but the env "
+                    f"{env_id or ''} has {env_space}: it was recorded on another task or env version"
+                )
     spec_id = getattr(ds.spec.env_spec, "id", None) if ds.spec.env_spec is not None else None
     if env_id is not None and spec_id is not None and spec_id != env_id:
         import warnings
@@ -136,8 +168,9 @@ def _targets(model: BaseAlgorithm, actions: np.ndarray) -> np.ndarray:
     return actions
 
 
-def imitation_loss(model: BaseAlgorithm, obs: np.ndarray, actions: np.ndarray,
-                   venv: VecEnv | None = None) -> float:
+def imitation_loss(
+    model: BaseAlgorithm, obs: np.ndarray, actions: np.ndarray, venv: VecEnv | None = None
+) -> float:
     """Mean squared error of the policy's deterministic action against ``actions``."""
     with torch.no_grad():
         o = torch.as_tensor(_normalize(venv, obs), dtype=torch.float32)
@@ -146,8 +179,17 @@ def imitation_loss(model: BaseAlgorithm, obs: np.ndarray, actions: np.ndarray,
         return float(torch.mean((pred - tgt) ** 2))
 
 
-def bc_train(model: BaseAlgorithm, obs: np.ndarray, actions: np.ndarray, venv: VecEnv | None = None, *,
-             epochs: int = 50, batch_size: int = 256, lr: float = 1e-3, seed: int = 0) -> list[float]:
+def bc_train(
+    model: BaseAlgorithm,
+    obs: np.ndarray,
+    actions: np.ndarray,
+    venv: VecEnv | None = None,
+    *,
+    epochs: int = 50,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    seed: int = 0,
+) -> list[float]:
     """Behaviour cloning of the model's actor on ``(obs, actions)``; returns the loss after each epoch."""
     model.policy.set_training_mode(True)
     params = _bc_parameters(model)
@@ -159,7 +201,7 @@ def bc_train(model: BaseAlgorithm, obs: np.ndarray, actions: np.ndarray, venv: V
     for _ in range(epochs):
         perm = torch.randperm(len(o), generator=gen)
         for i in range(0, len(o), batch_size):
-            idx = perm[i:i + batch_size]
+            idx = perm[i : i + batch_size]
             loss = torch.mean((model.policy._predict(o[idx], deterministic=True) - t[idx]) ** 2)
             opt.zero_grad()
             loss.backward()
@@ -172,11 +214,23 @@ def bc_train(model: BaseAlgorithm, obs: np.ndarray, actions: np.ndarray, venv: V
 
 
 # ---------------------------------------------------------------------------------------- DAgger
-def dagger(model: BaseAlgorithm, env_id: str, labeller: str | BasePolicy, venv: VecEnv | None = None, *,
-           iterations: int = 3, episodes: int = 10, beta0: float = 1.0, beta_decay: float = 0.5,
-           randomization: Any = "hard", seed_fn: Callable[[int], int] | None = None,
-           data: dict[str, np.ndarray] | None = None, epochs: int = 20, verbose: int = 0,
-           base_kwargs: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+def dagger(
+    model: BaseAlgorithm,
+    env_id: str,
+    labeller: str | BasePolicy,
+    venv: VecEnv | None = None,
+    *,
+    iterations: int = 3,
+    episodes: int = 10,
+    beta0: float = 1.0,
+    beta_decay: float = 0.5,
+    randomization: Any = "hard",
+    seed_fn: Callable[[int], int] | None = None,
+    data: dict[str, np.ndarray] | None = None,
+    epochs: int = 20,
+    verbose: int = 0,
+    base_kwargs: dict[str, Any] | None = None,
+) -> list[dict[str, Any]]:
     """DAgger (Ross et al. 2011): roll out the β-mixture of labeller and learner, label every visited
     state with the labeller's action, aggregate, re-fit by BC. β_i = beta0 · beta_decay^i.
 
@@ -215,21 +269,39 @@ def dagger(model: BaseAlgorithm, env_id: str, labeller: str | BasePolicy, venv: 
         act_all.append(np.array(new_act))
         o, a = np.concatenate(obs_all), np.concatenate(act_all)
         losses = bc_train(model, o, a, venv, epochs=epochs, seed=it)
-        history.append({"iteration": it, "beta": beta, "samples": len(o), "rollout_success": succ / episodes,
-                        "loss": losses[-1]})
+        history.append(
+            {
+                "iteration": it,
+                "beta": beta,
+                "samples": len(o),
+                "rollout_success": succ / episodes,
+                "loss": losses[-1],
+            }
+        )
         if verbose:
-            print(f"DAgger {it}: beta {beta:.2f}, {len(o)} samples, rollout success {succ}/{episodes}, "
-                  f"loss {losses[-1]:.4f}")
+            print(
+                f"DAgger {it}: beta {beta:.2f}, {len(o)} samples, rollout success {succ}/{episodes}, "
+                f"loss {losses[-1]:.4f}"
+            )
     env.close()
     return history
 
 
-def warm_start(model: BaseAlgorithm, venv: VecEnv, meta: dict[str, Any], *, epochs: int = 50,
-               dagger_episodes: int = 10, verbose: int = 0) -> dict[str, Any]:
+def warm_start(
+    model: BaseAlgorithm,
+    venv: VecEnv,
+    meta: dict[str, Any],
+    *,
+    epochs: int = 50,
+    dagger_episodes: int = 10,
+    verbose: int = 0,
+) -> dict[str, Any]:
     """BC from ``meta['bc_dataset']`` and/or DAgger, before RL (used by :func:`training.train.train`)."""
     if meta["residual"] is not None:
-        raise ValueError("BC/DAgger warm starts are for the from-scratch policy: a residual policy is "
-                         "zero-initialised, i.e. it already is the base policy")
+        raise ValueError(
+            "BC/DAgger warm starts are for the from-scratch policy: a residual policy is "
+            "zero-initialised, i.e. it already is the base policy"
+        )
     env = gym.make(meta["env_id"])
     data = None
     out: dict[str, Any] = {}
@@ -238,15 +310,35 @@ def warm_start(model: BaseAlgorithm, venv: VecEnv, meta: dict[str, Any], *, epoc
         if isinstance(venv, VecNormalize) and venv.norm_obs:
             venv.obs_rms.update(data["observations"])  # fit the normaliser to the demos first
         before = imitation_loss(model, data["observations"], data["actions"], venv)
-        losses = bc_train(model, data["observations"], data["actions"], venv, epochs=epochs, seed=meta["seed"])
-        out.update(dataset=meta["bc_dataset"], samples=len(data["actions"]), episodes=data["episodes"],
-                   loss_before=before, loss_after=losses[-1], epochs=epochs)
+        losses = bc_train(
+            model, data["observations"], data["actions"], venv, epochs=epochs, seed=meta["seed"]
+        )
+        out.update(
+            dataset=meta["bc_dataset"],
+            samples=len(data["actions"]),
+            episodes=data["episodes"],
+            loss_before=before,
+            loss_after=losses[-1],
+            epochs=epochs,
+        )
         if verbose:
-            print(f"BC on {meta['bc_dataset']}: {len(data['actions'])} samples, loss {before:.4f} → {losses[-1]:.4f}")
+            print(
+                f"BC on {meta['bc_dataset']}: {len(data['actions'])} samples, "
+                f"loss {before:.4f} → {losses[-1]:.4f}"
+            )
     if meta["dagger_iterations"]:
-        out["dagger"] = dagger(model, meta["env_id"], meta["base"], venv, iterations=meta["dagger_iterations"],
-                               episodes=dagger_episodes, randomization=meta["randomization"], data=data,
-                               verbose=verbose, base_kwargs=meta.get("base_kwargs"))
+        out["dagger"] = dagger(
+            model,
+            meta["env_id"],
+            meta["base"],
+            venv,
+            iterations=meta["dagger_iterations"],
+            episodes=dagger_episodes,
+            randomization=meta["randomization"],
+            data=data,
+            verbose=verbose,
+            base_kwargs=meta.get("base_kwargs"),
+        )
     env.close()
     return out
 

@@ -58,11 +58,25 @@ def _cmd_train(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     if args.resume is None and (args.env is None or args.out is None):
         raise SystemExit("dyngrasp train: --env and --out are required (or --resume DIR)")
-    meta = train(args.env, args.resume or args.out, algo=args.algo, residual=args.residual, steps=args.steps,
-                 seed=args.seed, base=args.base, randomization=args.randomization, config=args.config,
-                 overrides=_set(args.set), bc_dataset=args.bc_dataset, bc_epochs=args.bc_epochs,
-                 dagger_iterations=args.dagger, dagger_episodes=args.dagger_episodes,
-                 resume=args.resume is not None, progress_bar=not args.no_progress_bar, label=args.label)
+    meta = train(
+        args.env,
+        args.resume or args.out,
+        algo=args.algo,
+        residual=args.residual,
+        steps=args.steps,
+        seed=args.seed,
+        base=args.base,
+        randomization=args.randomization,
+        config=args.config,
+        overrides=_set(args.set),
+        bc_dataset=args.bc_dataset,
+        bc_epochs=args.bc_epochs,
+        dagger_iterations=args.dagger,
+        dagger_episodes=args.dagger_episodes,
+        resume=args.resume is not None,
+        progress_bar=not args.no_progress_bar,
+        label=args.label,
+    )
     return 0 if meta["status"] == "done" else 1
 
 
@@ -76,10 +90,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if (args.model is None) == (args.base is None):
         raise SystemExit("dyngrasp eval: give exactly one of --model DIR or --base NAME")
     if args.model is not None:
-        res = evaluate_run(args.model, args.env, args.episodes, args.randomization, which=args.which,
-                           seed_set=args.seed_set)
+        res = evaluate_run(
+            args.model, args.env, args.episodes, args.randomization, which=args.which, seed_set=args.seed_set
+        )
     else:
-        res = evaluate_base(args.env, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set)
+        res = evaluate_base(
+            args.env, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set
+        )
         if args.label:
             res["label"] = args.label
         if args.out:
@@ -90,11 +107,20 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     else:
         lo, hi = res["success_ci95"]
         spin = res["mean_landing_spin"]
-        print(f"{res['env_id']}  {res.get('label')}  ({res['seed_set']} seeds, randomization {res['randomization']})")
-        print(f"  success      : {res['successes']}/{res['episodes']} = {res['success_rate']:.2f} "
-              f"[{lo:.2f}, {hi:.2f}] (Wilson 95 %)")
+        print(
+            f"{res['env_id']}  {res.get('label')}  "
+            f"({res['seed_set']} seeds, randomization {res['randomization']})"
+        )
+        print(
+            f"  success      : {res['successes']}/{res['episodes']} = {res['success_rate']:.2f} "
+            f"[{lo:.2f}, {hi:.2f}] (Wilson 95 %)"
+        )
         print(f"  failures     : {res['failures']}")
-        print(f"  landing spin : {spin:.2f} rad/s (mean over landed)" if spin is not None else "  landing spin : –")
+        print(
+            f"  landing spin : {spin:.2f} rad/s (mean over landed)"
+            if spin is not None
+            else "  landing spin : –"
+        )
     return 0
 
 
@@ -109,23 +135,35 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
     """Register ``train``, ``eval`` and ``compare`` on an argparse subparsers object."""
-    p = subparsers.add_parser("train", help="train a residual or from-scratch policy (SB3)",
-                              description="Train a residual (--residual) or from-scratch policy with SB3.")
+    p = subparsers.add_parser(
+        "train",
+        help="train a residual or from-scratch policy (SB3)",
+        description="Train a residual (--residual) or from-scratch policy with SB3.",
+    )
     p.add_argument("--env", help="env id, e.g. dyngrasp/CatchLow-v0")
     p.add_argument("--algo", default="sac", choices=ALGOS)
     p.add_argument("--residual", action="store_true", help="learn a residual on top of --base")
-    p.add_argument("--base", default="expert", choices=BASE_POLICIES, help="base policy (residual, DAgger labeller)")
+    p.add_argument(
+        "--base", default="expert", choices=BASE_POLICIES, help="base policy (residual, DAgger labeller)"
+    )
     p.add_argument("--steps", type=int, default=None, help="env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="run seed, 0-999 (training seeds: training.envs)")
     p.add_argument("--out", help="run directory")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
     p.add_argument("--randomization", type=_randomization, default="hard")
     p.add_argument("--config", help="YAML config file (default training/configs/<algo>.yaml)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. --set residual.scale=0.5 --set eval.freq=2000")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set residual.scale=0.5 --set eval.freq=2000",
+    )
     p.add_argument("--bc-dataset", help="Minari dataset id for a behaviour-cloning warm start")
     p.add_argument("--bc-epochs", type=int, default=50)
-    p.add_argument("--dagger", type=int, default=0, metavar="N", help="DAgger iterations with --base as labeller")
+    p.add_argument(
+        "--dagger", type=int, default=0, metavar="N", help="DAgger iterations with --base as labeller"
+    )
     p.add_argument("--dagger-episodes", type=int, default=10)
     p.add_argument("--label", help="method name in tables (default from the options)")
     p.add_argument("--no-progress-bar", action="store_true")
@@ -137,8 +175,9 @@ def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--base", choices=BASE_POLICIES, help="evaluate this base policy alone instead")
     p.add_argument("--which", default="final", help="final, best, latest or a checkpoint's step count")
     p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--randomization", type=_randomization, default=None,
-                   help="default: the run's (hard for --base)")
+    p.add_argument(
+        "--randomization", type=_randomization, default=None, help="default: the run's (hard for --base)"
+    )
     p.add_argument("--seed-set", default="test", choices=("test", "validation"))
     p.add_argument("--out", help="with --base: write DIR/test_eval.json (an input of compare)")
     p.add_argument("--label", help="with --base: method name (default '<base> alone')")

@@ -39,13 +39,28 @@ def load_entry(path: str | Path) -> dict[str, Any]:
         meta = json.loads((path / RUN_JSON).read_text())
         ev = path / "evaluations.json"
         curve = json.loads(ev.read_text()) if ev.is_file() else []
-        return {"dir": str(path), "label": meta["label"], "env_id": meta["env_id"], "seed": meta["seed"],
-                "timesteps": meta.get("timesteps", 0), "test": test, "curve": curve,
-                "steps_per_s": (meta.get("throughput") or {}).get("steps_per_s")}
+        return {
+            "dir": str(path),
+            "label": meta["label"],
+            "env_id": meta["env_id"],
+            "seed": meta["seed"],
+            "timesteps": meta.get("timesteps", 0),
+            "test": test,
+            "curve": curve,
+            "steps_per_s": (meta.get("throughput") or {}).get("steps_per_s"),
+        }
     if test is None:
         raise FileNotFoundError(f"{path} has neither {RUN_JSON} nor test_eval.json")
-    return {"dir": str(path), "label": test.get("label", "base alone"), "env_id": test["env_id"], "seed": None,
-            "timesteps": 0, "test": test, "curve": [], "steps_per_s": None}
+    return {
+        "dir": str(path),
+        "label": test.get("label", "base alone"),
+        "env_id": test["env_id"],
+        "seed": None,
+        "timesteps": 0,
+        "test": test,
+        "curve": [],
+        "steps_per_s": None,
+    }
 
 
 def summarize_groups(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -62,10 +77,15 @@ def summarize_groups(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
         spins = [t["mean_landing_spin"] for t in tested if t.get("mean_landing_spin") is not None]
         sps = [e["steps_per_s"] for e in es if e["steps_per_s"]]
         row = {
-            "env_id": env_id, "label": label, "seeds": len(es), "timesteps": max(e["timesteps"] for e in es),
+            "env_id": env_id,
+            "label": label,
+            "seeds": len(es),
+            "timesteps": max(e["timesteps"] for e in es),
             "success_mean": float(np.mean(rates)) if rates else None,
             "success_std": float(np.std(rates)) if len(rates) > 1 else 0.0 if rates else None,
-            "successes": k, "episodes": n, "success_ci95": list(wilson_interval(k, n)) if n else None,
+            "successes": k,
+            "episodes": n,
+            "success_ci95": list(wilson_interval(k, n)) if n else None,
             "landing_spin": float(np.mean(spins)) if spins else None,
             "steps_per_s": float(np.mean(sps)) if sps else None,
             "step0_success": _step0(es),
@@ -93,16 +113,22 @@ def _fmt(x: float | None, pct: bool = True) -> str:
 
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
-    lines = ["| env | method | seeds | env steps | test success (mean ± sd over seeds) | pooled [Wilson 95 %] "
-             "| gap closed | success at step 0 (val.) | landing spin (rad/s) | train steps/s |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| env | method | seeds | env steps | test success (mean ± sd over seeds) | pooled [Wilson 95 %] "
+        "| gap closed | success at step 0 (val.) | landing spin (rad/s) | train steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         ci = r["success_ci95"]
         pooled = f"{r['successes']}/{r['episodes']} [{_fmt(ci[0])}, {_fmt(ci[1])}]" if ci else "–"
-        mean = f"{_fmt(r['success_mean'])} ± {_fmt(r['success_std'])}" if r["success_mean"] is not None else "–"
-        lines.append(f"| {r['env_id'].split('/')[-1]} | {r['label']} | {r['seeds']} | {r['timesteps']} | {mean} | "
-                     f"{pooled} | {_fmt(r.get('gap_closed'))} | {_fmt(r['step0_success'])} | "
-                     f"{_fmt(r['landing_spin'], pct=False)} | {_fmt(r['steps_per_s'], pct=False)} |")
+        mean = (
+            f"{_fmt(r['success_mean'])} ± {_fmt(r['success_std'])}" if r["success_mean"] is not None else "–"
+        )
+        lines.append(
+            f"| {r['env_id'].split('/')[-1]} | {r['label']} | {r['seeds']} | {r['timesteps']} | {mean} | "
+            f"{pooled} | {_fmt(r.get('gap_closed'))} | {_fmt(r['step0_success'])} | "
+            f"{_fmt(r['landing_spin'], pct=False)} | {_fmt(r['steps_per_s'], pct=False)} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -125,18 +151,30 @@ def plot_curves(entries: list[dict[str, Any]], path: str | Path, title: str | No
             curves = [e["curve"] for e in es if len(e["curve"]) > 1]
             if curves:
                 grid = sorted({h["timesteps"] for c in curves for h in c})
-                ys = np.array([np.interp(grid, [h["timesteps"] for h in c], [h["success_rate"] for h in c],
-                                         right=np.nan) for c in curves])
+                ys = np.array(
+                    [
+                        np.interp(
+                            grid, [h["timesteps"] for h in c], [h["success_rate"] for h in c], right=np.nan
+                        )
+                        for c in curves
+                    ]
+                )
                 mean = np.nanmean(ys, axis=0)
                 (line,) = ax.plot(grid, mean, label=f"{label} (n={len(curves)})")
                 if len(curves) > 1:
-                    ax.fill_between(grid, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0), alpha=0.2,
-                                    color=line.get_color())
+                    ax.fill_between(
+                        grid, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0), alpha=0.2, color=line.get_color()
+                    )
             else:
                 rates = [e["test"]["success_rate"] for e in es if e["test"] is not None]
                 if rates:
-                    ax.axhline(float(np.mean(rates)), ls="--", lw=1.2, label=f"{label} (test)",
-                               color="k" if "alone" in label else None)
+                    ax.axhline(
+                        float(np.mean(rates)),
+                        ls="--",
+                        lw=1.2,
+                        label=f"{label} (test)",
+                        color="k" if "alone" in label else None,
+                    )
         ax.set_title(env_id)
         ax.set_xlabel("env steps")
         ax.set_ylabel("success rate (validation seeds)")

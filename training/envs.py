@@ -36,8 +36,10 @@ _TRAIN_RUN_STRIDE, _TRAIN_ENV_STRIDE = 1_000_000, 100_000
 def train_seed(run_seed: int, env_index: int, episode: int) -> int:
     """Seed of training episode ``episode`` of env ``env_index`` in the run seeded ``run_seed``."""
     if not (0 <= run_seed < 1000 and 0 <= env_index < 10 and 0 <= episode < _TRAIN_ENV_STRIDE):
-        raise ValueError(f"training seed out of range: run_seed={run_seed} (<1000), env={env_index} (<10), "
-                         f"episode={episode} (<{_TRAIN_ENV_STRIDE})")
+        raise ValueError(
+            f"training seed out of range: run_seed={run_seed} (<1000), env={env_index} (<10), "
+            f"episode={episode} (<{_TRAIN_ENV_STRIDE})"
+        )
     return run_seed * _TRAIN_RUN_STRIDE + env_index * _TRAIN_ENV_STRIDE + episode
 
 
@@ -75,10 +77,17 @@ class EpisodeSeedWrapper(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def make_env(env_id: str, seed_fn: Callable[[int], int], *, randomization: Any = "hard",
-             residual: dict[str, Any] | None = None, base: str = "expert",
-             base_kwargs: dict[str, Any] | None = None, env_kwargs: dict[str, Any] | None = None,
-             episode: int = 0) -> gym.Env:
+def make_env(
+    env_id: str,
+    seed_fn: Callable[[int], int],
+    *,
+    randomization: Any = "hard",
+    residual: dict[str, Any] | None = None,
+    base: str = "expert",
+    base_kwargs: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    episode: int = 0,
+) -> gym.Env:
     """``gym.make`` → (ResidualActionWrapper) → EpisodeSeedWrapper → Monitor (logs ``is_success``).
 
     ``residual`` (``{"scale": ..., "include_base_action": ...}``) turns the residual wrapper on, with
@@ -87,14 +96,19 @@ def make_env(env_id: str, seed_fn: Callable[[int], int], *, randomization: Any =
     env = gym.make(env_id, randomization=randomization, **(env_kwargs or {}))
     if residual is not None:
         policy = make_base_policy(base, env, **(base_kwargs or {}))
-        env = ResidualActionWrapper(env, policy, scale=residual.get("scale", 0.3),
-                                    include_base_action=residual.get("include_base_action", True))
+        env = ResidualActionWrapper(
+            env,
+            policy,
+            scale=residual.get("scale", 0.3),
+            include_base_action=residual.get("include_base_action", True),
+        )
     env = EpisodeSeedWrapper(env, seed_fn, episode=episode)
     return Monitor(env, info_keywords=("is_success",))
 
 
-def make_vec_env(env_id: str, seed_fns: list[Callable[[int], int]], episodes: list[int] | None = None,
-                 **kwargs: Any) -> DummyVecEnv:
+def make_vec_env(
+    env_id: str, seed_fns: list[Callable[[int], int]], episodes: list[int] | None = None, **kwargs: Any
+) -> DummyVecEnv:
     """A DummyVecEnv of :func:`make_env`, one per seed function (sync: the machine has 2 cores)."""
     episodes = episodes or [0] * len(seed_fns)
 

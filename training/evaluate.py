@@ -21,7 +21,14 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from dyngrasp_env.envs.base import FAILURES
-from training.envs import EpisodeSeedWrapper, find_wrapper, inner_envs, make_vec_env, eval_test_seed, validation_seed
+from training.envs import (
+    EpisodeSeedWrapper,
+    eval_test_seed,
+    find_wrapper,
+    inner_envs,
+    make_vec_env,
+    validation_seed,
+)
 from training.runs import check_env_id, model_files, read_run, write_json
 
 
@@ -42,8 +49,13 @@ class ZeroResidualAgent:
     def __init__(self, action_shape: tuple[int, ...]) -> None:
         self.action_shape = action_shape
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
         n = observation.shape[0] if observation.ndim > 1 else 1
         return np.zeros((n, *self.action_shape), dtype=np.float32), None
 
@@ -64,15 +76,17 @@ def run_episodes(agent: Any, venv: VecEnv, n_episodes: int) -> dict[str, Any]:
             info = locals_["infos"][i]
             if "episode" not in info:  # a Monitor-wrapped env counts only real episode ends
                 return
-            episodes.append({
-                "seed": info.get("episode_seed"),
-                "success": bool(info["is_success"]),
-                "failure": FAILURES[int(info["failure"])],
-                "landing_spin": float(info["landing_spin"]),
-                "peak_contact_force": float(info["peak_contact_force"]),
-                "return": float(info["episode"]["r"]),
-                "length": int(info["episode"]["l"]),
-            })
+            episodes.append(
+                {
+                    "seed": info.get("episode_seed"),
+                    "success": bool(info["is_success"]),
+                    "failure": FAILURES[int(info["failure"])],
+                    "landing_spin": float(info["landing_spin"]),
+                    "peak_contact_force": float(info["peak_contact_force"]),
+                    "return": float(info["episode"]["r"]),
+                    "length": int(info["episode"]["l"]),
+                }
+            )
 
     reset_seed_counters(venv)
     t0 = time.perf_counter()
@@ -113,63 +127,126 @@ def seed_fn(seed_set: str) -> Callable[[int], int]:
         return validation_seed
     if seed_set == "test":
         return eval_test_seed
-    raise ValueError(f"unknown seed set {seed_set!r}; valid: 'validation', 'test' (training seeds are never "
-                     "used for evaluation)")
+    raise ValueError(
+        f"unknown seed set {seed_set!r}; valid: 'validation', 'test' (training seeds are never "
+        "used for evaluation)"
+    )
 
 
-def make_eval_env(env_id: str, *, residual: dict[str, Any] | None, base: str, randomization: Any,
-                  seed_set: str = "validation", n_envs: int = 1, base_kwargs: dict | None = None,
-                  env_kwargs: dict | None = None) -> VecEnv:
+def make_eval_env(
+    env_id: str,
+    *,
+    residual: dict[str, Any] | None,
+    base: str,
+    randomization: Any,
+    seed_set: str = "validation",
+    n_envs: int = 1,
+    base_kwargs: dict | None = None,
+    env_kwargs: dict | None = None,
+) -> VecEnv:
     """A DummyVecEnv over held-out seeds; with ``n_envs`` > 1 the seeds are interleaved (k·n + j)."""
     fn = seed_fn(seed_set)
     fns = [lambda k, j=j: fn(k * n_envs + j) for j in range(n_envs)]
-    return make_vec_env(env_id, fns, randomization=randomization, residual=residual, base=base,
-                        base_kwargs=base_kwargs, env_kwargs=env_kwargs)
+    return make_vec_env(
+        env_id,
+        fns,
+        randomization=randomization,
+        residual=residual,
+        base=base,
+        base_kwargs=base_kwargs,
+        env_kwargs=env_kwargs,
+    )
 
 
-def evaluate_base(env_id: str, base: str, n_episodes: int, randomization: Any = "hard",
-                  seed_set: str = "test", base_kwargs: dict | None = None) -> dict[str, Any]:
+def evaluate_base(
+    env_id: str,
+    base: str,
+    n_episodes: int,
+    randomization: Any = "hard",
+    seed_set: str = "test",
+    base_kwargs: dict | None = None,
+) -> dict[str, Any]:
     """The base policy alone (zero residual) on held-out seeds."""
-    venv = make_eval_env(env_id, residual={"scale": 0.0, "include_base_action": True}, base=base,
-                         randomization=randomization, seed_set=seed_set, base_kwargs=base_kwargs)
+    venv = make_eval_env(
+        env_id,
+        residual={"scale": 0.0, "include_base_action": True},
+        base=base,
+        randomization=randomization,
+        seed_set=seed_set,
+        base_kwargs=base_kwargs,
+    )
     res = run_episodes(ZeroResidualAgent(venv.action_space.shape), venv, n_episodes)
     venv.close()
-    return {"env_id": env_id, "label": f"{base} alone", "base": base, "randomization": randomization,
-            "seed_set": seed_set, **res}
+    return {
+        "env_id": env_id,
+        "label": f"{base} alone",
+        "base": base,
+        "randomization": randomization,
+        "seed_set": seed_set,
+        **res,
+    }
 
 
-def load_trained(run_dir: str | Path, env_id: str | None = None, which: str | int = "final",
-                 randomization: Any = None, seed_set: str = "test") -> tuple[BaseAlgorithm, VecEnv, dict]:
+def load_trained(
+    run_dir: str | Path,
+    env_id: str | None = None,
+    which: str | int = "final",
+    randomization: Any = None,
+    seed_set: str = "test",
+) -> tuple[BaseAlgorithm, VecEnv, dict]:
     """Load a run's model with an eval env over held-out seeds (its VecNormalize statistics frozen)."""
     from training.algos import algo_class
 
     meta = read_run(run_dir)
     check_env_id(meta, env_id, run_dir)
     files = model_files(run_dir, which)
-    venv = make_eval_env(meta["env_id"], residual=meta["residual"], base=meta["base"],
-                         randomization=meta["randomization"] if randomization is None else randomization,
-                         seed_set=seed_set, base_kwargs=meta.get("base_kwargs"), env_kwargs=meta.get("env_kwargs"))
+    venv = make_eval_env(
+        meta["env_id"],
+        residual=meta["residual"],
+        base=meta["base"],
+        randomization=meta["randomization"] if randomization is None else randomization,
+        seed_set=seed_set,
+        base_kwargs=meta.get("base_kwargs"),
+        env_kwargs=meta.get("env_kwargs"),
+    )
     if meta["config"].get("normalize"):
         if not files["vecnormalize"].is_file():
-            raise FileNotFoundError(f"{files['vecnormalize']} is missing: the model of {run_dir} was trained "
-                                    "with VecNormalize and needs its statistics")
+            raise FileNotFoundError(
+                f"{files['vecnormalize']} is missing: the model of {run_dir} was trained "
+                "with VecNormalize and needs its statistics"
+            )
         venv = VecNormalize.load(str(files["vecnormalize"]), venv)
         venv.training, venv.norm_reward = False, False
     model = algo_class(meta["algo"]).load(str(files["model"]), env=venv, device="cpu")
     return model, venv, meta
 
 
-def evaluate_run(run_dir: str | Path, env_id: str | None = None, n_episodes: int = 100,
-                 randomization: Any = None, which: str | int = "final", seed_set: str = "test",
-                 write: bool = True) -> dict[str, Any]:
+def evaluate_run(
+    run_dir: str | Path,
+    env_id: str | None = None,
+    n_episodes: int = 100,
+    randomization: Any = None,
+    which: str | int = "final",
+    seed_set: str = "test",
+    write: bool = True,
+) -> dict[str, Any]:
     """Evaluate a trained run on held-out seeds; writes ``test_eval.json`` in the run (test seeds)."""
     model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
     res = run_episodes(model, venv, n_episodes)
     venv.close()
-    out = {"env_id": meta["env_id"], "label": meta.get("label"), "algo": meta["algo"], "seed": meta["seed"],
-           "residual": meta["residual"] is not None, "base": meta["base"], "model": str(which),
-           "timesteps": int(model.num_timesteps), "seed_set": seed_set,
-           "randomization": meta["randomization"] if randomization is None else randomization, **res}
+    out = {
+        "env_id": meta["env_id"],
+        "label": meta.get("label"),
+        "algo": meta["algo"],
+        "seed": meta["seed"],
+        "residual": meta["residual"] is not None,
+        "base": meta["base"],
+        "model": str(which),
+        "timesteps": int(model.num_timesteps),
+        "seed_set": seed_set,
+        "randomization": meta["randomization"] if randomization is None else randomization,
+        **res,
+    }
     if write and seed_set == "test":
         write_json(Path(run_dir) / "test_eval.json", out)
     return out
@@ -183,8 +260,16 @@ class HeldOutEvalCallback(BaseCallback):
     follows ``num_timesteps``, so a resumed run evaluates where the interrupted one would have.
     """
 
-    def __init__(self, eval_env: VecEnv, n_episodes: int, eval_freq: int, log_path: str | Path,
-                 best_dir: str | Path | None = None, history: list[dict] | None = None, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        eval_env: VecEnv,
+        n_episodes: int,
+        eval_freq: int,
+        log_path: str | Path,
+        best_dir: str | Path | None = None,
+        history: list[dict] | None = None,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
         self.eval_env, self.n_episodes, self.eval_freq = eval_env, int(n_episodes), int(eval_freq)
         self.log_path = Path(log_path)
@@ -229,7 +314,10 @@ class HeldOutEvalCallback(BaseCallback):
                 self.model.get_vec_normalize_env().save(str(self.best_dir / "vecnormalize.pkl"))
         if self.verbose:
             lo, hi = entry["success_ci95"]
-            print(f"eval @ {entry['timesteps']} steps: success {entry['success_rate']:.2f} [{lo:.2f}, {hi:.2f}] "
-                  f"over {entry['episodes']} validation episodes")
+            print(
+                f"eval @ {entry['timesteps']} steps: "
+                f"success {entry['success_rate']:.2f} [{lo:.2f}, {hi:.2f}] "
+                f"over {entry['episodes']} validation episodes"
+            )
         self.eval_seconds += time.perf_counter() - t0
         return entry

@@ -29,8 +29,13 @@ class ResidualActionWrapper(gym.Wrapper):
     learner's raw residual) and ``applied_action`` (what the env received).
     """
 
-    def __init__(self, env: gym.Env, base_policy: BasePolicy, scale: float | list[float] = 0.3,
-                 include_base_action: bool = True) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        base_policy: BasePolicy,
+        scale: float | list[float] = 0.3,
+        include_base_action: bool = True,
+    ) -> None:
         super().__init__(env)
         space = env.action_space
         if not isinstance(space, gym.spaces.Box) or not isinstance(env.observation_space, gym.spaces.Box):
@@ -55,8 +60,9 @@ class ResidualActionWrapper(gym.Wrapper):
     def _base(self, obs: np.ndarray, info: dict) -> np.ndarray:
         a = np.asarray(self.base_policy.act(obs, info), dtype=self.env.action_space.dtype)
         if a.shape != self.env.action_space.shape or not np.all(np.isfinite(a)):
-            raise ValueError(f"base policy returned {a!r}; expected finite values of shape "
-                             f"{self.env.action_space.shape}")
+            raise ValueError(
+                f"base policy returned {a!r}; expected finite values of shape {self.env.action_space.shape}"
+            )
         return a
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
@@ -89,7 +95,9 @@ class ResidualActionWrapper(gym.Wrapper):
         applied = self.compose(residual)
         base = self._base_action
         obs, reward, terminated, truncated, info = self.env.step(applied)
-        info = dict(info, base_action=base, residual_action=residual.astype(np.float32), applied_action=applied)
+        info = dict(
+            info, base_action=base, residual_action=residual.astype(np.float32), applied_action=applied
+        )
         # the base action for the next step (also on the terminal obs, for the critic's bootstrap)
         self._base_action = self._base(obs, info)
         return self._augment(obs), reward, terminated, truncated, info

@@ -52,8 +52,10 @@ def _jsonable(x: Any) -> Any:
 def check_env_id(meta: dict[str, Any], env_id: str | None, run_dir: str | Path) -> None:
     """Refuse a model trained for one env id on another (spaces may even agree: CatchLow/CatchHigh)."""
     if env_id is not None and meta["env_id"] != env_id:
-        raise ValueError(f"the model in {run_dir} was trained on {meta['env_id']}, not {env_id}; "
-                         f"evaluate it with --env {meta['env_id']} or train one for {env_id}")
+        raise ValueError(
+            f"the model in {run_dir} was trained on {meta['env_id']}, not {env_id}; "
+            f"evaluate it with --env {meta['env_id']} or train one for {env_id}"
+        )
 
 
 def checkpoints(run_dir: str | Path) -> dict[int, Path]:
@@ -84,15 +86,19 @@ def model_files(run_dir: str | Path, which: str | int = "final") -> dict[str, Pa
     if which == "final":
         files = {"model": run_dir / "model.zip", "vecnormalize": run_dir / "vecnormalize.pkl"}
     elif which == "best":
-        files = {"model": run_dir / "best" / "model.zip", "vecnormalize": run_dir / "best" / "vecnormalize.pkl"}
+        files = {
+            "model": run_dir / "best" / "model.zip",
+            "vecnormalize": run_dir / "best" / "vecnormalize.pkl",
+        }
     else:
         ckpts = checkpoints(run_dir)
         if not ckpts:
             raise FileNotFoundError(f"no checkpoint in {run_dir / CKPT_DIR}")
         steps = max(ckpts) if which == "latest" else int(which)
         if steps not in ckpts:
-            raise FileNotFoundError(f"no checkpoint at {steps} steps in {run_dir / CKPT_DIR}; "
-                                    f"available: {list(ckpts)}")
+            raise FileNotFoundError(
+                f"no checkpoint at {steps} steps in {run_dir / CKPT_DIR}; available: {list(ckpts)}"
+            )
         files = checkpoint_files(run_dir, steps)
     if not files["model"].is_file():
         raise FileNotFoundError(f"checkpoint {files['model']} is missing (run {run_dir}, model {which!r})")

@@ -50,9 +50,17 @@ class SpinMatchPolicy:
     turn to the final attitude after landing.
     """
 
-    def __init__(self, env: gym.Env, meet_angle: float = 0.7, k_up: float = 8.0, blend_angle: float = 0.5,
-                 roll_speed: float = 1.0, lift_speed: float = 0.2, k_attitude: float = 4.0,
-                 max_spin: float = 6.0) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        meet_angle: float = 0.7,
+        k_up: float = 8.0,
+        blend_angle: float = 0.5,
+        roll_speed: float = 1.0,
+        lift_speed: float = 0.2,
+        k_attitude: float = 4.0,
+        max_spin: float = 6.0,
+    ) -> None:
         self._u = env.unwrapped
         self._shape, self._dtype = env.action_space.shape, env.action_space.dtype
         self.meet_angle, self.k_up, self.blend_angle = meet_angle, k_up, blend_angle
@@ -76,7 +84,9 @@ class SpinMatchPolicy:
             w = s * obj_spin + (1.0 - s) * self.k_up * (self.meet_angle - palm_angle)
         else:
             vx = 0.0
-            w = float(np.clip(self.k_attitude * (u.target_attitude - palm_angle), -self.max_spin, self.max_spin))
+            w = float(
+                np.clip(self.k_attitude * (u.target_attitude - palm_angle), -self.max_spin, self.max_spin)
+            )
         a = np.zeros(self._shape, self._dtype)
         a[0], a[1] = vx / u.action_scale[0], vz / u.action_scale[1]
         a[2] = np.clip(w / u.action_scale[2], -1.0, 1.0)

@@ -23,7 +23,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from training.algos import CriticBurnIn, algo_class, build_model, load_config
-from training.envs import episode_counters, make_vec_env, set_episode_counters, train_seed_fns
+from training.envs import episode_counters, make_vec_env, train_seed_fns
 from training.evaluate import HeldOutEvalCallback, make_eval_env
 from training.runs import CKPT_DIR, PREFIX, RUN_JSON, checkpoint_files, model_files, read_run, write_json
 
@@ -37,13 +37,17 @@ def _tensorboard_available() -> bool:
 
 
 def rng_state(model: BaseAlgorithm) -> dict[str, Any]:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate(),
-            "action_space": model.action_space.np_random.bit_generator.state}
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": np.random.get_state(),  # noqa: NPY002 (SB3 uses the legacy global RNG)
+        "python": random.getstate(),
+        "action_space": model.action_space.np_random.bit_generator.state,
+    }
 
 
 def set_rng_state(model: BaseAlgorithm, state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
+    np.random.set_state(state["numpy"])  # noqa: NPY002
     random.setstate(state["python"])
     model.action_space.np_random.bit_generator.state = state["action_space"]
 
@@ -56,7 +60,11 @@ class ThroughputCallback(BaseCallback):
         self.eval_cb, self.prior_steps, self.prior_seconds = eval_cb, steps, seconds
 
     def _on_training_start(self) -> None:
-        self._t0, self._n0, self._e0 = time.perf_counter(), self.model.num_timesteps, self.eval_cb.eval_seconds
+        self._t0, self._n0, self._e0 = (
+            time.perf_counter(),
+            self.model.num_timesteps,
+            self.eval_cb.eval_seconds,
+        )
 
     def totals(self) -> tuple[int, float]:
         if not hasattr(self, "_t0"):
@@ -76,10 +84,16 @@ class RunCheckpointCallback(CheckpointCallback):
     resumed run checkpoints where the uninterrupted one would; adds a state file (seed counters, RNG,
     throughput) that :func:`train` needs to resume exactly."""
 
-    def __init__(self, save_freq: int, save_path: str | Path, throughput: ThroughputCallback,
-                 eval_cb: HeldOutEvalCallback) -> None:
-        super().__init__(save_freq, str(save_path), name_prefix=PREFIX, save_replay_buffer=True,
-                         save_vecnormalize=True)
+    def __init__(
+        self,
+        save_freq: int,
+        save_path: str | Path,
+        throughput: ThroughputCallback,
+        eval_cb: HeldOutEvalCallback,
+    ) -> None:
+        super().__init__(
+            save_freq, str(save_path), name_prefix=PREFIX, save_replay_buffer=True, save_vecnormalize=True
+        )
         self.throughput, self.eval_cb = throughput, eval_cb
         self._last_saved = -1
 
@@ -100,9 +114,14 @@ class RunCheckpointCallback(CheckpointCallback):
         if self.model.get_vec_normalize_env() is not None:
             self.model.get_vec_normalize_env().save(self._checkpoint_path("vecnormalize_", extension="pkl"))
         steps, seconds = self.throughput.totals()
-        state = {"num_timesteps": self.num_timesteps, "episode_counters": episode_counters(self.training_env),
-                 "rng": rng_state(self.model), "throughput_steps": steps, "throughput_seconds": seconds,
-                 "n_evaluations": len(self.eval_cb.history)}
+        state = {
+            "num_timesteps": self.num_timesteps,
+            "episode_counters": episode_counters(self.training_env),
+            "rng": rng_state(self.model),
+            "throughput_steps": steps,
+            "throughput_seconds": seconds,
+            "n_evaluations": len(self.eval_cb.history),
+        }
         with open(self._checkpoint_path("state_", extension="pkl"), "wb") as f:
             pickle.dump(state, f)
         self._last_saved = self.num_timesteps
@@ -119,19 +138,42 @@ def default_label(algo: str, residual: bool, bc: bool, steps: int) -> str:
 
 def _make_train_env(meta: dict[str, Any], episodes: list[int] | None = None) -> VecEnv:
     cfg = meta["config"]
-    return make_vec_env(meta["env_id"], train_seed_fns(meta["seed"], int(cfg.get("n_envs", 1))), episodes=episodes,
-                        randomization=meta["randomization"], residual=meta["residual"], base=meta["base"],
-                        base_kwargs=meta.get("base_kwargs"), env_kwargs=meta.get("env_kwargs"))
+    return make_vec_env(
+        meta["env_id"],
+        train_seed_fns(meta["seed"], int(cfg.get("n_envs", 1))),
+        episodes=episodes,
+        randomization=meta["randomization"],
+        residual=meta["residual"],
+        base=meta["base"],
+        base_kwargs=meta.get("base_kwargs"),
+        env_kwargs=meta.get("env_kwargs"),
+    )
 
 
-def train(env_id: str | None, out: str | Path, *, algo: str = "sac", residual: bool = False,
-          steps: int | None = None, seed: int = 0, base: str = "expert", randomization: Any = "hard",
-          config: str | Path | None = None, overrides: dict[str, Any] | None = None,
-          bc_dataset: str | None = None, bc_epochs: int = 50, dagger_iterations: int = 0,
-          dagger_episodes: int = 10, resume: bool = False, progress_bar: bool = True,
-          base_kwargs: dict[str, Any] | None = None, env_kwargs: dict[str, Any] | None = None,
-          label: str | None = None, verbose: int = 1, extra_callbacks: list[BaseCallback] | None = None,
-          ) -> dict[str, Any]:
+def train(
+    env_id: str | None,
+    out: str | Path,
+    *,
+    algo: str = "sac",
+    residual: bool = False,
+    steps: int | None = None,
+    seed: int = 0,
+    base: str = "expert",
+    randomization: Any = "hard",
+    config: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    bc_dataset: str | None = None,
+    bc_epochs: int = 50,
+    dagger_iterations: int = 0,
+    dagger_episodes: int = 10,
+    resume: bool = False,
+    progress_bar: bool = True,
+    base_kwargs: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    label: str | None = None,
+    verbose: int = 1,
+    extra_callbacks: list[BaseCallback] | None = None,
+) -> dict[str, Any]:
     """Train (or with ``resume`` continue) a run in ``out``; returns its ``run.json`` content."""
     out = Path(out)
     torch.set_num_threads(1)
@@ -145,18 +187,36 @@ def train(env_id: str | None, out: str | Path, *, algo: str = "sac", residual: b
         if env_id is None:
             raise ValueError("--env is required for a new run")
         if (out / RUN_JSON).exists():
-            raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+            raise FileExistsError(
+                f"{out} already holds a run; pass --resume to continue it or choose another --out"
+            )
         cfg = load_config(algo, env_id, config, overrides)
         res_cfg = cfg.get("residual", {})
         steps = int(cfg.get("n_timesteps", 50_000)) if steps is None else int(steps)
         meta = {
-            "env_id": env_id, "algo": algo, "seed": int(seed), "steps": steps, "randomization": randomization,
-            "residual": ({"scale": res_cfg.get("scale", 0.3),
-                          "include_base_action": res_cfg.get("include_base_action", True)} if residual else None),
-            "base": base, "base_kwargs": base_kwargs or {}, "env_kwargs": env_kwargs or {},
-            "bc_dataset": bc_dataset, "dagger_iterations": dagger_iterations,
-            "label": label or default_label(algo, residual, bc_dataset is not None or dagger_iterations > 0, steps),
-            "config": cfg, "status": "created", "timesteps": 0,
+            "env_id": env_id,
+            "algo": algo,
+            "seed": int(seed),
+            "steps": steps,
+            "randomization": randomization,
+            "residual": (
+                {
+                    "scale": res_cfg.get("scale", 0.3),
+                    "include_base_action": res_cfg.get("include_base_action", True),
+                }
+                if residual
+                else None
+            ),
+            "base": base,
+            "base_kwargs": base_kwargs or {},
+            "env_kwargs": env_kwargs or {},
+            "bc_dataset": bc_dataset,
+            "dagger_iterations": dagger_iterations,
+            "label": label
+            or default_label(algo, residual, bc_dataset is not None or dagger_iterations > 0, steps),
+            "config": cfg,
+            "status": "created",
+            "timesteps": 0,
         }
         if int(cfg.get("n_envs", 1)) > 10:
             raise ValueError("n_envs must be at most 10 (training seed scheme, training.envs)")
@@ -192,26 +252,43 @@ def train(env_id: str | None, out: str | Path, *, algo: str = "sac", residual: b
         if cfg.get("normalize"):
             norm = dict(cfg["normalize"]) if isinstance(cfg["normalize"], dict) else {}
             venv = VecNormalize(venv, gamma=float(cfg.get("gamma", 0.99)), **norm)
-        model = build_model(meta["algo"], venv, cfg, residual=meta["residual"] is not None, seed=meta["seed"],
-                            verbose=0)
+        model = build_model(
+            meta["algo"], venv, cfg, residual=meta["residual"] is not None, seed=meta["seed"], verbose=0
+        )
         if meta["bc_dataset"] or meta["dagger_iterations"]:
             from training.bc import warm_start
 
-            meta["bc"] = warm_start(model, venv, meta, epochs=bc_epochs, dagger_episodes=dagger_episodes,
-                                    verbose=verbose)
+            meta["bc"] = warm_start(
+                model, venv, meta, epochs=bc_epochs, dagger_episodes=dagger_episodes, verbose=verbose
+            )
     log_dir = out / "logs" / f"from_{model.num_timesteps}"
     model.set_logger(configure(str(log_dir), ["csv", "tensorboard"] if tb else ["csv"]))
 
     eval_cfg = cfg.get("eval", {})
-    eval_env = make_eval_env(meta["env_id"], residual=meta["residual"], base=meta["base"],
-                             randomization=meta["randomization"], seed_set="validation",
-                             base_kwargs=meta.get("base_kwargs"), env_kwargs=meta.get("env_kwargs"))
+    eval_env = make_eval_env(
+        meta["env_id"],
+        residual=meta["residual"],
+        base=meta["base"],
+        randomization=meta["randomization"],
+        seed_set="validation",
+        base_kwargs=meta.get("base_kwargs"),
+        env_kwargs=meta.get("env_kwargs"),
+    )
     if cfg.get("normalize"):
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
-    eval_cb = HeldOutEvalCallback(eval_env, eval_cfg.get("episodes", 20), eval_cfg.get("freq", 5000),
-                                  out / "evaluations.json", best_dir=out / "best", history=history, verbose=verbose)
+    eval_cb = HeldOutEvalCallback(
+        eval_env,
+        eval_cfg.get("episodes", 20),
+        eval_cfg.get("freq", 5000),
+        out / "evaluations.json",
+        best_dir=out / "best",
+        history=history,
+        verbose=verbose,
+    )
     thr_cb = ThroughputCallback(eval_cb, thr_steps, thr_seconds)
-    ckpt_cb = RunCheckpointCallback(int(cfg.get("checkpoint", {}).get("freq", 10_000)), out / CKPT_DIR, thr_cb, eval_cb)
+    ckpt_cb = RunCheckpointCallback(
+        int(cfg.get("checkpoint", {}).get("freq", 10_000)), out / CKPT_DIR, thr_cb, eval_cb
+    )
     callbacks: list[BaseCallback] = [thr_cb, eval_cb, ckpt_cb]
     burn_in = int(cfg.get("residual", {}).get("burn_in_steps", 0)) if meta["residual"] else 0
     if burn_in > 0:
@@ -224,8 +301,13 @@ def train(env_id: str | None, out: str | Path, *, algo: str = "sac", residual: b
     remaining = meta["steps"] - model.num_timesteps
     try:
         if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=cb, progress_bar=progress_bar,
-                        reset_num_timesteps=not resume, tb_log_name=meta["label"])
+            model.learn(
+                total_timesteps=remaining,
+                callback=cb,
+                progress_bar=progress_bar,
+                reset_num_timesteps=not resume,
+                tb_log_name=meta["label"],
+            )
         else:
             cb.init_callback(model)
             cb.on_training_start(locals(), globals())
@@ -251,8 +333,11 @@ def train(env_id: str | None, out: str | Path, *, algo: str = "sac", residual: b
         eval_env.close()
     if verbose:
         thr = meta["throughput"]["steps_per_s"]
-        print(f"{meta['label']} on {meta['env_id']}: {model.num_timesteps} env steps"
-              + (f", {thr:.1f} steps/s" if thr else "") + f" → {out}")
+        print(
+            f"{meta['label']} on {meta['env_id']}: {model.num_timesteps} env steps"
+            + (f", {thr:.1f} steps/s" if thr else "")
+            + f" → {out}"
+        )
     return meta
 
 
