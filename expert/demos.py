@@ -1,0 +1,287 @@
+"""Demonstration datasets: seeded episodes of a policy written as a Minari dataset.
+
+Episodes run in worker processes (each builds its env and policy once); the parent writes the
+dataset with ``minari.create_dataset_from_buffers`` from ``EpisodeBuffer`` objects — Minari's
+documented path that needs no jax (its ``DataCollector`` pulls ``minari[create]``, ≈0.5 GB).
+The dataset is written under a temporary root and moved into place only when complete, so an
+interrupted run leaves nothing under the final id. Failed episodes are kept or, with
+``only_success``, dropped — and counted either way.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import time
+import uuid
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm.auto import tqdm
+
+import dyngrasp_env  # noqa: F401 - registers the ids
+from expert.policies import make_policy
+from expert.rollout import EpisodeResult, run_episode
+
+_DATASET_ID = re.compile(r"^[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)*-v\d+$")
+
+
+@dataclass
+class DemoReport:
+    """What a demonstration run did (printed by ``dyngrasp demos``)."""
+
+    dataset_id: str
+    path: str
+    env_id: str
+    policy: str
+    randomization: str
+    seed: int
+    episodes_run: int
+    episodes_kept: int
+    successes: int
+    dropped_failures: int
+    transitions: int
+    workers: int
+    wall_time_s: float
+    episodes_per_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def datasets_root() -> Path:
+    """Minari's datasets root (``MINARI_DATASETS_PATH`` or ``~/.minari/datasets``)."""
+    return Path(os.environ.get("MINARI_DATASETS_PATH", Path.home() / ".minari" / "datasets"))
+
+
+def check_dataset_id(dataset_id: str) -> None:
+    if not _DATASET_ID.match(dataset_id):
+        raise ValueError(
+            f"invalid dataset id {dataset_id!r}: expected (namespace/)name-vN, "
+            "e.g. dyngrasp/catch-low/expert-v0"
+        )
+
+
+# ---------------------------------------------------------------------------- workers
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker_env(env_id: str, randomization: str, env_kwargs: dict[str, Any], policy: str,
+                     policy_kwargs: dict[str, Any]) -> None:
+    env = gym.make(env_id, randomization=randomization, **env_kwargs)
+    _WORKER["env"] = env
+    _WORKER["policy"] = make_policy(policy, env, **policy_kwargs)
+
+
+def _collect(seed: int) -> tuple[dict[str, Any], EpisodeResult]:
+    env, policy = _WORKER["env"], _WORKER["policy"]
+    obs_l: list[np.ndarray] = []
+    act_l: list[np.ndarray] = []
+    rew_l: list[float] = []
+    term_l: list[bool] = []
+    trunc_l: list[bool] = []
+    infos: dict[str, list] = {}
+
+    def on_reset(obs, info):
+        obs_l.append(obs)
+        for k, v in info.items():
+            infos[k] = [v]
+
+    def record(obs, action, reward, terminated, truncated, info):
+        obs_l.append(obs)
+        act_l.append(np.asarray(action, dtype=env.action_space.dtype))
+        rew_l.append(float(reward))
+        term_l.append(bool(terminated))
+        trunc_l.append(bool(truncated))
+        for k, v in info.items():
+            infos[k].append(v)
+
+    result = run_episode(env, policy, seed, record=record, on_reset=on_reset)
+    episode = {
+        "seed": seed,
+        "observations": np.asarray(obs_l),
+        "actions": np.asarray(act_l),
+        "rewards": rew_l,
+        "terminations": term_l,
+        "truncations": trunc_l,
+        "infos": {k: np.asarray(v) for k, v in infos.items()},
+    }
+    return episode, result
+
+
+def _episodes(seeds: list[int], workers: int, initargs: tuple) -> Iterator[tuple[dict, EpisodeResult]]:
+    if workers <= 1:
+        _init_worker_env(*initargs)
+        for s in seeds:
+            yield _collect(s)
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker_env, initargs=initargs) as pool:
+        yield from pool.map(_collect, seeds, chunksize=1)
+
+
+# ---------------------------------------------------------------------------- dataset
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=5, check=True)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _reference_min_score(env_id: str, randomization: str, env_kwargs: dict[str, Any], seed: int,
+                         episodes: int) -> float:
+    """Mean return of a uniform random policy on held-out seeds (Minari's ``ref_min_score``)."""
+    env = gym.make(env_id, randomization=randomization, **env_kwargs)
+    policy = make_policy("random", env, seed=seed)
+    returns = [run_episode(env, policy, seed + 10_000_000 + i).episode_return for i in range(episodes)]
+    env.close()
+    return float(np.mean(returns))
+
+
+def generate_demos(
+    env_id: str,
+    episodes: int,
+    dataset_id: str,
+    seed: int = 0,
+    randomization: str = "none",
+    workers: int = 1,
+    only_success: bool = False,
+    policy: str = "expert",
+    policy_kwargs: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    overwrite: bool = False,
+    ref_min_episodes: int = 10,
+    code_permalink: str | None = None,
+    author: str = "dyngrasp",
+    author_email: str = "dyngrasp@users.noreply.github.com",
+    progress: bool = True,
+) -> DemoReport:
+    """Run ``episodes`` episodes (seeds ``seed … seed + episodes − 1``) and write them as a Minari dataset."""
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    check_dataset_id(dataset_id)
+    if episodes < 1 or workers < 1:
+        raise ValueError(f"episodes and workers must be >= 1, got episodes={episodes}, workers={workers}")
+    env_kwargs = dict(env_kwargs or {})
+    policy_kwargs = dict(policy_kwargs or {})
+    root = datasets_root()
+    final = root / dataset_id
+    if final.exists() and not overwrite:
+        raise FileExistsError(
+            f"dataset {dataset_id!r} already exists at {final}; pass overwrite=True to replace it"
+        )
+
+    t0 = time.perf_counter()
+    buffers: list[EpisodeBuffer] = []
+    kept_returns: list[float] = []
+    n_run = n_success = n_dropped = n_transitions = 0
+    initargs = (env_id, randomization, env_kwargs, policy, policy_kwargs)
+    seeds = list(range(seed, seed + episodes))
+    bar = tqdm(total=episodes, desc=f"demos {dataset_id}", unit="ep", disable=not progress)
+    for episode, result in _episodes(seeds, workers, initargs):
+        n_run += 1
+        n_success += result.success
+        if only_success and not result.success:
+            n_dropped += 1
+        else:
+            buffers.append(EpisodeBuffer(id=len(buffers), seed=episode["seed"], **{
+                k: episode[k] for k in ("observations", "actions", "rewards", "terminations", "truncations",
+                                        "infos")}))
+            kept_returns.append(result.episode_return)
+            n_transitions += len(episode["rewards"])
+        bar.update(1)
+        bar.set_postfix(success=f"{n_success}/{n_run}", kept=len(buffers))
+    bar.close()
+    if not buffers:
+        raise RuntimeError(
+            f"no episode to write: {n_run} run, {n_success} successful, {n_dropped} dropped (only_success)"
+        )
+
+    ref_min = _reference_min_score(env_id, randomization, env_kwargs, seed, ref_min_episodes)
+    commit = _git_commit()
+    description = (
+        f"{policy} policy on {env_id} (randomization={randomization!r}, "
+        f"env kwargs {json.dumps(env_kwargs)}), seeds {seed}..{seed + episodes - 1}; "
+        f"{n_success}/{n_run} episodes successful (env info['is_success']: "
+        f"soft catch held); {'failed episodes dropped' if only_success else 'failed episodes kept'} "
+        f"({len(buffers)} kept). Generated by dyngrasp{f' at commit {commit}' if commit else ''}."
+    )
+    env = gym.make(env_id, randomization=randomization, **env_kwargs)
+    tmp_root = root / f".tmp-{uuid.uuid4().hex}"
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    try:
+        os.environ["MINARI_DATASETS_PATH"] = str(tmp_root)
+        minari.create_dataset_from_buffers(
+            dataset_id=dataset_id, buffer=buffers, env=env, eval_env=env.spec,
+            algorithm_name=f"dyngrasp {policy}" + (" (FT-CDDP)" if policy == "expert" else ""),
+            author=author, author_email=author_email, code_permalink=code_permalink,
+            ref_min_score=ref_min, ref_max_score=float(np.mean(kept_returns)),
+            description=description, requirements=["dyngrasp"],
+        )
+        if final.exists():
+            shutil.rmtree(final)
+        _move_into_place(tmp_root, root, dataset_id)
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+        shutil.rmtree(tmp_root, ignore_errors=True)
+        env.close()
+    wall = time.perf_counter() - t0
+    return DemoReport(
+        dataset_id=dataset_id, path=str(final), env_id=env_id, policy=policy, randomization=randomization,
+        seed=seed, episodes_run=n_run, episodes_kept=len(buffers), successes=n_success,
+        dropped_failures=n_dropped, transitions=n_transitions, workers=workers, wall_time_s=wall,
+        episodes_per_s=n_run / wall,
+    )
+
+
+def _move_into_place(tmp_root: Path, root: Path, dataset_id: str) -> None:
+    """Move the finished dataset (and any missing namespace metadata) from ``tmp_root`` into ``root``."""
+    parts = dataset_id.split("/")
+    for depth in range(1, len(parts)):
+        ns = Path(*parts[:depth])
+        (root / ns).mkdir(parents=True, exist_ok=True)
+        meta = tmp_root / ns / "namespace_metadata.json"
+        if meta.exists() and not (root / ns / "namespace_metadata.json").exists():
+            shutil.copy2(meta, root / ns / "namespace_metadata.json")
+    os.replace(tmp_root / dataset_id, root / dataset_id)
+
+
+def load_demos(dataset_id: str, env_id: str | None = None):
+    """``minari.load_dataset`` with clear errors for a missing or corrupt dataset, or wrong spaces."""
+    import minari
+
+    check_dataset_id(dataset_id)
+    path = datasets_root() / dataset_id
+    if not path.exists():
+        local = sorted(minari.list_local_datasets()) if datasets_root().exists() else []
+        raise FileNotFoundError(
+            f"dataset {dataset_id!r} not found under {datasets_root()}; local datasets: {local or 'none'}"
+        )
+    try:
+        ds = minari.load_dataset(dataset_id)
+        next(ds.iterate_episodes())  # the metadata alone loads lazily: read one episode's data
+    except Exception as exc:  # minari/h5py raise many types for a damaged file
+        raise ValueError(f"dataset {dataset_id!r} at {path} is corrupt or unreadable: {exc}") from exc
+    if env_id is not None:
+        env = gym.make(env_id)
+        for name in ("observation_space", "action_space"):
+            if getattr(ds, name) != getattr(env, name):
+                raise ValueError(
+                    f"dataset {dataset_id!r} has {name} {getattr(ds, name)}, "
+                    f"but {env_id} has {getattr(env, name)}"
+                )
+        env.close()
+    return ds
