@@ -22,7 +22,12 @@ class RandomPolicy:
 
     def __init__(self, env: gym.Env, seed: int = 0) -> None:
         self.space = env.action_space
+        self.base_seed = seed
         self.rng = np.random.default_rng(seed)
+
+    def seed(self, episode_seed: int) -> None:
+        """Actions of an episode depend only on (base seed, episode seed)."""
+        self.rng = np.random.default_rng([self.base_seed, episode_seed])
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         pass

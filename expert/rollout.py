@@ -26,7 +26,11 @@ from dyngrasp_env.envs.base import FAILURES
 
 
 class Policy(Protocol):
-    """What a rollout needs of a policy (the expert, a baseline, a residual RL policy)."""
+    """What a rollout needs of a policy (the expert, a baseline, a residual RL policy).
+
+    A stochastic policy may also have ``seed(episode_seed)``; :func:`run_episode` calls it before
+    ``reset`` so its episode does not depend on which episodes ran before it (workers, ordering).
+    """
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None: ...
 
@@ -118,6 +122,8 @@ def run_episode(
     render: Callable[[], None] | None = None,
 ) -> EpisodeResult:
     """One episode with ``reset(seed=seed)``; ``record`` sees every transition, ``render`` every step."""
+    if hasattr(policy, "seed"):
+        policy.seed(seed)
     obs, info = env.reset(seed=seed)
     if on_reset is not None:
         on_reset(obs, info)
