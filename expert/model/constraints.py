@@ -1,0 +1,113 @@
+"""Linkage and contact constraints of Section IV (Eq. 5–8) and the non-penetration of the bodies.
+
+Contacts between palm and object use the object's struck face: its inward normal ``n`` (object body
++z, pointing from the palm into the object) and tangent ``t`` (object body +x, along the face). A
+contact force is given by its components ``f_C = (f_n, f_t)`` in that frame ("described with respect
+to the object frame", Eq. 8).
+
+* **Motion linkage (Eq. 5).** Rolling (Case II, ``N_c`` = 1 point in the plane, the paper's two points
+  along the palm's edge): ``C_r = C_o``. Catching/grasping (Case III, the face lying on the palm,
+  the paper's four points are the face's two end corners in the plane): ``C_{r,1} = C_{o,1}`` and the
+  normal gap at the second corner is zero. (Requiring ``C_{r,2} = C_{o,2}`` in both components as well
+  would repeat a constraint, the distance between two points of a rigid body, and break the
+  constraint qualification the solvers rely on.) The linkage is imposed at position level on the
+  *next* knot, ``(C_r − C_o)(q_{n+1}) / Δt = 0``, so it is a mixed state-control constraint of knot n
+  that does not drift; velocity and acceleration linkage follow from it.
+* **Force linkage (Eq. 7).** ``f̂_o = G f_C``: the object's wrench (moment about ``B_o``) is the sum of
+  the contact forces at their points.
+* **Friction cone with normal-force bounds (Eq. 8).** Per contact, ``N_iᵀ f_{C,i} ≤ b_i``:
+  ``f_t − μ f_n ≤ 0``, ``−f_t − μ f_n ≤ 0``, ``f^L − f_n ≤ 0``, ``f_n − f^R ≤ 0``.
+* **Non-penetration.** The palm's bottom corners and the object's corners stay above the table; while
+  rolling the object's face stays on the palm's side of its top surface and in front of its leading face:
+  ``0 ≤ γ_o − γ_r ≤ π/2 + margin``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from . import spatial as sp
+from .dynamics import TwoBody
+
+NORMAL_FORCE_MIN = 0.1
+"""``f^L`` of Eq. 8 (N): the contact stays loaded (a zero-force "contact" would be free flight with the
+palm merely following the object)."""
+NORMAL_FORCE_MAX = 40.0
+"""``f^R`` of Eq. 8 (N): what the palm may press on the object with."""
+ROLL_ANGLE_MARGIN = 0.05
+"""Slack on the upper relative-angle bound (rad): the palm may meet the object tilted back a little."""
+
+
+def contact_frame(q):
+    """``(n, t)`` of the object's struck face in world coordinates."""
+    return sp.rotate(q[5], (0.0, 1.0)), sp.rotate(q[5], (1.0, 0.0))
+
+
+def contact_force_world(q, fc):
+    n, t = contact_frame(q)
+    return (fc[0] * n[0] + fc[1] * t[0], fc[0] * n[1] + fc[1] * t[1])
+
+
+def grasp_map_wrench(body: TwoBody, q, contacts):
+    """Eq. 7, ``G f_C``: wrench on the object (moment about ``B_o``, world axes) of contact forces
+    ``contacts = [(local_point_on_object, (f_n, f_t)), ...]``."""
+    n_tot, fx_tot, fz_tot = 0.0, 0.0, 0.0
+    for local, fc in contacts:
+        r = sp.rotate(q[5], local)
+        f = contact_force_world(q, fc)
+        n_tot = n_tot + sp.cross2(r, f)
+        fx_tot = fx_tot + f[0]
+        fz_tot = fz_tot + f[1]
+    return [n_tot, fx_tot, fz_tot]
+
+
+def force_linkage(body: TwoBody, q, f_o, contacts):
+    """Eq. 7 residual ``f̂_o − G f_C`` (3 entries)."""
+    w = grasp_map_wrench(body, q, contacts)
+    return ca.vertcat(*[f_o[i] - w[i] for i in range(3)])
+
+
+def motion_linkage_roll(body: TwoBody, q):
+    """Eq. 5 for rolling: ``C_r − C_o`` (2 entries, metres)."""
+    cr = body.palm_point(q, body.palm_contact_local)
+    co = body.object_point(q, body.object_contact_local)
+    return ca.vertcat(cr[0] - co[0], cr[1] - co[1])
+
+
+def second_corner_palm_local(body: TwoBody):
+    """Where the face's far corner lies on the palm's top surface when the face is flat on it."""
+    d = body.obj.length - body.contact_height
+    return (d, body.palm.thickness)
+
+
+def motion_linkage_stick(body: TwoBody, q):
+    """Eq. 5 for sticking face contact: ``C_{r,1} − C_{o,1}`` (2) and the normal gap at corner 2 (1)."""
+    c1 = motion_linkage_roll(body, q)
+    cr2 = body.palm_point(q, second_corner_palm_local(body))
+    co2 = body.object_point(q, body.object_far_corner_local)
+    nr = sp.rotate(q[2], (0.0, 1.0))  # palm top normal
+    gap = (co2[0] - cr2[0]) * nr[0] + (co2[1] - cr2[1]) * nr[1]
+    return ca.vertcat(c1, gap)
+
+
+def friction_cone(fc, mu, f_lo=NORMAL_FORCE_MIN, f_hi=NORMAL_FORCE_MAX):
+    """Eq. 8 for one planar contact, ``N_iᵀ f_{C,i} − b_i ≤ 0`` (4 entries)."""
+    fn, ft = fc[0], fc[1]
+    return ca.vertcat(ft - mu * fn, -ft - mu * fn, f_lo - fn, fn - f_hi)
+
+
+def palm_above_table(body: TwoBody, q):
+    """``−z ≤ 0`` for the palm's two bottom corners."""
+    return ca.vertcat(*[-body.palm_point(q, p)[1] for p in body.palm_bottom_corners_local])
+
+
+def object_above_table(body: TwoBody, q):
+    return ca.vertcat(*[-body.object_point(q, p)[1] for p in body.object_corners_local])
+
+
+def roll_angle_bounds(q, margin=ROLL_ANGLE_MARGIN):
+    """``0 ≤ φ = γ_o − γ_r ≤ π/2 + margin`` as two ``≤ 0`` entries."""
+    phi = q[5] - q[2]
+    return ca.vertcat(-phi, phi - (math.pi / 2 + margin))

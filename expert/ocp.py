@@ -1,0 +1,479 @@
+"""The multi-phase optimal control problem of Eq. (9) for one column of Table I.
+
+``build_ocp(task)`` returns a :class:`TaskOCP`: three shooting phases (approach, rolling,
+catching/grasping) joined by the impact map of Eq. 3–4 (the colliding phase of Table I has zero duration,
+``t_f^[2] = t_f^[1]``). Every phase is a set of casadi expressions in ``x`` (12), ``u`` and ``Δt``: the
+same expressions feed FT-CDDP (:func:`to_solver_problem`) and the independent IPOPT transcription
+(:func:`solve_ipopt`).
+
+Boundary conditions of Table I (resolved by :meth:`TaskSpec.resolved_boundary`):
+
+* **Hard** (terminal equalities), because the hybrid model needs them to be what it is:
+  end of approach — the palm's striking edge ``C_r`` touches the object's face at the impact point
+  (this is what Table I's ``x_r = −0.1, y_r = 0`` means; the palm *frame* sits 1 cm lower and, when
+  tilted, slightly behind) and the palm moves at Table I's impact velocity ``[ẋ_r, ẏ_r, γ̇_r] = [−v, 0, 0]``; end of rolling — the
+  object's face lands flat on the palm (``γ_o = γ_r``) with no relative spin (``γ̇_o = γ̇_r``), the state
+  Case III starts from; end of catching/grasping — palm (and with it the object) at rest.
+* **Soft** (terminal cost ``x̃ᵀ Q_f x̃``): the remaining numbers of the table (attitudes, palm velocities).
+* **Free**: ``◇``, and the object's post-impact velocity (Table I's ``γ̇_o = −3`` at 0.5 m/s): the impact
+  map decides it from the palm's geometry and speed; the plain-edge palm gives ≈ −6.4 rad/s, as the
+  MuJoCo scene does (−6.8), so a cost pulling it to −3 could only be met by distorting the impact.
+
+Control bounds are the robot's limits in :data:`ROBOT_LIMITS`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from dyngrasp_env.tasks import IMPACT_X, TaskSpec, get_task
+
+from .model import constraints as cs
+from .model.dynamics import NQ, NX, TwoBody, initial_state
+from .model.impact import impact_map
+
+ROBOT_LIMITS = {"force": 60.0, "torque": 6.0}
+"""Palm force (N, per axis) and torque (N m) limits of a plausible arm carrying a 0.5 kg palm."""
+OBJECT_WRENCH_BOX = {"force": 100.0, "torque": 10.0}
+"""Loose box on the object wrench ``f̂_o`` (it is fixed by the force linkage; the box only bounds it)."""
+CONTACT_FORCE_BOX = 100.0
+"""Loose box on contact-force controls; the real bounds are Eq. 8's inequalities."""
+
+KNOTS = {"approach": 20, "roll": 20, "catch": 25, "grasp": 25}
+DURATION_BOUNDS = {"approach": (0.05, 0.40), "roll": (0.04, 0.30), "catch": (0.10, 0.60), "grasp": (0.10, 0.60)}
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Cost weights of Eq. 9 (running ``Q``, ``R``; terminal ``Q_f``)."""
+
+    r_force: float = 1e-3
+    r_torque: float = 1e-1
+    r_object: float = 1e-4
+    r_contact: float = 1e-4
+    q_angle: float = 1.0
+    qf_angle: float = 100.0
+    qf_velocity: float = 1.0
+    qf_angular_velocity: float = 0.1
+
+
+@dataclass
+class PhaseOCP:
+    name: str
+    case: str
+    x: ca.SX
+    u: ca.SX
+    dt: ca.SX
+    x_next: ca.SX
+    running_cost: ca.SX
+    terminal_cost: ca.SX
+    eq: ca.SX | None
+    ineq: ca.SX | None
+    terminal_eq: ca.SX | None
+    n_knots: int
+    duration: float
+    t_min: float
+    t_max: float
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    u_names: list[str]
+    eq_names: list[tuple[str, int]] = field(default_factory=list)
+    ineq_names: list[tuple[str, int]] = field(default_factory=list)
+    te_names: list[tuple[str, int]] = field(default_factory=list)
+
+    @property
+    def nu(self) -> int:
+        return int(self.u.numel())
+
+
+@dataclass
+class TaskOCP:
+    task: TaskSpec
+    body: TwoBody
+    x0: np.ndarray
+    phases: list[PhaseOCP]
+    resets: list[tuple[ca.SX, ca.SX, str] | None]
+    weights: Weights
+
+
+def _stack(blocks):
+    blocks = [(n, e) for n, e in blocks if e is not None]
+    if not blocks:
+        return None, []
+    return ca.vertcat(*[e for _, e in blocks]), [(n, int(e.numel())) for n, e in blocks]
+
+
+def _palm_bounds():
+    F, T = ROBOT_LIMITS["force"], ROBOT_LIMITS["torque"]
+    return [-T, -F, -F], [T, F, F], ["tau_r", "fx_r", "fz_r"]
+
+
+def _object_bounds():
+    F, T = OBJECT_WRENCH_BOX["force"], OBJECT_WRENCH_BOX["torque"]
+    return [-T, -F, -F], [T, F, F], ["tau_o", "fx_o", "fz_o"]
+
+
+def _soft(expr_target_weight):
+    return sum(w * (e - t) ** 2 for e, t, w in expr_target_weight if t is not None and w > 0)
+
+
+def build_ocp(task: TaskSpec | str, object_name: str | None = None, weights: Weights | None = None,
+              knots: dict | None = None, impact_speed: float | None = None) -> TaskOCP:
+    """The OCP of Eq. 9 for one Table I column. ``impact_speed`` overrides Table I's ``|ẋ_r|`` at impact."""
+    task = get_task(task) if isinstance(task, str) else task
+    W = weights or Weights()
+    kn = {**KNOTS, **(knots or {})}
+    body = TwoBody.from_task(task, object_name)
+    bc = task.resolved_boundary()
+    mu = body.obj.friction
+    x0 = initial_state(body, task)
+    v_imp = task.impact_speed if impact_speed is None else impact_speed
+
+    phases: list[PhaseOCP] = []
+    final = task.strategy  # "catch" | "grasp"
+    for pname in ("approach", "roll", final):
+        case = {"approach": "I", "roll": "II", "catch": "III", "grasp": "III"}[pname]
+        x = ca.SX.sym("x", NX)
+        dt = ca.SX.sym("dt")
+        q, v = x[:NQ], x[NQ:]
+        f_r = ca.SX.sym("f_r", 3)
+        lb, ub, names = _palm_bounds()
+        ucost = W.r_torque * f_r[0] ** 2 + W.r_force * (f_r[1] ** 2 + f_r[2] ** 2)
+        eq_blocks, ineq_blocks, te_blocks = [], [], []
+        if case == "I":
+            u = f_r
+            x_next = body.step("I", x, f_r, None, dt)
+        else:
+            f_o = ca.SX.sym("f_o", 3)
+            olb, oub, onames = _object_bounds()
+            lb, ub, names = lb + olb, ub + oub, names + onames
+            ucost += W.r_object * ca.sumsqr(f_o)
+            parts = [f_r, f_o]
+            contacts = []
+            if pname == "roll":
+                contacts = [("C1", body.object_contact_local)]
+            elif pname == "catch":
+                contacts = [("C1", body.object_contact_local), ("C2", body.object_far_corner_local)]
+            fcs = []
+            for cname, _ in contacts:
+                fc = ca.SX.sym(f"f_{cname}", 2)
+                fcs.append(fc)
+                parts.append(fc)
+                lb += [-CONTACT_FORCE_BOX] * 2
+                ub += [CONTACT_FORCE_BOX] * 2
+                names += [f"fn_{cname}", f"ft_{cname}"]
+                ucost += W.r_contact * ca.sumsqr(fc)
+            u = ca.vertcat(*parts)
+            x_next = body.step(case, x, f_r, f_o, dt)
+            qn = x_next[:NQ]
+            if pname == "roll":
+                eq_blocks.append(("motion_linkage_eq5", cs.motion_linkage_roll(body, qn) / dt))
+            else:
+                eq_blocks.append(("motion_linkage_eq5", cs.motion_linkage_stick(body, qn) / dt))
+            if contacts:
+                eq_blocks.append(("force_linkage_eq7", cs.force_linkage(
+                    body, q, f_o, [(loc, fc) for (_, loc), fc in zip(contacts, fcs, strict=True)])))
+                for (cname, _), fc in zip(contacts, fcs, strict=True):
+                    ineq_blocks.append((f"friction_cone_eq8_{cname}", cs.friction_cone(fc, mu)))
+            ineq_blocks.append(("object_above_table", cs.object_above_table(body, qn)))
+            if pname == "roll":
+                ineq_blocks.append(("roll_angle_bounds", cs.roll_angle_bounds(qn)))
+        qn = x_next[:NQ]
+        ineq_blocks.insert(0, ("palm_above_table", cs.palm_above_table(body, qn)))
+
+        # ---- costs (Eq. 9): running x̃ᵀQx̃ + uᵀRu (integral: × Δt), terminal x̃ᵀQ_f x̃
+        stage = {"approach": 0, "roll": 2, "catch": 3, "grasp": 3}[pname]
+        pose, vel = bc[stage]
+        xbar = [q[0], q[1], q[2], q[5]]
+        vbar = [v[0], v[1], v[2], v[5]]
+        running = dt * (ucost + _soft([(q[2], pose[2], W.q_angle), (q[5], pose[3], W.q_angle if case != "I" else 0)]))
+        if pname == "approach":
+            cr = body.palm_point(q, body.palm_contact_local)
+            te_blocks.append(("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height)))
+            te_blocks.append(("impact_velocity", ca.vertcat(v[0] + v_imp, v[1], v[2])))
+            term = _soft([(q[2], pose[2], W.qf_angle)])
+        elif pname == "roll":
+            te_blocks.append(("landing_attitude", ca.vertcat(q[5] - q[2])))
+            te_blocks.append(("landing_relative_spin", ca.vertcat(v[5] - v[2])))
+            term = _soft([(q[2], pose[2], W.qf_angle), (v[0], vel[0], W.qf_velocity),
+                          (v[1], vel[1], W.qf_velocity), (v[2], vel[2], W.qf_angular_velocity)])
+        else:
+            te_blocks.append(("at_rest", ca.vertcat(v[0], v[1], v[2])))
+            term = _soft([(q[2], pose[2], W.qf_angle)])
+        del xbar, vbar
+        eq, eq_names = _stack(eq_blocks)
+        ineq, ineq_names = _stack(ineq_blocks)
+        te, te_names = _stack(te_blocks)
+        tmin, tmax = DURATION_BOUNDS[pname]
+        dur = task.paper_switching_times[stage] - (task.paper_switching_times[stage - 1] if stage else 0.0)
+        if pname != "approach":
+            dur = task.paper_switching_times[stage] - task.paper_switching_times[stage - 1]
+        phases.append(PhaseOCP(pname, case, x, u, dt, x_next, running, ca.SX(term) if not isinstance(term, ca.SX) else term,
+                               eq, ineq, te, kn[pname], float(np.clip(dur, tmin, tmax)), tmin, tmax,
+                               np.array(lb, float), np.array(ub, float), names, eq_names, ineq_names, te_names))
+
+    xi = ca.SX.sym("x", NX)
+    resets = [None, (xi, impact_map(body, xi), "impact"), None]
+    return TaskOCP(task, body, x0, phases, resets, W)
+
+
+# --------------------------------------------------------------------------- initial guess
+def _smooth(s):
+    return s * s * (3 - 2 * s)
+
+
+def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], list[float]]:
+    """A kinematically consistent guess (constant acceleration, object pinned on the palm's edge while
+    rolling, rigidly carried afterwards); controls from inverse dynamics of Eq. 18–19."""
+    body, task = ocp.body, ocp.task
+    bc = task.resolved_boundary()
+    Xs, Us, Ts = [], [], []
+    x = ocp.x0.copy()
+    for i, ph in enumerate(ocp.phases):
+        if i > 0 and ocp.resets[i] is not None:
+            x = np.asarray(ca.Function("r", [ocp.resets[i][0]], [ocp.resets[i][1]])(x)).ravel()
+        N, T = ph.n_knots, ph.duration
+        dt = T / N
+        s = np.linspace(0.0, 1.0, N + 1)
+        Q = np.zeros((N + 1, NQ))
+        if ph.name == "approach":
+            g1 = float(np.clip(bc[0][0][2], 0.0, 1.2))
+            xr1, zr1 = body.impact_palm_pose(g1)
+            v = task.impact_speed
+            # x(s) reaches the impact point with speed v: quadratic in s
+            xs0 = x[0]
+            d = xr1 - xs0
+            a2 = -v * T - d  # x = xs0 + b s + a2 s^2 with x(1) = xr1, dx/ds(1) = -v T
+            b = d - a2
+            Q[:, 0] = xs0 + b * s + a2 * s * s
+            Q[:, 1] = x[1] + (zr1 - x[1]) * _smooth(s)
+            Q[:, 2] = x[2] + (g1 - x[2]) * _smooth(s)
+            Q[:, 3:6] = x[3:6]
+        else:
+            pose, vel = bc[2] if ph.name == "roll" else bc[3]
+            gr0 = x[2]
+            gr1 = pose[2] if pose[2] is not None else gr0
+            vx = [x[6]] * 2 if ph.name != "roll" else [x[6], vel[0]]
+            if ph.name == "roll":
+                vz = [x[7], vel[1]]
+                Q[:, 0] = x[0] + T * (vx[0] * s + 0.5 * (vx[1] - vx[0]) * s * s)
+                Q[:, 1] = x[1] + T * (vz[0] * s + 0.5 * (vz[1] - vz[0]) * s * s)
+                go0 = x[5]
+                Q[:, 2] = gr0 + (gr1 - gr0) * _smooth(s)
+                # object: from go0 to gr1 with its initial spin, ending with the palm's
+                w0 = x[11] * T
+                c = 3 * (gr1 - go0) - 2 * w0 - 0.0
+                Q[:, 5] = go0 + w0 * s + c * s * s + (gr1 - go0 - w0 - c) * s**3
+                Q[:, 5] = np.maximum(Q[:, 5], Q[:, 2])
+            else:
+                v0 = x[6:8]
+                # decelerate linearly to rest over T: x = x0 + v0 T (s - s^2/2)
+                Q[:, 0] = x[0] + v0[0] * T * (s - 0.5 * s * s)
+                Q[:, 1] = x[1] + v0[1] * T * (s - 0.5 * s * s)
+                w0 = x[8] * T
+                # cubic from gr0 (slope w0) to gr1 (slope 0)
+                a3 = w0 - 2 * (gr1 - gr0)
+                a2 = 3 * (gr1 - gr0) - 2 * w0
+                Q[:, 2] = gr0 + w0 * s + a2 * s * s + a3 * s**3
+                Q[:, 5] = Q[:, 2]
+            for n in range(N + 1):
+                co = body.palm_point(Q[n], body.palm_contact_local)
+                lx, lz = body.object_contact_local
+                gx = np.cos(Q[n, 5]) * lx - np.sin(Q[n, 5]) * lz
+                gz = np.sin(Q[n, 5]) * lx + np.cos(Q[n, 5]) * lz
+                Q[n, 3], Q[n, 4] = co[0] - gx, co[1] - gz
+        Q[0] = x[:NQ]
+        V = np.zeros((N + 1, NQ))
+        V[0] = x[NQ:]
+        V[1:] = np.diff(Q, axis=0) / dt
+        X = np.hstack([Q, V])
+        U = np.zeros((N, ph.nu))
+        for n in range(N):
+            qdd = (V[n + 1] - V[n]) / dt
+            U[n] = _inverse_dynamics(body, ph, Q[n], V[n], qdd)
+        U = np.clip(U, ph.u_lb, ph.u_ub)
+        Xs.append(X)
+        Us.append(U)
+        Ts.append(T)
+        x = X[-1].copy()
+    return Xs, Us, Ts
+
+
+def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):
+    """Controls that produce ``qdd`` through Eq. 18–19 (object wrench split on the contacts by least squares)."""
+    from .model import spatial as sp
+
+    def a_hat(ref, vref, w, acc, dw):
+        # inverse of spatial.classical_acceleration
+        return np.array([dw, acc[0] + dw * ref[1] + w * vref[1], acc[1] - dw * ref[0] - w * vref[0]])
+
+    a_r = a_hat((q[0], q[1]), (v[0], v[1]), v[2], qdd[:2], qdd[2])
+    I_r, p_r = body.spatial_inertia_r(q), body.bias_r(q, v)
+    if ph.case == "I":
+        F_r = I_r @ a_r + p_r
+        F_o = np.zeros(3)
+    else:
+        a_o = a_hat((q[3], q[4]), (v[3], v[4]), v[5], qdd[3:5], qdd[5])
+        F_o = body.spatial_inertia_o(q) @ a_o + body.bias_o(q, v)
+        F_r = I_r @ a_r + p_r + F_o
+    f_r = np.array([F_r[0] - sp.cross2((q[0], q[1]), (F_r[1], F_r[2])), F_r[1], F_r[2]])
+    if ph.case == "I":
+        return f_r
+    f_o = np.array([F_o[0] - sp.cross2((q[3], q[4]), (F_o[1], F_o[2])), F_o[1], F_o[2]])
+    out = [f_r, f_o]
+    ncont = (ph.nu - 6) // 2
+    if ncont:
+        locs = [body.object_contact_local, body.object_far_corner_local][:ncont]
+        G = np.zeros((3, 2 * ncont))
+        for j, loc in enumerate(locs):
+            for k, unit in enumerate(((1.0, 0.0), (0.0, 1.0))):
+                w = cs.grasp_map_wrench(body, q, [(loc, unit)])
+                G[:, 2 * j + k] = [float(e) for e in w]
+        fc, *_ = np.linalg.lstsq(G, f_o, rcond=None)
+        out.append(fc)
+    return np.concatenate(out)
+
+
+# --------------------------------------------------------------------------- FT-CDDP problem
+def to_solver_problem(ocp: TaskOCP, durations: list[float] | None = None):
+    """The same OCP as :class:`expert.solver.Problem` for FT-CDDP."""
+    from .solver import CasadiActionModel, Phase, Problem, ResetMap
+
+    phases = []
+    for i, ph in enumerate(ocp.phases):
+        model = CasadiActionModel(x=ph.x, u=ph.u, dt=ph.dt, x_next=ph.x_next, running_cost=ph.running_cost,
+                                  terminal_cost=ph.terminal_cost, eq=ph.eq, ineq=ph.ineq,
+                                  terminal_eq=ph.terminal_eq, name=ph.name)
+        T = ph.duration if durations is None else durations[i]
+        phases.append(Phase(model, n_knots=ph.n_knots, duration=T, t_min=ph.t_min, t_max=ph.t_max,
+                            u_lb=ph.u_lb, u_ub=ph.u_ub))
+    resets = [None if r is None else ResetMap(x=r[0], x_plus=r[1], name=r[2]) for r in ocp.resets]
+    return Problem(ocp.x0, phases=phases, resets=resets)
+
+
+# --------------------------------------------------------------------------- IPOPT transcription
+@dataclass
+class IpoptResult:
+    status: str
+    success: bool
+    xs: list[np.ndarray]
+    us: list[np.ndarray]
+    durations: list[float]
+    cost: float
+    iterations: int
+    solve_time_s: float
+    max_eq_violation: float
+    max_ineq_violation: float
+    message: str
+
+
+def solve_ipopt(ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000, print_level: int = 0) -> IpoptResult:
+    """Multiple shooting with exactly the discrete dynamics, costs, constraints, bounds and free
+    durations FT-CDDP sees (``x_{k+1} = f(x_k, u_k, T/N)`` as equality constraints)."""
+    import time
+
+    w, w0, lbw, ubw = [], [], [], []
+    g, lbg, ubg = [], [], []
+    J = 0
+    Xs0, Us0, Ts0 = init if init is not None else initial_guess(ocp)
+    Xv, Uv, Tv = [], [], []
+    x_prev_end = None
+    for i, ph in enumerate(ocp.phases):
+        N = ph.n_knots
+        T = ca.MX.sym(f"T{i}")
+        w.append(T)
+        w0.append([Ts0[i]])
+        lbw.append([ph.t_min])
+        ubw.append([ph.t_max])
+        dt = T / N
+        F = ca.Function("f", [ph.x, ph.u, ph.dt], [ph.x_next, ph.running_cost,
+                                                    ph.eq if ph.eq is not None else ca.SX(0, 1),
+                                                    ph.ineq if ph.ineq is not None else ca.SX(0, 1)])
+        Ft = ca.Function("t", [ph.x, ph.dt], [ph.terminal_cost, ph.terminal_eq if ph.terminal_eq is not None else ca.SX(0, 1)])
+        X = [ca.MX.sym(f"X{i}_{k}", NX) for k in range(N + 1)]
+        U = [ca.MX.sym(f"U{i}_{k}", ph.nu) for k in range(N)]
+        for k in range(N + 1):
+            w.append(X[k])
+            w0.append(Xs0[i][k])
+            lbw.append([-np.inf] * NX)
+            ubw.append([np.inf] * NX)
+        for k in range(N):
+            w.append(U[k])
+            w0.append(Us0[i][k])
+            lbw.append(ph.u_lb)
+            ubw.append(ph.u_ub)
+        # initial condition / reset
+        if i == 0:
+            start = ocp.x0
+        elif ocp.resets[i] is None:
+            start = x_prev_end
+        else:
+            start = ca.Function("r", [ocp.resets[i][0]], [ocp.resets[i][1]])(x_prev_end)
+        g.append(X[0] - start)
+        lbg.append([0.0] * NX)
+        ubg.append([0.0] * NX)
+        for k in range(N):
+            xn, l, ge, gi = F(X[k], U[k], dt)
+            J = J + l
+            g.append(X[k + 1] - xn)
+            lbg.append([0.0] * NX)
+            ubg.append([0.0] * NX)
+            if ge.numel():
+                g.append(ge)
+                lbg.append([0.0] * ge.numel())
+                ubg.append([0.0] * ge.numel())
+            if gi.numel():
+                g.append(gi)
+                lbg.append([-np.inf] * gi.numel())
+                ubg.append([0.0] * gi.numel())
+        lf, te = Ft(X[N], dt)
+        J = J + lf
+        if te.numel():
+            g.append(te)
+            lbg.append([0.0] * te.numel())
+            ubg.append([0.0] * te.numel())
+        x_prev_end = X[N]
+        Xv.append(X)
+        Uv.append(U)
+        Tv.append(T)
+    wv = ca.vertcat(*w)
+    gv = ca.vertcat(*g)
+    nlp = {"x": wv, "f": J, "g": gv}
+    opts = {"ipopt.tol": tol, "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": max_iter,
+            "ipopt.print_level": print_level, "print_time": False, "ipopt.mu_strategy": "adaptive"}
+    solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
+    lbg_, ubg_ = np.concatenate(lbg), np.concatenate(ubg)
+    t0 = time.perf_counter()
+    sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
+                 ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=lbg_, ubg=ubg_)
+    elapsed = time.perf_counter() - t0
+    st = solver.stats()
+    wopt = np.asarray(sol["x"]).ravel()
+    gval = np.asarray(sol["g"]).ravel()
+    eqm = lbg_ == ubg_
+    eqv = float(np.max(np.abs(gval[eqm] - lbg_[eqm]))) if eqm.any() else 0.0
+    inv = float(np.max(np.maximum(gval[~eqm] - ubg_[~eqm], 0.0))) if (~eqm).any() else 0.0
+    # unpack
+    fx = ca.Function("unpack", [wv], [ca.vertcat(*[ca.vertcat(*X) for X in Xv]),
+                                      ca.vertcat(*[ca.vertcat(*U) for U in Uv]), ca.vertcat(*Tv)])
+    Xa, Ua, Ta = (np.asarray(a).ravel() for a in fx(wopt))
+    xs, us = [], []
+    ox = ou = 0
+    for ph in ocp.phases:
+        N = ph.n_knots
+        xs.append(Xa[ox: ox + (N + 1) * NX].reshape(N + 1, NX))
+        us.append(Ua[ou: ou + N * ph.nu].reshape(N, ph.nu))
+        ox += (N + 1) * NX
+        ou += N * ph.nu
+    rs = st.get("return_status", "")
+    return IpoptResult(status=rs, success=bool(st.get("success", False)), xs=xs, us=us,
+                       durations=[float(t) for t in Ta], cost=float(sol["f"]), iterations=int(st.get("iter_count", -1)),
+                       solve_time_s=elapsed, max_eq_violation=eqv, max_ineq_violation=inv, message=rs)
+
+
+__all__ = ["ROBOT_LIMITS", "Weights", "PhaseOCP", "TaskOCP", "build_ocp", "initial_guess", "to_solver_problem",
+           "solve_ipopt", "IpoptResult", "math"]
