@@ -1,0 +1,1 @@
+"""dyngrasp expert: hybrid model, multi-phase OCP and the FT-CDDP solver (see ``expert.solver``)."""

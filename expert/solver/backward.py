@@ -1,0 +1,238 @@
+"""Backward pass of FT-CDDP (Eq. 10-17), compiled with numba.
+
+Per knot the constrained QP of Eq. (14-15) is solved in its condensed form: the dual blocks of the KKT
+matrix (15) are ``-mu I``, so eliminating ``[delta lambda; delta nu]_A`` (Schur complement) is exact and
+leaves ``Q_uu + g_u^T g_u / mu + [h_u]_A^T [h_u]_A / mu``; the multiplier steps follow as
+``delta lambda = (g + g_x dx + g_u du) / mu + lambda' - lambda`` (done implicitly by the outer update).
+Those AL terms are assembled in :func:`al_stage_terms` before the recursion.
+
+Free durations: the phase duration ``T`` is carried as an extra constant state ``y = (x, T)`` with
+``T' = T``, so the recursion propagates ``V_t, V_tx, V_tt`` (Eq. 16) alongside ``V_x, V_xx``; at the
+first knot of a free phase ``T`` is eliminated by Eq. (17), clamped to ``[t_min, t_max]``
+(:func:`eliminate_duration`).  The later phase's duration is therefore eliminated before the earlier
+phase is processed, and its update becomes an affine law in the state entering the phase.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, fastmath=False)
+def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
+    """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
+
+    ``fz`` (N, nx, nz) dynamics Jacobian w.r.t. ``z = (x, T, u)``; ``Lz``, ``Lzz`` gradient and Hessian
+    of the stage AL merit (Eq. 11); ``fzz`` the dynamics tensor when ``exact`` (full DDP).  ``Vy_in``,
+    ``Vyy_in`` the value at the phase end, ``p_in`` the adjoint (exact gradient) at the phase end.
+    Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max)``.
+    """
+    N, nx, nz = fz.shape
+    ny = nx + 1
+    Vy = Vy_in.copy()
+    Vyy = Vyy_in.copy()
+    p = p_in.copy()
+    A = np.zeros((ny, ny))
+    B = np.zeros((ny, nu))
+    A[nx, nx] = 1.0
+    VA = np.zeros((ny, ny))
+    VB = np.zeros((ny, nu))
+    Qy = np.zeros(ny)
+    Qu = np.zeros(nu)
+    Qyy = np.zeros((ny, ny))
+    Quu = np.zeros((nu, nu))
+    Quy = np.zeros((nu, ny))
+    Lc = np.zeros((nu, nu))
+    pn = np.zeros(ny)
+    dV1 = 0.0
+    dV2 = 0.0
+    gmax = 0.0
+    for n in range(N - 1, -1, -1):
+        for i in range(nx):
+            for a in range(ny):
+                A[i, a] = fz[n, i, a]
+            for b in range(nu):
+                B[i, b] = fz[n, i, ny + b]
+        # Q gradients and the exact adjoint gradient (first-order stationarity, independent of reg)
+        for a in range(ny):
+            s = Lz[n, a]
+            t = Lz[n, a]
+            for i in range(ny):
+                s += A[i, a] * Vy[i]
+                t += A[i, a] * p[i]
+            Qy[a] = s
+            pn[a] = t
+        for b in range(nu):
+            s = Lz[n, ny + b]
+            t = Lz[n, ny + b]
+            for i in range(ny):
+                s += B[i, b] * Vy[i]
+                t += B[i, b] * p[i]
+            Qu[b] = s
+            if abs(t) > gmax:
+                gmax = abs(t)
+        for a in range(ny):
+            p[a] = pn[a]
+        # Hessians
+        for i in range(ny):
+            for a in range(ny):
+                s = 0.0
+                for j in range(ny):
+                    s += Vyy[i, j] * A[j, a]
+                VA[i, a] = s
+            for b in range(nu):
+                s = 0.0
+                for j in range(ny):
+                    s += Vyy[i, j] * B[j, b]
+                VB[i, b] = s
+        for a in range(ny):
+            for c in range(ny):
+                s = Lzz[n, a, c]
+                for i in range(ny):
+                    s += A[i, a] * VA[i, c]
+                Qyy[a, c] = s
+        for b in range(nu):
+            for c in range(nu):
+                s = Lzz[n, ny + b, ny + c]
+                for i in range(ny):
+                    s += B[i, b] * VB[i, c]
+                Quu[b, c] = s
+            for c in range(ny):
+                s = Lzz[n, ny + b, c]
+                for i in range(ny):
+                    s += B[i, b] * VA[i, c]
+                Quy[b, c] = s
+        if exact:
+            for i in range(nx):
+                w = Vy[i]
+                if w != 0.0:
+                    for a in range(ny):
+                        for c in range(ny):
+                            Qyy[a, c] += w * fzz[n, i, a, c]
+                    for b in range(nu):
+                        for c in range(nu):
+                            Quu[b, c] += w * fzz[n, i, ny + b, ny + c]
+                        for c in range(ny):
+                            Quy[b, c] += w * fzz[n, i, ny + b, c]
+        # Cholesky of Quu + reg I
+        for b in range(nu):
+            for c in range(b + 1):
+                s = Quu[b, c] + (reg if b == c else 0.0)
+                for m in range(c):
+                    s -= Lc[b, m] * Lc[c, m]
+                if b == c:
+                    if not (s > 1e-14):
+                        return n, Vy, Vyy, p, dV1, dV2, gmax
+                    Lc[b, b] = np.sqrt(s)
+                else:
+                    Lc[b, c] = s / Lc[c, c]
+        # k = -Quu^-1 Qu, K = -Quu^-1 Quy (column by column)
+        for col in range(ny + 1):
+            # forward substitution
+            for b in range(nu):
+                s = -(Qu[b] if col == ny else Quy[b, col])
+                for m in range(b):
+                    s -= Lc[b, m] * _tmp_get(k, K, n, m, col, ny)
+                _tmp_set(k, K, n, b, col, ny, s / Lc[b, b])
+            for b in range(nu - 1, -1, -1):
+                s = _tmp_get(k, K, n, b, col, ny)
+                for m in range(b + 1, nu):
+                    s -= Lc[m, b] * _tmp_get(k, K, n, m, col, ny)
+                _tmp_set(k, K, n, b, col, ny, s / Lc[b, b])
+        # value update (uses the unregularised Quu)
+        for a in range(ny):
+            s = Qy[a]
+            for b in range(nu):
+                qk = 0.0
+                for c in range(nu):
+                    qk += Quu[b, c] * k[n, c]
+                s += K[n, b, a] * (qk + Qu[b]) + Quy[b, a] * k[n, b]
+            Vy[a] = s
+        for a in range(ny):
+            for c in range(a, ny):
+                s = Qyy[a, c]
+                for b in range(nu):
+                    qK = 0.0
+                    for d in range(nu):
+                        qK += Quu[b, d] * K[n, d, c]
+                    s += K[n, b, a] * (qK + Quy[b, c]) + Quy[b, a] * K[n, b, c]
+                Vyy[a, c] = s
+                Vyy[c, a] = s
+        for b in range(nu):
+            qk = 0.0
+            for c in range(nu):
+                qk += Quu[b, c] * k[n, c]
+            dV1 += k[n, b] * Qu[b]
+            dV2 += 0.5 * k[n, b] * qk
+    return -1, Vy, Vyy, p, dV1, dV2, gmax
+
+
+@nb.njit(inline="always")
+def _tmp_get(k, K, n, b, col, ny):
+    if col == ny:
+        return k[n, b]
+    return K[n, b, col]
+
+
+@nb.njit(inline="always")
+def _tmp_set(k, K, n, b, col, ny, v):
+    if col == ny:
+        k[n, b] = v
+    else:
+        K[n, b, col] = v
+
+
+def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool,
+                       reg: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """Eq. (17) at the first knot of a phase: ``dT = -V_tt^-1 (V_t + V_tx dx)``, clamped to the bounds.
+
+    Returns ``(kT, KTx, Vx, Vxx, dV1, dV2)``: the duration law ``dT = alpha kT + KTx dx`` and the value of
+    the phase start as a function of ``x`` alone.  If the clamped step hits a bound the law is constant
+    (``KTx = 0``), as in a box-QP active set; a non-positive ``V_tt`` is regularised by ``reg``.
+    """
+    nx = Vy.shape[0] - 1
+    Vx, Vt = Vy[:nx], Vy[nx]
+    Vxx, Vtx, Vtt = Vyy[:nx, :nx], Vyy[nx, :nx], Vyy[nx, nx]
+    if not free:
+        return 0.0, np.zeros(nx), Vx.copy(), Vxx.copy(), 0.0, 0.0
+    Vtt_r = Vtt + reg * max(1.0, abs(Vtt))
+    if Vtt_r <= 1e-12 * (1.0 + abs(Vt)):
+        # no curvature: gradient step limited to a tenth of the admissible interval
+        kT = -np.sign(Vt) * 0.1 * (t_max - t_min)
+        KTx = np.zeros(nx)
+    else:
+        kT = -Vt / Vtt_r
+        KTx = -Vtx / Vtt_r
+    if T + kT >= t_max:
+        kT, KTx = t_max - T, np.zeros(nx)
+    elif T + kT <= t_min:
+        kT, KTx = t_min - T, np.zeros(nx)
+    Vx0 = Vx + Vtx * kT + KTx * (Vt + Vtt * kT)
+    Vxx0 = Vxx + np.outer(Vtx, KTx) + np.outer(KTx, Vtx) + Vtt * np.outer(KTx, KTx)
+    return kT, KTx, Vx0, 0.5 * (Vxx0 + Vxx0.T), Vt * kT, 0.5 * Vtt * kT * kT
+
+
+def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarray, h: np.ndarray,
+                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float):
+    """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
+
+    ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +
+    h_z^T lam_hat_I`` and generalised Hessian ``l_zz + g_z^T g_z / mu + [h_z]_A^T [h_z]_A / mu`` (the
+    constraint curvature weighted by ``lam_hat`` is already inside ``lzz`` when full DDP is used).
+    Returns ``(Lz, Lzz, lam_hat_eq, lam_hat_in)``.
+    """
+    Lz = lz.copy()
+    Lzz = lzz.copy()
+    lh_eq = lam_eq + g / mu
+    if g.shape[1]:
+        Lz += np.einsum("nc,ncz->nz", lh_eq, gz)
+        Lzz += np.einsum("ncz,ncw->nzw", gz, gz) / mu
+    v = lam_in + h / mu
+    act = v > 0.0
+    lh_in = np.where(act, v, 0.0)
+    if h.shape[1]:
+        Lz += np.einsum("nc,ncz->nz", lh_in, hz)
+        hza = hz * act[:, :, None]
+        Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
+    return Lz, Lzz, lh_eq, lh_in

@@ -1,0 +1,126 @@
+"""Small reference problems for the solver's tests and benchmark (no palm, no task knowledge).
+
+* :func:`lq_problem`: linear dynamics, quadratic cost (discrete Riccati is the reference).
+* :func:`pendulum_problem`: nonlinear swing-up, optionally with control bounds, a velocity limit
+  (state inequality) and a "power" equality ``v - tau * omega = 0`` on an auxiliary control ``v``.
+* :func:`double_integrator_free_time`: rest-to-rest over ``d`` with cost ``sum (c + u^2/2) dt``; exact
+  zero-order-hold discretisation, so the discrete optimum is ``T_N* = (18 d^2 / (c (1 - 1/N^2)))^(1/4)``.
+* :func:`impact_pendulum_problem`: a pendulum swings into a wall (free duration, guard as terminal
+  equality), bounces through a reset map (restitution ``e``, the state grows by the impact velocity),
+  and swings to rest; optionally a third, fixed-duration holding phase.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .casadi_model import CasadiActionModel
+from .problem import Phase, Problem, ResetMap
+
+GRAV = 9.81
+DAMP = 0.1
+
+
+def lq_problem(N: int = 40, seed: int = 0):
+    """Random stable-ish LQ problem; returns ``(problem, A, B, Q, R, Qf, dt)``."""
+    rng = np.random.default_rng(seed)
+    nx, nu, dt = 4, 2, 0.05
+    A = np.eye(nx) + dt * rng.normal(size=(nx, nx))
+    B = dt * rng.normal(size=(nx, nu))
+    M = rng.normal(size=(nx, nx))
+    Q = M @ M.T * 0.1 + np.eye(nx) * 0.1
+    R = np.eye(nu) * 0.5
+    Qf = np.eye(nx) * 10.0
+    x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
+    model = CasadiActionModel(x, u, h, x_next=ca.DM(A) @ x + ca.DM(B) @ u,
+                              running_cost=0.5 * ca.bilin(ca.DM(Q), x, x) + 0.5 * ca.bilin(ca.DM(R), u, u),
+                              terminal_cost=0.5 * ca.bilin(ca.DM(Qf), x, x), name="lq")
+    x0 = rng.normal(size=nx)
+    return Problem(x0, [Phase(model, N, N * dt)]), A, B, Q, R, Qf, dt
+
+
+def _pendulum_accel(th, om, tau):
+    return tau - GRAV * ca.sin(th) - DAMP * om
+
+
+def pendulum_model(omega_max: float | None = None, power_eq: bool = False, name: str = "pendulum",
+                   w_terminal: float = 100.0) -> CasadiActionModel:
+    x = ca.SX.sym("x", 2)
+    nu = 2 if power_eq else 1
+    u = ca.SX.sym("u", nu)
+    dt = ca.SX.sym("dt")
+    th, om, tau = x[0], x[1], u[0]
+    om_n = om + dt * _pendulum_accel(th, om, tau)
+    x_next = ca.vertcat(th + dt * om_n, om_n)  # semi-implicit Euler
+    l = dt * (0.5 * tau**2 + 0.05 * om**2)
+    eq = None
+    if power_eq:
+        v = u[1]
+        l += dt * 0.5 * v**2
+        eq = v - tau * om
+    ineq = None if omega_max is None else ca.vertcat(om - omega_max, -om - omega_max)
+    lf = 0.5 * w_terminal * ((th - np.pi) ** 2 + om**2)
+    return CasadiActionModel(x, u, dt, x_next=x_next, running_cost=l, terminal_cost=lf, eq=eq, ineq=ineq,
+                             name=name)
+
+
+def pendulum_problem(N: int = 60, T: float = 3.0, tau_max: float | None = None, omega_max: float | None = None,
+                     power_eq: bool = False) -> Problem:
+    model = pendulum_model(omega_max=omega_max, power_eq=power_eq)
+    nu = model.nu
+    lb = ub = None
+    if tau_max is not None:
+        lb = np.full(nu, -np.inf)
+        ub = np.full(nu, np.inf)
+        lb[0], ub[0] = -tau_max, tau_max
+    return Problem(np.zeros(2), [Phase(model, N, T, u_lb=lb, u_ub=ub)])
+
+
+def double_integrator_free_time(N: int = 40, d: float = 1.0, c: float = 1.0, T0: float = 1.0,
+                                t_min: float = 0.2, t_max: float = 10.0) -> Problem:
+    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    x_next = ca.vertcat(x[0] + dt * x[1] + 0.5 * dt**2 * u[0], x[1] + dt * u[0])  # exact ZOH
+    model = CasadiActionModel(x, u, dt, x_next=x_next, running_cost=dt * (c + 0.5 * u[0] ** 2),
+                              terminal_eq=ca.vertcat(x[0] - d, x[1]), name="double_integrator")
+    return Problem(np.zeros(2), [Phase(model, N, T0, t_min=t_min, t_max=t_max)])
+
+
+def double_integrator_T_star(d: float, c: float, N: int | None = None) -> float:
+    """Continuous optimum ``(18 d^2 / c)^(1/4)``; with ``N`` the exact optimum of the ZOH discretisation."""
+    corr = 1.0 if N is None else 1.0 - 1.0 / N**2
+    return (18.0 * d**2 / (c * corr)) ** 0.25
+
+
+WALL = 1.2  # wall angle [rad]
+RESTITUTION = 0.5
+
+
+def impact_pendulum_problem(n_knots=(40, 40), three_phases: bool = False, tau_max: float = 8.0,
+                            T_guess=(0.8, 1.0)) -> Problem:
+    """Swing into a wall at ``theta = WALL``, bounce (``omega+ = -e omega-``), come to rest at 0."""
+    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    th, om, tau = x[0], x[1], u[0]
+    om_n = om + dt * _pendulum_accel(th, om, tau)
+    f1 = ca.vertcat(th + dt * om_n, om_n)
+    # phase 1: reach the wall (guard as terminal equality) at a speed near 3 rad/s
+    m1 = CasadiActionModel(x, u, dt, x_next=f1, running_cost=dt * (0.5 * tau**2 + 0.5),
+                           terminal_cost=5.0 * (om - 3.0) ** 2, terminal_eq=th - WALL, name="approach")
+    # phase 2 state (theta, omega, omega_impact): the reset map changes nx from 2 to 3
+    x3 = ca.SX.sym("x3", 3)
+    th3, om3, omi = x3[0], x3[1], x3[2]
+    om3_n = om3 + dt * _pendulum_accel(th3, om3, tau)
+    f2 = ca.vertcat(th3 + dt * om3_n, om3_n, omi)
+    lf2 = 50.0 * (th3**2 + om3**2) if not three_phases else 10.0 * (th3 - 0.3) ** 2
+    m2 = CasadiActionModel(x3, u, dt, x_next=f2, running_cost=dt * (0.5 * tau**2 + 0.1 * omi**2 + 0.2),
+                           terminal_cost=lf2, ineq=th3 - WALL, name="rebound")
+    reset = ResetMap(x=x, x_plus=ca.vertcat(th, -RESTITUTION * om, om), name="wall_impact")
+    phases = [Phase(m1, n_knots[0], T_guess[0], t_min=0.3, t_max=3.0, u_lb=-tau_max, u_ub=tau_max),
+              Phase(m2, n_knots[1], T_guess[1], t_min=0.3, t_max=3.0, u_lb=-tau_max, u_ub=tau_max)]
+    resets: list = [reset]
+    if three_phases:
+        m3 = CasadiActionModel(x3, u, dt, x_next=f2, running_cost=dt * (0.5 * tau**2 + 5.0 * th3**2 + 0.5 * om3**2),
+                               terminal_cost=50.0 * (th3**2 + om3**2), name="hold")
+        phases.append(Phase(m3, n_knots[2], 1.0, u_lb=-tau_max, u_ub=tau_max))
+        resets.append(None)
+    return Problem(np.array([0.0, 0.0]), phases, resets)

@@ -1,0 +1,103 @@
+"""Forward pass of FT-CDDP: nonlinear multi-phase rollout with the feedback law and the AL merit.
+
+The rollout of Algorithm 1 with the line-search step ``alpha`` applied to the feedforward of the
+controls *and* of the durations: ``T_i <- clip(T_i + alpha kT_i + KTx_i dx_0^i, t_min, t_max)``, then
+``u_k = ubar_k + alpha k_k + K_k [x_k - xbar_k; T_i - Tbar_i]`` with ``dt_i = T_i / N_i``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import Problem
+
+
+@dataclass
+class Trajectory:
+    """Current iterate: per-phase rollouts (states, controls, constraint values) and durations."""
+
+    X: list[np.ndarray]
+    U: list[np.ndarray]
+    T: np.ndarray
+    l: list[np.ndarray]
+    g: list[np.ndarray]
+    h: list[np.ndarray]  # model inequalities then control bounds, (N, nh + nb)
+    lf: np.ndarray
+    te: list[np.ndarray]
+
+    def cost(self) -> float:
+        return float(sum(float(np.sum(li)) for li in self.l) + float(np.sum(self.lf)))
+
+
+@dataclass
+class Gains:
+    k: list[np.ndarray]
+    K: list[np.ndarray]
+    kT: np.ndarray
+    KTx: list[np.ndarray]
+
+
+@dataclass
+class Multipliers:
+    eq: list[np.ndarray]
+    ineq: list[np.ndarray]
+    te: list[np.ndarray]
+
+    def copy(self) -> Multipliers:
+        return Multipliers([a.copy() for a in self.eq], [a.copy() for a in self.ineq], [a.copy() for a in self.te])
+
+
+def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ubar: list[np.ndarray],
+            Tbar: np.ndarray, gains: Gains, alpha: float) -> Trajectory | None:
+    """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers."""
+    X, U, ls, gs, hs, lfs, tes = [], [], [], [], [], [], []
+    T = Tbar.copy()
+    x0 = problem.x0
+    for i, ph in enumerate(problem.phases):
+        if i > 0:
+            r = problem.resets[i - 1]
+            x0 = X[-1][-1] if r is None else r(X[-1][-1])
+            if not np.all(np.isfinite(x0)):
+                return None
+        dx0 = x0 - Xbar[i][0]
+        if ph.free:
+            T[i] = min(max(Tbar[i] + alpha * gains.kT[i] + float(gains.KTx[i] @ dx0), ph.t_min), ph.t_max)
+        ro = ph.model.rollout(x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i],
+                              T[i] / ph.n_knots)
+        if not (np.all(np.isfinite(ro.X)) and np.all(np.isfinite(ro.U))):
+            return None
+        X.append(ro.X)
+        U.append(ro.U)
+        ls.append(ro.l)
+        gs.append(ro.g)
+        hs.append(np.concatenate([ro.h, ph.bound_residual(ro.U)], axis=1) if ph.nb else ro.h)
+        lfs.append(ro.lf)
+        tes.append(ro.te)
+    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes)
+
+
+def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
+    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser)."""
+    m = traj.cost()
+    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te):
+        if g.size:
+            m += 0.5 * mu * (float(np.sum((lam + g / mu) ** 2)) - float(np.sum(lam**2)))
+    for h, lam in zip(traj.h, mult.ineq):
+        if h.size:
+            m += 0.5 * mu * (float(np.sum(np.maximum(lam + h / mu, 0.0) ** 2)) - float(np.sum(lam**2)))
+    return m
+
+
+def violations(traj: Trajectory) -> tuple[float, float]:
+    """``(max |g|, max [h]_+)`` over path and terminal equalities, path inequalities and control bounds."""
+    eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] or [0.0])
+    ineq = max([float(np.max(h)) for h in traj.h if h.size] or [0.0])
+    return eq, max(ineq, 0.0)
+
+
+def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
+    """``max |min(-h, lam_hat)|``: zero iff ``h <= 0``, ``lam_hat >= 0`` and ``lam_hat h = 0``."""
+    vals = [float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in) if h.size]
+    return max(vals or [0.0])

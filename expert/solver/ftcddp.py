@@ -1,0 +1,340 @@
+"""FT-CDDP: free-terminal-time constrained multi-phase DDP (Section V, Algorithm 1).
+
+Outer loop (Algorithm 1) around
+  1. derivatives of every phase, batched over its knots (one casadi ``map`` call per phase);
+  2. backward pass: per knot the PDAL QP of Eq. (14-15) in condensed form (:mod:`.backward`), value
+     derivatives in time ``V_t, V_tx, V_tt`` (Eq. 16) and the duration update of Eq. (17) at each
+     phase start, clamped to ``[t_min, t_max]``; phases are processed last to first through the reset
+     maps, so a later phase's duration is eliminated before the earlier phase is processed;
+  3. forward pass: nonlinear rollout with the feedback law, backtracking line search on the
+     augmented-Lagrangian merit (the step scales the duration change too);
+  4. outer AL updates (bound-constrained-Lagrangian style): once the merit is stationary to ``omega``
+     the multipliers take their first-order update ``lam <- [lam + c/mu]`` and, if the violation did not
+     fall by ``feas_decrease``, the penalty parameter ``mu`` is decreased (the penalty ``1/mu`` grows).
+
+Second-order terms: ``hessian="exact"`` (default) is full DDP -- the dynamics tensor ``f_zz`` contracted
+with ``V_x'``, the reset-map Hessian with ``V_x`` of the next phase and the constraint curvature weighted
+by the multiplier estimates are all included.  ``hessian="gauss_newton"`` (iLQR) drops exactly those
+three terms, on request only.  Control bounds are inequality constraints of the AL (not a box-QP).
+
+Stopping: ``|J_n - J_{n-1}| < tol_cost`` AND ``max(max|g|, max[h]_+) <= tol_feasibility`` AND
+``KKT <= tol_stationarity`` where KKT is the larger of the exact gradient of the Lagrangian w.r.t. all
+controls and the free durations (projected on the duration bounds) and the complementarity residual
+``max |min(-h, lam)|``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .backward import al_stage_terms, backward_phase, eliminate_duration
+from .forward import Gains, Multipliers, Trajectory, complementarity, merit, rollout, violations
+from .problem import Problem
+from .result import IterationRecord, SolverResult, SolverStatus
+
+
+@dataclass
+class SolverOptions:
+    """Tolerances and schedules of FT-CDDP (all configurable)."""
+
+    max_iterations: int = 200
+    tol_cost: float = 1e-9
+    tol_feasibility: float = 1e-6
+    tol_stationarity: float = 1e-6
+    hessian: str = "exact"  # "exact" (full DDP) or "gauss_newton" (iLQR)
+    mu0: float = 1e-1  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
+    mu_factor: float = 0.1
+    mu_min: float = 1e-9
+    omega0: float = 1e-2  # inner (AL-merit) stationarity needed before the first multiplier update
+    omega_factor: float = 0.1
+    feas_decrease: float = 0.25  # required violation decrease between multiplier updates
+    reg0: float = 1e-9
+    reg_min: float = 1e-12
+    reg_max: float = 1e10
+    reg_factor: float = 10.0
+    ls_c1: float = 1e-4
+    ls_factor: float = 0.5
+    ls_min_step: float = 1e-4
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.hessian not in ("exact", "gauss_newton"):
+            raise ValueError(f"SolverOptions.hessian: 'exact' or 'gauss_newton', got {self.hessian!r}")
+        for name in ("tol_cost", "tol_feasibility", "tol_stationarity", "mu0", "mu_min"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SolverOptions.{name}: must be > 0")
+        if not 0 < self.mu_factor < 1:
+            raise ValueError("SolverOptions.mu_factor: must be in (0, 1)")
+        if self.max_iterations < 0:
+            raise ValueError("SolverOptions.max_iterations: must be >= 0")
+
+
+@dataclass
+class _Backward:
+    gains: Gains
+    dV1: float
+    dV2: float
+    grad_max: float
+    lam_hat: Multipliers
+
+
+def _check_array(a, shape: tuple[int, ...], field: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{field}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{field}: contains NaN or inf")
+    return arr
+
+
+class FTCDDP:
+    """Free-terminal constrained multi-phase DDP.  ``FTCDDP(options).solve(problem, init)``."""
+
+    def __init__(self, options: SolverOptions | None = None) -> None:
+        self.options = options or SolverOptions()
+
+    # ------------------------------------------------------------------ initial guess
+    def _initial(self, problem: Problem, init):
+        phases = problem.phases
+        T = problem.durations()
+        mult = Multipliers([np.zeros((p.n_knots, p.model.ng)) for p in phases],
+                           [np.zeros((p.n_knots, p.model.nh + p.nb)) for p in phases],
+                           [np.zeros(p.model.nte) for p in phases])
+        mu = self.options.mu0
+        Xbar = [np.zeros((p.n_knots + 1, p.nx)) for p in phases]
+        K = [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in phases]
+        if init is None:
+            U = [np.clip(np.zeros((p.n_knots, p.nu)), p.u_lb, p.u_ub) for p in phases]
+        elif isinstance(init, SolverResult):
+            if len(init.us) != len(phases):
+                raise ValueError(f"init.us: result has {len(init.us)} phases, problem has {len(phases)}")
+            U = [_check_array(init.us[i], (p.n_knots, p.nu), f"init.us[{i}]") for i, p in enumerate(phases)]
+            Xbar = [_check_array(init.xs[i], (p.n_knots + 1, p.nx), f"init.xs[{i}]") for i, p in enumerate(phases)]
+            K = [_check_array(init.K[i], (p.n_knots, p.nu, p.nx + 1), f"init.K[{i}]") for i, p in enumerate(phases)]
+            T = np.array([min(max(float(d), p.t_min), p.t_max) if p.free else p.duration
+                          for d, p in zip(_check_array(init.durations, (len(phases),), "init.durations"), phases)])
+            for i, p in enumerate(phases):
+                mult.eq[i] = _check_array(init.eq_multipliers[i], mult.eq[i].shape, f"init.eq_multipliers[{i}]")
+                mult.ineq[i] = _check_array(init.ineq_multipliers[i], mult.ineq[i].shape,
+                                            f"init.ineq_multipliers[{i}]")
+                mult.te[i] = _check_array(init.terminal_multipliers[i], mult.te[i].shape,
+                                          f"init.terminal_multipliers[{i}]")
+            mu = max(float(init.penalty), self.options.mu_min)
+        else:
+            try:
+                Xg, Ug = init
+            except (TypeError, ValueError):
+                raise ValueError("init: expected None, a SolverResult or a tuple (X, U) of per-phase lists") from None
+            if len(Ug) != len(phases) or (Xg is not None and len(Xg) != len(phases)):
+                raise ValueError(f"init: expected per-phase lists of length {len(phases)}")
+            U = [_check_array(Ug[i], (p.n_knots, p.nu), f"init U[{i}]") for i, p in enumerate(phases)]
+            if Xg is not None:
+                # single shooting: X is validated; the first rollout is open loop from x0
+                for i, p in enumerate(phases):
+                    _check_array(Xg[i], (p.n_knots + 1, p.nx), f"init X[{i}]")
+        gains = Gains(k=[np.zeros((p.n_knots, p.nu)) for p in phases], K=K, kT=np.zeros(len(phases)),
+                      KTx=[np.zeros(p.nx) for p in phases])
+        traj = rollout(problem, None, Xbar, U, T, gains, 0.0)
+        if traj is None:
+            raise ValueError("init: the initial rollout is not finite (NaN/inf states)")
+        return traj, mult, mu
+
+    # ------------------------------------------------------------------ backward pass
+    def _backward(self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float,
+                  reg: float) -> _Backward | None:
+        second = self.options.hessian == "exact"
+        n = problem.n_phases
+        ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
+        kT = np.zeros(n)
+        lh_eq, lh_in, lh_te = [None] * n, [None] * n, [None] * n
+        dV1 = dV2 = 0.0
+        gmax = 0.0
+        Vx0 = Vxx0 = px0 = None
+        for i in range(n - 1, -1, -1):
+            ph = problem.phases[i]
+            m = ph.model
+            N, nx, nh = ph.n_knots, m.nx, m.nh
+            ny = nx + 1
+            dt = traj.T[i] / N
+            v_in = mult.ineq[i] + traj.h[i] / mu
+            w_in = np.maximum(v_in[:, :nh], 0.0)
+            w_eq = mult.eq[i] + traj.g[i] / mu
+            d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
+            hz = d.hz
+            if ph.nb:
+                hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
+            Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz,
+                                                         mult.eq[i], mult.ineq[i], mu)
+            # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
+            s = 1.0 / N
+            fz = d.fz
+            fz[:, :, nx] *= s
+            Lz[:, nx] *= s
+            Lzz[:, nx, :] *= s
+            Lzz[:, :, nx] *= s
+            if second:
+                fzz = d.fzz
+                fzz[:, :, nx, :] *= s
+                fzz[:, :, :, nx] *= s
+            else:
+                fzz = np.zeros((1, 1, 1, 1))
+            # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
+            lh_te[i] = mult.te[i] + traj.te[i] / mu
+            td = m.terminal_diff(traj.X[i][-1], dt, lh_te[i])
+            Vy = td.lfy.copy()
+            Vyy = td.lfyy.copy()
+            if m.nte:
+                Vy += td.tey.T @ lh_te[i]
+                Vyy += td.tey.T @ td.tey / mu
+            Vy[nx] *= s
+            Vyy[nx, :] *= s
+            Vyy[:, nx] *= s
+            p = Vy.copy()
+            if i < n - 1:
+                r = problem.resets[i]
+                if r is None:
+                    Vy[:nx] += Vx0
+                    Vyy[:nx, :nx] += Vxx0
+                    p[:nx] += px0
+                else:
+                    _, J, H = r.diff(traj.X[i][-1], second)
+                    Vy[:nx] += J.T @ Vx0
+                    Vyy[:nx, :nx] += J.T @ Vxx0 @ J
+                    if second:
+                        Vyy[:nx, :nx] += np.einsum("j,jab->ab", Vx0, H)
+                    p[:nx] += J.T @ px0
+            k = np.zeros((N, m.nu))
+            K = np.zeros((N, m.nu, ny))
+            fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(np.ascontiguousarray(fz), Lz, np.ascontiguousarray(Lzz),
+                                                             np.ascontiguousarray(fzz), second, Vy,
+                                                             np.ascontiguousarray(Vyy), p, reg, m.nu, k, K)
+            if fail >= 0:
+                return None
+            kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max,
+                                                               ph.free, reg)
+            px0 = p0[:nx]
+            gmax = max(gmax, gm)
+            if ph.free:
+                gT = p0[nx]
+                at_lo = traj.T[i] <= ph.t_min + 1e-12 and gT > 0
+                at_hi = traj.T[i] >= ph.t_max - 1e-12 and gT < 0
+                if not (at_lo or at_hi):
+                    gmax = max(gmax, abs(gT))
+            ks[i], Ks[i], KTxs[i], kT[i] = k, K, KTx, kTi
+            dV1 += d1 + d1T
+            dV2 += d2 + d2T
+        return _Backward(Gains(ks, Ks, kT, KTxs), dV1, dV2, gmax, Multipliers(lh_eq, lh_in, lh_te))
+
+    # ------------------------------------------------------------------ main loop
+    def solve(self, problem: Problem, init=None) -> SolverResult:
+        """Algorithm 1.  ``init``: ``None``, a :class:`SolverResult` (warm start, e.g. ``res.shifted(1)``)
+        or ``(X, U)`` per-phase lists (``X`` may be ``None``)."""
+        o = self.options
+        if o.hessian == "exact":
+            for i, r in enumerate(problem.resets):
+                if r is not None and not r.has_hessian:
+                    raise ValueError(f"Problem.resets[{i}] ('{r.name}'): no hess given; exact DDP needs it "
+                                     "(or use SolverOptions(hessian='gauss_newton'))")
+        t0 = time.perf_counter()
+        traj, mult, mu = self._initial(problem, init)
+        constrained = any(p.model.ng or p.model.nh or p.nb or p.model.nte for p in problem.phases)
+        reg = o.reg0
+        omega = o.omega0 if init is None or not isinstance(init, SolverResult) else o.tol_stationarity
+        J_prev = np.inf
+        phi = merit(traj, mult, mu)
+        feas_ref = np.inf
+        stalled_updates = 0
+        history: list[IterationRecord] = []
+        status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
+        bw = None
+        alpha = 0.0
+        it = 0
+        kkt = np.inf
+        while True:
+            # backward pass with increasing regularisation until every Q_uu is positive definite
+            bw = None
+            while bw is None:
+                bw = self._backward(problem, traj, mult, mu, reg)
+                if bw is None:
+                    reg = max(reg * o.reg_factor, 1e-8)
+                    if reg > o.reg_max:
+                        break
+            if bw is None:
+                status, message = SolverStatus.DIVERGED, f"regularisation exceeded reg_max={o.reg_max}"
+                break
+            eq_v, in_v = violations(traj)
+            feas = max(eq_v, in_v)
+            comp = complementarity(traj, bw.lam_hat.ineq)
+            kkt = max(bw.grad_max, comp)
+            J = traj.cost()
+            history.append(IterationRecord(it, J, phi, feas, kkt, alpha, 1.0 / mu, reg, traj.T.copy(),
+                                           time.perf_counter() - t0))
+            if o.verbose:
+                print(f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
+                      f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} T={np.array2string(traj.T, precision=5)}")
+            if not np.isfinite(J):
+                status, message = SolverStatus.DIVERGED, "cost is not finite"
+                break
+            if abs(J - J_prev) < o.tol_cost and feas <= o.tol_feasibility and kkt <= o.tol_stationarity:
+                status, message = SolverStatus.CONVERGED, (
+                    f"|dJ|={abs(J - J_prev):.1e} < {o.tol_cost:g}, feasibility {feas:.1e}, KKT {kkt:.1e}")
+                break
+            if it >= o.max_iterations:
+                break
+            # outer AL update once the merit is stationary enough (Algorithm 1 / Eq. 11-13 duals)
+            if constrained and bw.grad_max <= max(omega, o.tol_stationarity) and \
+                    (feas > o.tol_feasibility or comp > o.tol_stationarity):
+                if feas > o.feas_decrease * feas_ref and feas > o.tol_feasibility:
+                    if mu <= o.mu_min:
+                        stalled_updates += 1
+                        if stalled_updates >= 5:
+                            status, message = SolverStatus.INFEASIBLE, (
+                                f"violation {feas:.2e} does not decrease at the largest penalty 1/mu={1 / mu:.1e}")
+                            break
+                    mu = max(mu * o.mu_factor, o.mu_min)
+                mult = bw.lam_hat
+                feas_ref = feas
+                omega = max(omega * o.omega_factor, o.tol_stationarity)
+                phi = merit(traj, mult, mu)
+                it += 1
+                alpha = 0.0
+                continue
+            # forward pass: backtracking line search on the AL merit (step scales the durations too)
+            alpha = 1.0
+            accepted = None
+            while alpha >= o.ls_min_step:
+                cand = rollout(problem, traj, traj.X, traj.U, traj.T, bw.gains, alpha)
+                if cand is not None:
+                    phi_c = merit(cand, mult, mu)
+                    expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
+                    if np.isfinite(phi_c) and (phi_c - phi <= o.ls_c1 * min(expected, 0.0)
+                                               or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
+                        accepted = (cand, phi_c)
+                        break
+                alpha *= o.ls_factor
+            it += 1
+            if accepted is None:
+                alpha = 0.0
+                reg = max(reg * o.reg_factor, 1e-8)
+                if reg > o.reg_max:
+                    status, message = SolverStatus.DIVERGED, "line search failed at maximal regularisation"
+                    break
+                continue
+            J_prev = J
+            traj, phi = accepted
+            reg = max(reg / o.reg_factor, o.reg_min)
+        eq_v, in_v = violations(traj)
+        gains = bw.gains if bw is not None else None
+        n = problem.n_phases
+        return SolverResult(
+            status=status, message=message, xs=traj.X, us=traj.U,
+            k=gains.k if gains else [np.zeros((p.n_knots, p.nu)) for p in problem.phases],
+            K=gains.K if gains else [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in problem.phases],
+            durations=traj.T.copy(),
+            eq_multipliers=bw.lam_hat.eq if bw else mult.eq, ineq_multipliers=bw.lam_hat.ineq if bw else mult.ineq,
+            terminal_multipliers=bw.lam_hat.te if bw else mult.te, cost=traj.cost(), max_eq_violation=eq_v,
+            max_ineq_violation=in_v, stationarity=float(kkt), iterations=it,
+            solve_time_s=time.perf_counter() - t0, penalty=mu, history=history) if n else None

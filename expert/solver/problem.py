@@ -1,0 +1,294 @@
+"""Multi-phase optimal control problem of Section V (Eq. 9): phases, reset maps, action-model interface.
+
+Conventions used throughout the solver
+--------------------------------------
+* A phase ``i`` has ``N_i`` running knots ``k = 0..N_i-1`` and a terminal knot ``N_i``; its time step is
+  ``dt_i = T_i / N_i`` where ``T_i`` is the phase duration (fixed, or free in ``[t_min, t_max]``).
+* Running cost ``l(x_k, u_k, dt)``, dynamics ``x_{k+1} = f(x_k, u_k, dt)``, equality ``g(x_k, u_k, dt) = 0``
+  and inequality ``h(x_k, u_k, dt) <= 0`` path constraints and the control bounds ``u_lb <= u_k <= u_ub``
+  are enforced at the running knots ``k = 0..N_i-1`` of every phase.  The terminal cost
+  ``l_f(x_N, dt)`` and the optional terminal equality ``terminal_eq(x_N, dt) = 0`` act at knot ``N_i``.
+* Between phase ``i`` and ``i+1`` an optional reset map ``x_0^{i+1} = Delta(x_N^i)`` (impact); without one
+  the state is continuous and both phases must have the same ``nx``.
+* Stage derivatives are taken w.r.t. ``z = (x, dt, u)`` (this order), see :class:`StageDerivatives`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class StageDerivatives:
+    """Derivatives of one phase at all running knots, ``z = (x, dt, u)``, ``nz = nx + 1 + nu``.
+
+    ``lzz`` is the Hessian of ``l + w_eq . g + w_ineq . h`` (the constraint curvature weighted by the
+    multiplier estimates passed in); ``fzz`` is the dynamics tensor ``d2 f_i / dz dz`` (``None`` unless
+    second-order terms were requested).
+    """
+
+    f: np.ndarray  # (N, nx)
+    fz: np.ndarray  # (N, nx, nz)
+    l: np.ndarray  # (N,)
+    lz: np.ndarray  # (N, nz)
+    lzz: np.ndarray  # (N, nz, nz)
+    g: np.ndarray  # (N, ng)
+    gz: np.ndarray  # (N, ng, nz)
+    h: np.ndarray  # (N, nh)
+    hz: np.ndarray  # (N, nh, nz)
+    fzz: np.ndarray | None = None  # (N, nx, nz, nz)
+
+
+@dataclass
+class TerminalDerivatives:
+    """Terminal cost / terminal equality derivatives w.r.t. ``y = (x, dt)``."""
+
+    lf: float
+    lfy: np.ndarray  # (ny,)
+    lfyy: np.ndarray  # (ny, ny) Hessian of lf + w_te . te
+    te: np.ndarray  # (nte,)
+    tey: np.ndarray  # (nte, ny)
+
+
+@dataclass
+class Rollout:
+    """Closed-loop rollout of one phase (Algorithm 1, forward loop)."""
+
+    X: np.ndarray  # (N+1, nx)
+    U: np.ndarray  # (N, nu)
+    l: np.ndarray  # (N,)
+    g: np.ndarray  # (N, ng)
+    h: np.ndarray  # (N, nh)
+    lf: float
+    te: np.ndarray  # (nte,)
+
+
+class ActionModel(ABC):
+    """Interface the solver sees (Crocoddyl-like ``calc``/``calcDiff`` split, batched over knots).
+
+    Implementations must return *exact* derivatives; :mod:`expert.solver.derivcheck` checks them.
+    """
+
+    name: str
+    nx: int
+    nu: int
+    ng: int
+    nh: int
+    nte: int
+
+    @abstractmethod
+    def calc_diff(self, X: np.ndarray, U: np.ndarray, dt: float, w_eq: np.ndarray, w_ineq: np.ndarray,
+                  second_order: bool) -> StageDerivatives:
+        """Derivatives at knots ``X[:N], U`` (``X`` may have ``N+1`` rows; the last is ignored)."""
+
+    @abstractmethod
+    def terminal_diff(self, xN: np.ndarray, dt: float, w_te: np.ndarray) -> TerminalDerivatives:
+        """Terminal cost / equality derivatives at ``xN``."""
+
+    @abstractmethod
+    def rollout(self, x0: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray, k: np.ndarray, K: np.ndarray,
+                alpha: float, dT: float, dt: float) -> Rollout:
+        """Nonlinear rollout with ``u_k = ubar_k + alpha k_k + K_k [x_k - xbar_k; dT]``, step ``dt``."""
+
+    @abstractmethod
+    def evaluate(self, X: np.ndarray, U: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+        """``(f, l, g, h)`` at the running knots, and nothing else (no derivatives)."""
+
+
+class ResetMap:
+    """Reset (impact) map ``x+ = Delta(x-)`` between two phases.
+
+    Either casadi: ``ResetMap(x=SX.sym, x_plus=expr)`` (exact Jacobian and Hessian by AD), or plain
+    callables: ``ResetMap(fn=f, jac=J, hess=H, nx_in=.., nx_out=..)`` where ``J(x)`` returns
+    ``(nx_out, nx_in)`` and the optional ``H(x)`` returns ``(nx_out, nx_in, nx_in)``.  A callable map
+    without ``hess`` may only be used with ``SolverOptions(hessian="gauss_newton")`` (checked at solve).
+    """
+
+    def __init__(self, x=None, x_plus=None, name: str = "reset", *, fn: Callable | None = None,
+                 jac: Callable | None = None, hess: Callable | None = None,
+                 nx_in: int | None = None, nx_out: int | None = None) -> None:
+        self.name = name
+        self.is_casadi = x is not None
+        if self.is_casadi:
+            import casadi as ca
+
+            if x_plus is None:
+                raise ValueError(f"ResetMap '{name}': x_plus expression is required with x")
+            x_plus = ca.vec(x_plus)
+            self.nx_in, self.nx_out = int(x.numel()), int(x_plus.numel())
+            J = ca.jacobian(x_plus, x)
+            Hs = ca.jacobian(ca.vec(J), x)
+            self._x_sym, self._x_plus = x, x_plus
+            self.casadi_function = ca.Function(f"{name}_reset", [x], [x_plus])
+            self._fun = ca.Function(f"{name}_reset_d", [x], [x_plus, J, Hs])
+            self.has_hessian = True
+        else:
+            if fn is None or jac is None or nx_in is None or nx_out is None:
+                raise ValueError(f"ResetMap '{name}': give either (x, x_plus) casadi or fn, jac, nx_in, nx_out")
+            self.nx_in, self.nx_out = int(nx_in), int(nx_out)
+            self._fn, self._jac, self._hess = fn, jac, hess
+            self.casadi_function = None
+            self.has_hessian = hess is not None
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.is_casadi:
+            return np.asarray(self.casadi_function(x)).reshape(-1)
+        out = np.asarray(self._fn(x), dtype=float).reshape(-1)
+        if out.shape != (self.nx_out,):
+            raise ValueError(f"ResetMap '{self.name}': fn returned shape {out.shape}, expected ({self.nx_out},)")
+        return out
+
+    def diff(self, x: np.ndarray, second_order: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(x_plus, J, H)`` with ``J`` of shape ``(nx_out, nx_in)`` and ``H`` ``(nx_out, nx_in, nx_in)``."""
+        if self.is_casadi:
+            xp, J, Hs = self._fun(x)
+            H = np.asarray(Hs).reshape(self.nx_out, self.nx_in, self.nx_in, order="F") if second_order else None
+            return np.asarray(xp).reshape(-1), np.asarray(J), H
+        xp = self(x)
+        J = np.asarray(self._jac(x), dtype=float)
+        if J.shape != (self.nx_out, self.nx_in):
+            raise ValueError(f"ResetMap '{self.name}': jac returned shape {J.shape}, "
+                             f"expected ({self.nx_out}, {self.nx_in})")
+        H = None
+        if second_order:
+            if self._hess is None:
+                raise ValueError(f"ResetMap '{self.name}': hess is required for second-order (exact) DDP; "
+                                 "pass hess= or use SolverOptions(hessian='gauss_newton')")
+            H = np.asarray(self._hess(x), dtype=float)
+            if H.shape != (self.nx_out, self.nx_in, self.nx_in):
+                raise ValueError(f"ResetMap '{self.name}': hess returned shape {H.shape}, expected "
+                                 f"({self.nx_out}, {self.nx_in}, {self.nx_in})")
+        return xp, J, H
+
+
+def _bound_vector(value, nu: int, default: float, field: str) -> np.ndarray:
+    if value is None:
+        return np.full(nu, default)
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (nu,)).copy() if np.ndim(value) == 0 else \
+        np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (nu,):
+        raise ValueError(f"Phase.{field}: expected shape ({nu},), got {np.shape(value)}")
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"Phase.{field}: contains NaN")
+    return arr
+
+
+class Phase:
+    """One phase: model, knot count, duration (free iff ``t_min < t_max``) and control bounds.
+
+    ``duration`` is the initial guess when free.  ``t_min``/``t_max`` of ``None`` (or equal) means fixed.
+    Control bounds act at running knots and are handled as inequality constraints of the AL (Eq. 13).
+    """
+
+    def __init__(self, model: ActionModel, n_knots: int, duration: float, t_min: float | None = None,
+                 t_max: float | None = None, u_lb=None, u_ub=None, name: str | None = None) -> None:
+        self.model = model
+        self.name = name or getattr(model, "name", "phase")
+        if int(n_knots) != n_knots or n_knots < 1:
+            raise ValueError(f"Phase '{self.name}'.n_knots: must be a positive integer, got {n_knots}")
+        self.n_knots = int(n_knots)
+        if not np.isfinite(duration) or duration <= 0:
+            raise ValueError(f"Phase '{self.name}'.duration: must be finite and > 0, got {duration}")
+        self.duration = float(duration)
+        if (t_min is None) != (t_max is None):
+            raise ValueError(f"Phase '{self.name}'.t_min/t_max: give both or neither")
+        if t_min is not None:
+            if not (np.isfinite(t_min) and np.isfinite(t_max)):
+                raise ValueError(f"Phase '{self.name}'.t_min/t_max: must be finite")
+            if t_min > t_max:
+                raise ValueError(f"Phase '{self.name}'.t_min: t_min={t_min} > t_max={t_max}")
+            if t_min <= 0:
+                raise ValueError(f"Phase '{self.name}'.t_min: must be > 0, got {t_min}")
+            if not (t_min <= duration <= t_max):
+                raise ValueError(f"Phase '{self.name}'.duration: {duration} outside [t_min, t_max] = "
+                                 f"[{t_min}, {t_max}]")
+        self.t_min = float(t_min) if t_min is not None else self.duration
+        self.t_max = float(t_max) if t_max is not None else self.duration
+        self.free = self.t_min < self.t_max
+        nu = model.nu
+        self.u_lb = _bound_vector(u_lb, nu, -np.inf, "u_lb")
+        self.u_ub = _bound_vector(u_ub, nu, np.inf, "u_ub")
+        if np.any(self.u_lb > self.u_ub):
+            raise ValueError(f"Phase '{self.name}'.u_lb: u_lb > u_ub at indices "
+                             f"{np.nonzero(self.u_lb > self.u_ub)[0].tolist()}")
+        self.lb_idx = np.nonzero(np.isfinite(self.u_lb))[0]
+        self.ub_idx = np.nonzero(np.isfinite(self.u_ub))[0]
+        self.nb = len(self.lb_idx) + len(self.ub_idx)
+
+    @property
+    def nx(self) -> int:
+        return self.model.nx
+
+    @property
+    def nu(self) -> int:
+        return self.model.nu
+
+    def bound_residual(self, U: np.ndarray) -> np.ndarray:
+        """Control bounds as inequalities ``[u - u_ub; u_lb - u] <= 0`` (finite entries only), (N, nb)."""
+        return np.concatenate([U[:, self.ub_idx] - self.u_ub[self.ub_idx],
+                               self.u_lb[self.lb_idx] - U[:, self.lb_idx]], axis=1)
+
+    def bound_jacobian(self) -> np.ndarray:
+        """Constant Jacobian of :meth:`bound_residual` w.r.t. ``z = (x, dt, u)``, shape (nb, nz)."""
+        nx, nu = self.nx, self.nu
+        Jb = np.zeros((self.nb, nx + 1 + nu))
+        for r, j in enumerate(self.ub_idx):
+            Jb[r, nx + 1 + j] = 1.0
+        for r, j in enumerate(self.lb_idx):
+            Jb[len(self.ub_idx) + r, nx + 1 + j] = -1.0
+        return Jb
+
+
+class Problem:
+    """Multi-phase problem (Eq. 9): initial state, phases and the reset maps between them.
+
+    ``resets`` has ``len(phases) - 1`` entries (``None`` = continuous state); a list of ``len(phases)``
+    entries whose last is ``None`` is accepted too.
+    """
+
+    def __init__(self, x0, phases: Sequence[Phase], resets: Sequence[ResetMap | None] | None = None) -> None:
+        phases = list(phases)
+        if not phases:
+            raise ValueError("Problem.phases: at least one phase is required")
+        self.phases = phases
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.shape != (phases[0].nx,):
+            raise ValueError(f"Problem.x0: expected shape ({phases[0].nx},), got {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError("Problem.x0: contains NaN or inf")
+        self.x0 = x0
+        n = len(phases)
+        resets = [None] * (n - 1) if resets is None else list(resets)
+        if len(resets) == n and resets[-1] is None:
+            resets = resets[:-1]
+        if len(resets) != n - 1:
+            raise ValueError(f"Problem.resets: expected {n - 1} entries (one between each pair of phases), "
+                             f"got {len(resets)}")
+        for i, r in enumerate(resets):
+            a, b = phases[i], phases[i + 1]
+            if r is None:
+                if a.nx != b.nx:
+                    raise ValueError(f"Problem.resets[{i}]: phases '{a.name}' (nx={a.nx}) and '{b.name}' "
+                                     f"(nx={b.nx}) differ in state dimension; a ResetMap is required")
+                continue
+            if not isinstance(r, ResetMap):
+                raise ValueError(f"Problem.resets[{i}]: expected ResetMap or None, got {type(r).__name__}")
+            if r.nx_in != a.nx or r.nx_out != b.nx:
+                raise ValueError(f"Problem.resets[{i}] ('{r.name}'): maps {r.nx_in} -> {r.nx_out} but phases "
+                                 f"need {a.nx} -> {b.nx}")
+        self.resets = resets
+
+    @property
+    def n_phases(self) -> int:
+        return len(self.phases)
+
+    def durations(self) -> np.ndarray:
+        return np.array([p.duration for p in self.phases])
+
+    def with_x0(self, x0) -> Problem:
+        """Same phases and resets, new initial state (receding horizon)."""
+        return Problem(x0, self.phases, self.resets)
