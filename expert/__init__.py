@@ -1,1 +1,1 @@
-"""expert: the hybrid two-body model, the multi-phase OCP of Table I and its FT-CDDP solver."""
+"""dyngrasp expert: hybrid model, multi-phase OCP and the FT-CDDP solver (see ``expert.solver``)."""
