@@ -1,0 +1,147 @@
+"""Solve the OCP of one Table I column and summarise it (``dyngrasp plan``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from dyngrasp_env.tasks import TaskSpec, get_task
+
+from .ocp import TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
+
+FEAS_TOL = 1e-6
+
+
+@dataclass
+class PlanResult:
+    task: str
+    solver: str
+    status: str
+    """``converged``, ``infeasible`` (a boundary condition or constraint cannot be met; see
+    ``violated_constraint``) or ``not_converged`` (the solver stopped early)."""
+    iterations: int
+    cost: float
+    durations: list[float]
+    phase_end_times: list[float]
+    """Table I's switching times ``t_f = [t^[1], t^[2], t^[3], t^[4]]`` (colliding takes no time)."""
+    max_eq_violation: float
+    max_ineq_violation: float
+    solve_time_s: float
+    message: str
+    violated_constraint: str | None
+    paper_switching_times: list[float]
+    xs: list[np.ndarray] = field(repr=False, default_factory=list)
+    us: list[np.ndarray] = field(repr=False, default_factory=list)
+    extras: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        d = {k: getattr(self, k) for k in ("task", "solver", "status", "iterations", "cost", "durations",
+                                           "phase_end_times", "max_eq_violation", "max_ineq_violation",
+                                           "solve_time_s", "message", "violated_constraint",
+                                           "paper_switching_times")}
+        d.update(self.extras)
+        return d
+
+    def summary(self) -> str:
+        t = ", ".join(f"{v:.3f}" for v in self.phase_end_times)
+        p = ", ".join(f"{v:.2f}" for v in self.paper_switching_times)
+        lines = [
+            f"task {self.task}: {self.status} ({self.solver}, {self.iterations} iterations, {self.solve_time_s:.2f} s)",
+            f"  cost {self.cost:.6g}; max |g| {self.max_eq_violation:.1e}, max h+ {self.max_ineq_violation:.1e}",
+            f"  switching times t_f = [{t}] s  (paper [{p}])",
+        ]
+        for k, v in self.extras.items():
+            lines.append(f"  {k}: {v}")
+        if self.violated_constraint:
+            lines.append(f"  violated: {self.violated_constraint}")
+        if self.status != "converged":
+            lines.append(f"  solver message: {self.message}")
+        return "\n".join(lines)
+
+
+def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]]:
+    """Worst violation of every named constraint block (dynamics defects and resets included)."""
+    out = []
+    for i, ph in enumerate(ocp.phases):
+        dt = durations[i] / ph.n_knots
+        fn = ca.Function("c", [ph.x, ph.u, ph.dt], [ph.x_next, ph.eq if ph.eq is not None else ca.SX(0, 1),
+                                                     ph.ineq if ph.ineq is not None else ca.SX(0, 1)])
+        ft = ca.Function("t", [ph.x, ph.dt], [ph.terminal_eq if ph.terminal_eq is not None else ca.SX(0, 1)])
+        defect, G, H = 0.0, [], []
+        for k in range(ph.n_knots):
+            xn, g, h = (np.asarray(a).ravel() for a in fn(xs[i][k], us[i][k], dt))
+            defect = max(defect, float(np.max(np.abs(xn - xs[i][k + 1]))))
+            G.append(g)
+            H.append(h)
+        out.append((f"{ph.name}: dynamics", defect))
+        for names, vals, kind in ((ph.eq_names, G, "eq"), (ph.ineq_names, H, "ineq")):
+            if not names:
+                continue
+            V = np.array(vals)
+            off = 0
+            for nm, n in names:
+                blk = V[:, off:off + n]
+                viol = np.abs(blk) if kind == "eq" else np.maximum(blk, 0.0)
+                out.append((f"{ph.name}: {nm}", float(viol.max())))
+                off += n
+        te = np.asarray(ft(xs[i][-1], dt)).ravel()
+        off = 0
+        for nm, n in ph.te_names:
+            out.append((f"{ph.name} end: {nm}", float(np.max(np.abs(te[off:off + n])))))
+            off += n
+        lo = np.maximum(ph.u_lb - us[i], 0).max() if len(us[i]) else 0.0
+        hi = np.maximum(us[i] - ph.u_ub, 0).max() if len(us[i]) else 0.0
+        out.append((f"{ph.name}: control bounds", float(max(lo, hi))))
+    return out
+
+
+def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None = None,
+         impact_speed: float | None = None, max_iterations: int | None = None,
+         ocp: TaskOCP | None = None) -> PlanResult:
+    """Solve one task with FT-CDDP (``solver="ftcddp"``) or the IPOPT transcription (``"ipopt"``)."""
+    task = get_task(task) if isinstance(task, str) else task
+    ocp = ocp or build_ocp(task, object_name=object_name, impact_speed=impact_speed)
+    Xs, Us, Ts = initial_guess(ocp)
+    if solver == "ipopt":
+        r = solve_ipopt(ocp, init=(Xs, Us, Ts), max_iter=max_iterations or 1000)
+        xs, us, T = r.xs, r.us, r.durations
+        ok = r.success
+        solver_infeasible = "Infeasible" in r.status
+        it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, r.status
+    elif solver == "ftcddp":
+        from .solver import FTCDDP, SolverOptions, SolverStatus
+
+        prob = to_solver_problem(ocp, durations=Ts)
+        opts = SolverOptions(max_iterations=max_iterations or 1000, hessian="gauss_newton", mu0=1e-2)
+        r = FTCDDP(opts).solve(prob, init=(Xs, Us))
+        xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)
+        ok = r.status == SolverStatus.CONVERGED
+        solver_infeasible = r.status == SolverStatus.INFEASIBLE
+        it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, f"{r.status}: {r.message}"
+    else:
+        raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")
+    report = constraint_report(ocp, xs, us, T)
+    eqv = max(v for n, v in report if "above" not in n and "cone" not in n and "bounds" not in n)
+    inv = max([v for n, v in report if "above" in n or "cone" in n or "bounds" in n] or [0.0])
+    worst = max(report, key=lambda nv: nv[1])
+    feasible = max(eqv, inv) <= FEAS_TOL
+    if ok and feasible:
+        status, violated = "converged", None
+    elif solver_infeasible or (ok and not feasible):
+        status, violated = "infeasible", f"{worst[0]} (by {worst[1]:.3g})"
+    else:
+        status, violated = "not_converged", f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
+    cum = np.cumsum(T)
+    extras = {}
+    if status == "converged":
+        extras["post_impact_object_spin"] = round(float(xs[1][0, 11]), 4)
+        extras["landing_spin"] = round(float(xs[1][-1, 11]), 4)
+    res = PlanResult(task.name, solver, status, int(it), float(cost), [float(t) for t in T],
+                     [float(cum[0]), float(cum[0]), float(cum[1]), float(cum[2])], float(eqv), float(inv), float(st),
+                     msg, violated, list(task.paper_switching_times), xs if status == "converged" else [],
+                     us if status == "converged" else [], extras)
+    res._ocp = ocp  # type: ignore[attr-defined]
+    res._xs_any, res._us_any = xs, us  # type: ignore[attr-defined]
+    return res
