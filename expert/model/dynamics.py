@@ -219,7 +219,7 @@ class TwoBody:
         c = sp.matvec(sp.crm(v_o), s) * dphi  # velocity-product term of â_o = â_r + ŝ φ̈ + ċ
         U = sp.matvec(I_o, s)
         D = float(np.dot(s, U)) if not sp._is_ca(q) else ca.dot(s, U)
-        u_term = -(ca.dot(s, p_o + sp.matvec(I_o, c)) if sp._is_ca(q) else float(np.dot(s, p_o + I_o @ c)))
+        u_term = -(ca.dot(s, p_o) if sp._is_ca(q) else float(np.dot(s, p_o)))  # u = τ − ŝᵀ p̂_o, τ = 0
         if sp._is_ca(q):
             Ia = I_o - ca.mtimes(U, U.T) / D
         else:
