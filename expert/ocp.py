@@ -241,7 +241,7 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
         s = np.linspace(0.0, 1.0, N + 1)
         Q = np.zeros((N + 1, NQ))
         if ph.name == "approach":
-            g1 = float(np.clip(bc[0][0][2], 0.0, 1.2))
+            g1 = float(np.clip(bc[0][0][2], 0.0, 0.9))
             xr1, zr1 = body.impact_palm_pose(g1)
             v = task.impact_speed
             # x(s) reaches the impact point with speed v: quadratic in s

@@ -127,6 +127,19 @@ def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None =
     inv = max([v for n, v in report if "above" in n or "cone" in n or "bounds" in n] or [0.0])
     worst = max(report, key=lambda nv: nv[1])
     feasible = max(eqv, inv) <= FEAS_TOL
+    from .model.impact import impulse
+
+    (rx, rz), _, stick = impulse(ocp.body, np.asarray(xs[0][-1], float))
+    if not stick:
+        # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the
+        # rolling phase (Eq. 5) cannot start from it, whatever the solver reports.
+        n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])
+        rho = np.array([rx, rz])
+        ratio = abs(rho @ np.array([n[1], -n[0]])) / max(rho @ n, 1e-12)
+        worst = (f"impact: sticking impulse |ρ_t| ≤ μ ρ_n (the sticking impulse would need μ ≥ "
+                 f"{_sticking_ratio(ocp, xs[0][-1]):.3f}, object μ = {ocp.body.obj.friction}; the impact slides "
+                 "and the rolling pin of Eq. 5 cannot start)", float(ratio))
+        ok, feasible, solver_infeasible = False, False, True
     if ok and feasible:
         status, violated = "converged", None
     elif solver_infeasible or (ok and not feasible):
@@ -145,3 +158,17 @@ def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None =
     res._ocp = ocp  # type: ignore[attr-defined]
     res._xs_any, res._us_any = xs, us  # type: ignore[attr-defined]
     return res
+
+
+def _sticking_ratio(ocp: TaskOCP, x) -> float:
+    """``|ρ_t| / ρ_n`` of the sticking (plastic) impulse at pre-impact state ``x``."""
+    import dataclasses
+
+    from .model.dynamics import TwoBody
+    from .model.impact import impulse
+
+    b = TwoBody(ocp.body.palm, dataclasses.replace(ocp.body.obj, friction=1e6))
+    (rx, rz), _, _ = impulse(b, np.asarray(x, float))
+    n = np.array([-np.sin(x[5]), np.cos(x[5])])
+    rho = np.array([rx, rz])
+    return float(abs(rho @ np.array([n[1], -n[0]])) / (rho @ n))
