@@ -130,7 +130,7 @@ def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None =
     from .model.impact import impulse
 
     (rx, rz), _, stick = impulse(ocp.body, np.asarray(xs[0][-1], float))
-    if not stick:
+    if not stick and (ok or solver_infeasible or solver == "ipopt"):
         # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the
         # rolling phase (Eq. 5) cannot start from it, whatever the solver reports.
         n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])

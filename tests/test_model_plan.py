@@ -53,7 +53,7 @@ def test_rolling_lands_the_object_without_relative_spin(catch_low):
 
 
 def test_sliding_impact_is_reported_infeasible_with_the_constraint_named():
-    r = plan("grasp-exp", solver="ipopt", max_iterations=60)  # shaker, μ = 0.45: the impulse slides
+    r = plan("grasp-exp", solver="ipopt")  # shaker, μ = 0.45: the impulse slides
     assert r.status == "infeasible"
     assert "impact: sticking impulse" in r.violated_constraint
     assert r.xs == [] and r.us == []  # no trajectory
