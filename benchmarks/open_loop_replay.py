@@ -41,6 +41,8 @@ def replay(res):
         v = v_cmd[k] if t < t_end else np.zeros(3)
         a = v / u.action_scale
         clipped += int(np.any(np.abs(a) > 1))
+        if u.action_space.shape[0] == 4:  # strategy II: finger command, closed from the end of rolling
+            a = np.r_[a, 1.0 if t >= res.phase_end_times[2] else -1.0]
         env.step(np.clip(a, -1, 1))
         t = u.data.time
         rows.append((t, u.object_state()[0][2], u.palm_state()[0][2]))
