@@ -36,8 +36,11 @@ from .model import constraints as cs
 from .model.dynamics import NQ, NX, TwoBody, initial_state
 from .model.impact import impact_map
 
-ROBOT_LIMITS = {"force": 60.0, "torque": 6.0}
-"""Palm force (N, per axis) and torque (N m) limits of a plausible arm carrying a 0.5 kg palm."""
+ROBOT_LIMITS = {"force": 60.0, "torque": 6.0, "palm_spin": 18.0}
+"""Palm force (N, per axis) and torque (N m) limits of a plausible arm carrying a 0.5 kg palm, and its
+largest angular velocity (rad/s), inside the environment's ``max_palm_spin`` = 20 rad/s so that the
+tracker has room to correct. A landing with matched spin needs ≈ 13–14 rad/s with our plain palm edge
+(the impact spins the object faster than Table I's palm did), so the limit must stay above that."""
 OBJECT_WRENCH_BOX = {"force": 100.0, "torque": 10.0}
 """Loose box on the object wrench ``f̂_o`` (it is fixed by the force linkage; the box only bounds it)."""
 CONTACT_FORCE_BOX = 100.0
@@ -184,6 +187,8 @@ def build_ocp(task: TaskSpec | str, object_name: str | None = None, weights: Wei
                 ineq_blocks.append(("roll_angle_bounds", cs.roll_angle_bounds(qn)))
         qn = x_next[:NQ]
         ineq_blocks.insert(0, ("palm_above_table", cs.palm_above_table(body, qn)))
+        w_max = ROBOT_LIMITS["palm_spin"]
+        ineq_blocks.append(("palm_spin_limit", ca.vertcat(x_next[NQ + 2] - w_max, -x_next[NQ + 2] - w_max)))
 
         # ---- costs (Eq. 9): running x̃ᵀQx̃ + uᵀRu (integral: × Δt), terminal x̃ᵀQ_f x̃
         stage = {"approach": 0, "roll": 2, "catch": 3, "grasp": 3}[pname]

@@ -99,7 +99,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         frame_skip: int = 10,
         max_episode_seconds: float = 1.5,
         max_palm_speed: float = 2.0,
-        max_palm_spin: float = 12.0,
+        max_palm_spin: float = 20.0,
         reward_type: str = "dense",
         randomization: str | dict[str, Any] | RandomizationConfig = "none",
         soft_landing_tol: float = 2.0,

@@ -20,7 +20,8 @@ class CatchEnv(DynGraspEnv):
 
     **Action** ``Box(-1, 1, (3,), float32)``: the palm's velocity reference
     ``(v_x, v_z, ω) = a · (max_palm_speed, max_palm_speed, max_palm_spin)`` (defaults 2 m/s, 2 m/s,
-    12 rad/s), as an industrial arm's velocity interface. Per joint, an integrating position servo
+    20 rad/s: a matched-spin landing needs ≈ 14–17 rad/s of palm rotation), as an industrial arm's
+    velocity interface. Per joint, an integrating position servo
     (kp ``servo_kp``) and a velocity servo (kv ``servo_kv``) track it; their force limits (400 N,
     40 N m) are the robot's limits. Actions outside [-1, 1] are clipped with a warning and
     ``info["action_clipped"] = True``; NaN/inf or a wrong shape raise ``ValueError``.

@@ -98,9 +98,15 @@ def friction_cone(fc, mu, f_lo=NORMAL_FORCE_MIN, f_hi=NORMAL_FORCE_MAX):
     return ca.vertcat(ft - mu * fn, -ft - mu * fn, f_lo - fn, fn - f_hi)
 
 
-def palm_above_table(body: TwoBody, q):
-    """``−z ≤ 0`` for the palm's two bottom corners."""
-    return ca.vertcat(*[-body.palm_point(q, p)[1] for p in body.palm_bottom_corners_local])
+PALM_REAR_CLEARANCE = 0.003
+"""Height (m) the palm's rear bottom corner keeps above the table: the servos track to 1–3 mm, and a
+plan that grazes the table with zero margin scrapes it in simulation (measured)."""
+
+
+def palm_above_table(body: TwoBody, q, rear_clearance: float = PALM_REAR_CLEARANCE):
+    """``−z ≤ 0`` for the palm's leading bottom corner, ``−z + rear_clearance ≤ 0`` for its rear one."""
+    (front, rear) = body.palm_bottom_corners_local
+    return ca.vertcat(-body.palm_point(q, front)[1], -body.palm_point(q, rear)[1] + rear_clearance)
 
 
 def object_above_table(body: TwoBody, q):

@@ -1,0 +1,267 @@
+"""The planner as a policy: a Table I plan tracked in the MuJoCo env through its velocity interface.
+
+:class:`ExpertPolicy` plans the task once (the hybrid model's multi-phase OCP, Eq. 9) and tracks the
+plan's palm trajectory. What makes it a closed loop is *which point of the plan* it tracks:
+
+* approach — the plan's clock, shifted to where the object actually stands (observed at reset) and
+  blending the palm's actual start pose into the plan; if the strike comes late, the palm keeps the
+  planned impact velocity until it touches (re-timing to the observed impact);
+* roll — the object's observed angle γ_o is the phase variable: the palm goes to the pose the plan
+  has for the angle the object will have at the next control step (γ_o + ω_o Δt). The plan lands the
+  object with matched spin, dγ_r/dγ_o = 1 at landing, so the palm then turns at the object's actual
+  spin whatever the impact gave: the landing stays soft when the model's spin is off;
+* catch/grasp — the plan's clock again, restarted at the observed landing, with the palm pose offset
+  at landing kept (position) and removed smoothly (attitude).
+
+Each control step the servo reference is moved exactly onto the target pose (``v = (p* − ref)/Δt``,
+``ref`` = palm pose + servo error, both observed). Strategy II closes the finger at landing.
+``feedback=False`` gives the open-loop baseline: the plan replayed on its own clock from t = 0.
+
+Everything is computed from the observation (so SB3's ``predict(obs)`` works); ``info`` is used only
+at reset, for the object's true size if ``use_privileged_params``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
+
+_PLAN_CACHE: dict[tuple, Any] = {}
+
+
+@dataclass(frozen=True)
+class PalmPlan:
+    """The parts of a plan a tracker needs, on one time axis (s)."""
+
+    t: np.ndarray  # (K,) knot times
+    pose: np.ndarray  # (K, 3) palm x, z, γ_r
+    object_angle: np.ndarray  # (K,) γ_o
+    phase: np.ndarray  # (K,) 0 approach, 1 roll, 2 catch/grasp (knot's phase; boundaries duplicated)
+    phase_end: tuple[float, float, float]
+    object_x0: float
+    palm_start: np.ndarray
+    roll_phi: np.ndarray  # rolling phase: relative angle φ = γ_o − γ_r, increasing order
+    roll_phidot: np.ndarray  # φ̇ = ω_o − ω_r at those φ
+    final_angle: np.ndarray  # final phase: γ_r (= γ_o), in the order of the plan
+    final_spin: np.ndarray  # ω_r there
+
+    @classmethod
+    def from_result(cls, res) -> PalmPlan:
+        ts, poses, angles, phases = [], [], [], []
+        t0 = 0.0
+        for i, (X, T) in enumerate(zip(res.xs, res.durations, strict=True)):
+            n = len(X) - 1
+            ts.append(t0 + np.linspace(0.0, T, n + 1))
+            poses.append(np.asarray(X)[:, :3])
+            angles.append(np.asarray(X)[:, 5])
+            phases.append(np.full(n + 1, i))
+            t0 += T
+        ends = np.cumsum(res.durations)
+        R, F = np.asarray(res.xs[1]), np.asarray(res.xs[2])
+        phi, phidot = R[:, 5] - R[:, 2], R[:, 11] - R[:, 8]
+        order = np.argsort(phi)
+        return cls(np.concatenate(ts), np.vstack(poses), np.concatenate(angles), np.concatenate(phases),
+                   (float(ends[0]), float(ends[1]), float(ends[2])), float(res.xs[0][0][3]),
+                   np.asarray(res.xs[0][0][:3], float), phi[order], phidot[order], F[:, 2], F[:, 8])
+
+    def pose_at(self, t: float, phase: int | None = None) -> np.ndarray:
+        """Palm pose at plan time ``t`` (linear between knots), optionally within one phase."""
+        if phase is None:
+            tt, pp = self.t, self.pose
+        else:
+            m = self.phase == phase
+            tt, pp = self.t[m], self.pose[m]
+        return np.array([np.interp(t, tt, pp[:, j]) for j in range(3)])
+
+    def roll_pose_at_angle(self, gamma_o: float) -> np.ndarray:
+        """Palm pose the rolling phase plans for object angle ``gamma_o`` (γ_o decreases while rolling)."""
+        m = self.phase == 1
+        g, pp = self.object_angle[m][::-1], self.pose[m][::-1]
+        return np.array([np.interp(gamma_o, g, pp[:, j]) for j in range(3)])
+
+    @property
+    def landing_angle(self) -> float:
+        return float(self.object_angle[self.phase == 1][-1])
+
+
+def plan_for(task: str, object_name: str | None, solver: str) -> Any:
+    """Solve (once per process) the task's OCP; raises if the plan is not converged."""
+    key = (task, object_name, solver)
+    if key not in _PLAN_CACHE:
+        from expert.plan import plan
+
+        res = plan(task, solver=solver, object_name=object_name)
+        if res.status != "converged":
+            raise RuntimeError(
+                f"no plan for {task!r} ({solver}): {res.status}"
+                + (f"; violated: {res.violated_constraint}" if res.violated_constraint else "")
+            )
+        _PLAN_CACHE[key] = res
+    return _PLAN_CACHE[key]
+
+
+class ExpertPolicy:
+    """Plan once, track it with the object's angle as the rolling phase's clock (see module doc).
+
+    Args:
+        env: the dyngrasp env (wrapped or not) the policy acts in.
+        solver: ``"ipopt"`` or ``"ftcddp"`` for the plan.
+        feedback: ``False`` replays the plan on its own clock (the open-loop baseline).
+        replan: reserved for receding-horizon re-planning; not available yet (see README).
+        landing_tol: |γ_o − γ_r| (rad) below which the object counts as landed for the tracker.
+    """
+
+    name = "expert"
+
+    def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
+                 landing_tol: float = 0.08, object_name: str | None = None,
+                 landing_time_constant: float = 0.06, max_closing_spin: float = 15.0,
+                 max_upward_spin: float = 3.0, max_tilt: float = 1.0) -> None:
+        u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
+        if replan:
+            raise NotImplementedError(
+                "receding-horizon re-planning needs a converged FT-CDDP; not available yet"
+            )
+        self.env_id = u.task.env_id
+        self.dt = u.dt
+        self.scale = u.action_scale.copy()
+        self.n_act = u.action_space.shape[0]
+        self.t_max = u.max_episode_seconds
+        self.feedback = feedback
+        self.landing_tol = landing_tol
+        self.landing_time_constant = landing_time_constant
+        self.max_closing_spin = max_closing_spin
+        self.max_upward_spin = max_upward_spin
+        self.max_tilt = max_tilt
+        self.strategy = u.task.strategy
+        self.target_attitude = u.target_attitude
+        obj = object_name
+        if obj is None and u.task.default_object in u.task.objects:
+            obj = next((k for k, v in u.task.objects.items() if v.mass == u.nominal_params.object.mass
+                        and v.friction == u.nominal_params.object.friction), None)
+        t0 = time.perf_counter()
+        self.result = plan_for(u.task.name, obj, solver)
+        self.plan_time_s = time.perf_counter() - t0
+        self.plan = PalmPlan.from_result(self.result)
+        body = self.result._ocp.body  # the planner's two-body geometry (same bodies as the env)
+        self._c_o = body.object_contact_local
+        self._palm_thickness = body.palm.thickness
+        self._palm_length = body.palm.length
+        self._clearance = body.palm.clearance
+        self.latencies_s: list[float] = []
+        self._reset_state()
+
+    # ------------------------------------------------------------------ episode
+    def _reset_state(self) -> None:
+        self._mode = 0
+        self._t_contact: float | None = None
+        self._t_land: float | None = None
+        self._land_offset = np.zeros(3)
+        self._dx = 0.0
+        self._start_offset = np.zeros(3)
+        self._last_t = -1.0
+
+    def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
+        """New episode: shift the plan to the observed object, note the palm's start offset."""
+        self._reset_state()
+        self._dx = float(obs[6]) - self.plan.object_x0
+        self._start_offset = np.asarray(obs[0:3], float) - (self.plan.palm_start + [self._dx, 0.0, 0.0])
+        self._last_t = float(obs[24]) * self.t_max
+
+    # ------------------------------------------------------------------ control
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        t_start = time.perf_counter()
+        t = float(obs[24]) * self.t_max
+        if t < self._last_t - 1e-9:  # a new episode we were not told about (SB3 predict)
+            self.reset(obs)
+        self._last_t = t
+        target = self._target(obs, t)
+        ref = np.asarray(obs[0:3], float) + np.asarray(obs[18:21], float)
+        v = (target - ref) / self.dt
+        a = np.clip(v / self.scale, -1.0, 1.0)
+        if self.n_act == 4:
+            a = np.append(a, 1.0 if self._mode == 2 else -1.0)
+        self.latencies_s.append(time.perf_counter() - t_start)
+        return a.astype(np.float32)
+
+    def _target(self, obs: np.ndarray, t: float) -> np.ndarray:
+        p = self.plan
+        shift = np.array([self._dx, 0.0, 0.0])
+        t_next = t + self.dt
+        if not self.feedback:
+            return p.pose_at(t_next) + shift
+        touched = obs[21] > 0.5 or abs(obs[11]) > 1.0
+        if self._mode == 0 and touched:
+            self._mode, self._t_contact = 1, t
+        if self._mode == 1 and obs[21] > 0.5 and abs(wrap_angle(obs[14])) < self.landing_tol:
+            self._mode, self._t_land = 2, t
+            ref = np.asarray(obs[0:3], float) + obs[18:21]
+            self._land_state = (float(ref[2]), float(obs[5]))
+            self._land_palm = (float(ref[0]), float(ref[1]), float(obs[3]))
+            g_l, w_l = self._land_state
+            if self.strategy == "catch":
+                # constant deceleration to the final attitude: T = 2 (γ_f − γ_L) / ω_L (if moving towards it)
+                self._final_duration = (2 * (self.target_attitude - g_l) / w_l
+                                        if w_l * (self.target_attitude - g_l) > 0 else 0.2)
+                self._final_duration = min(max(self._final_duration, 0.05), 0.6)
+            else:
+                self._final_duration = max(p.phase_end[2] - p.phase_end[1], 0.2)
+        if self._mode == 0:
+            t_imp = p.phase_end[0]
+            blend = max(0.0, 1.0 - t_next / t_imp)
+            if t_next <= t_imp:
+                pose = p.pose_at(t_next, phase=0)
+            else:  # late strike: keep the planned impact velocity until contact
+                v_imp = (p.pose_at(t_imp, 0) - p.pose_at(t_imp - self.dt, 0)) / self.dt
+                pose = p.pose_at(t_imp, 0) + v_imp * (t_next - t_imp)
+            return pose + shift + blend * self._start_offset
+        if self._mode == 1:
+            return self._roll_target(obs)
+        return self._final_target(obs, t_next - self._t_land)
+
+    def _roll_target(self, obs: np.ndarray) -> np.ndarray:
+        """Rolling: close the relative angle φ = γ_o − γ_r on the observed object, at a relative spin
+        that vanishes with φ (the plan's landing condition φ = φ̇ = 0), and keep the palm's edge on the
+        object's struck point (the motion linkage of Eq. 5 used as a feedback law)."""
+        g_o, w_o = float(obs[8]), float(obs[11])
+        ref = np.asarray(obs[0:3], float) + obs[18:21]
+        phi = wrap_angle(g_o - float(obs[2]))
+        closing = min(max(phi, 0.0) / self.landing_time_constant, self.max_closing_spin)
+        w_r = min(w_o + closing, self.max_upward_spin)
+        g_r = min(ref[2] + w_r * self.dt, self.max_tilt)
+        # object pose at the next step, then the palm pose that puts C_r on C_o
+        xo, zo, go = obs[6] + obs[9] * self.dt, obs[7] + obs[10] * self.dt, g_o + w_o * self.dt
+        lx, lz = self._c_o
+        cx = xo + math.cos(go) * lx - math.sin(go) * lz
+        cz = zo + math.sin(go) * lx + math.cos(go) * lz
+        th = self._palm_thickness
+        x_r, z_r = cx + math.sin(g_r) * th, cz - math.cos(g_r) * th
+        z_r = max(z_r, self._clearance, 0.003 - self._palm_length * math.sin(g_r))
+        return np.array([x_r, z_r, g_r])
+
+    def _final_target(self, obs: np.ndarray, tau: float) -> np.ndarray:
+        """Catch/grasp: from the observed landing state (γ_L, ω_L) to Table I's final attitude at rest,
+        with the constant deceleration that stops there (catch) or a quintic to it (grasp)."""
+        g_l, w_l = self._land_state
+        g_f = self.target_attitude
+        T = self._final_duration
+        s = min(tau / T, 1.0)
+        if self.strategy == "catch":
+            # γ(τ) = γ_L + ω_L τ + ½ α τ², α = −ω_L / T, T = 2 (γ_f − γ_L) / ω_L
+            tt = min(tau, T)
+            g = g_l + w_l * tt - 0.5 * (w_l / T) * tt * tt
+        else:
+            h = 10 * s**3 - 15 * s**4 + 6 * s**5
+            g = g_l + w_l * T * (s - 6 * s**3 + 8 * s**4 - 3 * s**5) + (g_f - g_l) * h
+        x_l, z_l, v_l = self._land_palm
+        tt = min(tau, T)
+        x = x_l + v_l * tt - 0.5 * (v_l / T) * tt * tt
+        z = max(z_l, self._clearance, 0.003 - self._palm_length * math.sin(g))
+        return np.array([x, z, g])
