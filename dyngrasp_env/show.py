@@ -20,15 +20,18 @@ from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.tasks import IMPACT_X, get_task
 
 
-def slide_under_action(env, t: float) -> np.ndarray:
-    """Accelerate to the impact speed on the way to the object, slide on under it, stop."""
+def slide_under_action(env, t: float, palm_x: float | None = None) -> np.ndarray:
+    """Accelerate to the impact speed on the way to the object, slide on under it, stop.
+
+    ``palm_x`` is the palm's x (observation entry 0); ``None`` reads it from ``env``.
+    """
     u = env.unwrapped
     task = u.task
     v = task.impact_speed
     t_hit = task.paper_switching_times[0]
     x_stop = IMPACT_X + u.params.object.thickness - u.params.object.length  # object fully over the palm
     a = np.zeros(u.action_space.shape, np.float32)
-    x = u.palm_state()[0][0]
+    x = u.palm_state()[0][0] if palm_x is None else palm_x
     speed = v * min(1.0, t / t_hit) if x > x_stop else 0.0
     a[0] = -speed / u.action_scale[0]
     if a.shape[0] == 4:

@@ -43,9 +43,11 @@ class SlideUnderPolicy:
 
     def __init__(self, env: gym.Env) -> None:
         self.env = env
+        self.t_max = env.unwrapped.max_episode_seconds
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         pass
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        return slide_under_action(self.env, float(info["time"]))
+        """From the observation alone (time is entry 24, palm x entry 0)."""
+        return slide_under_action(self.env, float(obs[24]) * self.t_max, palm_x=float(obs[0]))

@@ -1,7 +1,14 @@
-"""``dyngrasp`` command line: ``dyngrasp plan --task catch-low [--plot FILE] [--json]``.
+"""``dyngrasp`` command line: plan, roll out, generate demos, run the demo (and train, with ``training``).
 
-Subcommands are registered in :data:`COMMANDS` (name → (add_arguments, run)); ``rollout``, ``demos``,
-``demo``, ``train``, ``eval`` and ``compare`` plug in the same way.
+    dyngrasp plan --task catch-low [--solver ipopt] [--plot FILE] [--json]
+    dyngrasp rollout --env dyngrasp/CatchLow-v0 --episodes 20 --seed 0 [--randomization default]
+                     [--policy expert|open-loop|slide-under|random] [--video FILE] [--json]
+    dyngrasp demos --env dyngrasp/CatchLow-v0 --episodes 50 --dataset-id dyngrasp/catch-low/expert-v0
+                   [--randomization default] [--workers 2] [--only-success]
+    dyngrasp demo [--out out/demo]
+
+Subcommands are registered in :data:`COMMANDS` (name → (add_arguments, run, help)); the training
+package adds ``train``, ``eval`` and ``compare`` through ``training.cli.add_subcommands``.
 """
 
 from __future__ import annotations
@@ -17,7 +24,8 @@ def _add_plan(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
     p.add_argument("--object", default=None, help="object of the task (grasp-exp: shaker, bottle)")
     p.add_argument("--solver", choices=("ftcddp", "ipopt"), default="ftcddp")
-    p.add_argument("--impact-speed", type=float, default=None, help="override Table I's |ẋ_r| at impact (m/s)")
+    p.add_argument("--impact-speed", type=float, default=None,
+                   help="override Table I's |ẋ_r| at impact (m/s)")
     p.add_argument("--max-iterations", type=int, default=None)
     p.add_argument("--plot", default=None, metavar="FILE", help="write Fig. 3/4/5-style plots (PNG/PDF)")
     p.add_argument("--json", action="store_true", help="print a JSON object on stdout (summary on stderr)")
@@ -47,16 +55,138 @@ def _run_plan(a: argparse.Namespace) -> int:
     return 0 if res.status == "converged" else 1
 
 
-COMMANDS = {"plan": (_add_plan, _run_plan, "solve the multi-phase OCP of one Table I column")}
+def _env_id(name: str) -> str:
+    """Accept an env id or a task name (``catch-low`` → ``dyngrasp/CatchLow-v0``)."""
+    from dyngrasp_env.tasks import get_task
+
+    return get_task(name).env_id
+
+
+def _add_rollout(p: argparse.ArgumentParser) -> None:
+    from .policies import POLICIES
+
+    p.add_argument("--env", required=True, help="env id or task name, e.g. dyngrasp/CatchLow-v0")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed + i")
+    p.add_argument("--randomization", default="none", help="none | default | hard")
+    p.add_argument("--policy", default="expert", choices=list(POLICIES))
+    p.add_argument("--video", default=None, metavar="FILE", help="mp4 (or gif) of the first episode")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def _run_rollout(a: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .policies import make_policy
+    from .rollout import evaluate
+
+    env_id = _env_id(a.env)
+    summary, _ = evaluate(env_id, lambda env: make_policy(a.policy, env), a.episodes, seed=a.seed,
+                          randomization=a.randomization, policy_name=a.policy,
+                          progress=not a.no_progress, video=Path(a.video) if a.video else None)
+    print(summary.table(), file=sys.stderr if a.json else sys.stdout)
+    if a.json:
+        print(json.dumps(summary.to_dict()))
+    return 0
+
+
+def _add_demos(p: argparse.ArgumentParser) -> None:
+    from .policies import POLICIES
+
+    p.add_argument("--env", required=True, help="env id or task name")
+    p.add_argument("--episodes", type=int, required=True)
+    p.add_argument("--dataset-id", required=True, help="Minari id, e.g. dyngrasp/catch-low/expert-v0")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--randomization", default="none", help="none | default | hard")
+    p.add_argument("--policy", default="expert", choices=list(POLICIES))
+    p.add_argument("--workers", type=int, default=1, help="worker processes (2 cores here: 1 or 2)")
+    p.add_argument("--only-success", action="store_true", help="drop failed episodes (they are counted)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset of that id")
+    p.add_argument("--code-permalink", default=None, help="link to the code version, stored in metadata")
+    p.add_argument("--json", action="store_true")
+
+
+def _run_demos(a: argparse.Namespace) -> int:
+    from .demos import generate_demos
+
+    rep = generate_demos(_env_id(a.env), a.episodes, a.dataset_id, seed=a.seed,
+                         randomization=a.randomization, workers=a.workers, only_success=a.only_success,
+                         policy=a.policy, overwrite=a.overwrite, code_permalink=a.code_permalink)
+    out = sys.stderr if a.json else sys.stdout
+    print(f"dataset {rep.dataset_id} written to {rep.path}", file=out)
+    print(f"  {rep.episodes_run} episodes run ({rep.successes} successful), {rep.episodes_kept} kept, "
+          f"{rep.dropped_failures} failures dropped, {rep.transitions} transitions", file=out)
+    print(f"  {rep.wall_time_s:.1f} s with {rep.workers} worker(s): {rep.episodes_per_s:.2f} episodes/s",
+          file=out)
+    if a.json:
+        print(json.dumps(rep.to_dict()))
+    return 0
+
+
+def _add_demo(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="out/demo", help="folder for the plan plot and the episode video")
+    p.add_argument("--seed", type=int, default=0)
+
+
+def _run_demo(a: argparse.Namespace) -> int:
+    """The README's main job: plan catch-low, run the expert once, print the outcome, plot and film it."""
+    from pathlib import Path
+
+    from .plan import plan
+    from .plotting import plot_plan
+    from .policies import make_policy
+    from .rollout import evaluate
+
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = plan("catch-low", solver="ipopt")
+    print(res.summary())
+    if res.status != "converged":
+        return 1
+    plot_plan(res, str(out / "catch_low_plan.png"))
+    print(f"  plan plots: {out / 'catch_low_plan.png'}")
+    video = out / "catch_low_expert.mp4"
+    summary, results = evaluate("dyngrasp/CatchLow-v0", lambda env: make_policy("expert", env), 1,
+                                seed=a.seed, policy_name="expert", progress=False, video=video)
+    r = results[0]
+    print(f"expert in dyngrasp/CatchLow-v0 (seed {a.seed}): "
+          f"{'success' if r.success else 'failure: ' + r.failure} after {r.duration_s:.2f} s; "
+          f"landing spin {'—' if r.landing_spin is None else f'{r.landing_spin:.2f} rad/s'}, "
+          f"peak contact force {r.peak_contact_force:.1f} N")
+    written = [p for p in (video, video.with_suffix(".gif")) if p.exists()]
+    if written:
+        print(f"  video: {written[0]}")
+    return 0
+
+
+COMMANDS = {
+    "plan": (_add_plan, _run_plan, "solve the multi-phase OCP of one Table I column"),
+    "rollout": (_add_rollout, _run_rollout, "seeded episodes of a policy: success rate, catch quality"),
+    "demos": (_add_demos, _run_demos, "write a Minari dataset of policy episodes"),
+    "demo": (_add_demo, _run_demo, "plan catch-low, run the expert once, plot and film it"),
+}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="dyngrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, (add, _, helptext) in COMMANDS.items():
-        add(sub.add_parser(name, help=helptext))
+    for name, (add, run, helptext) in COMMANDS.items():
+        sp = sub.add_parser(name, help=helptext)
+        add(sp)
+        sp.set_defaults(func=run)
+    try:
+        from training.cli import add_subcommands
+    except ImportError:  # the training extra (torch, SB3) is not installed
+        add_subcommands = None
+    if add_subcommands is not None:
+        add_subcommands(sub)
     a = parser.parse_args(argv)
-    return COMMANDS[a.command][1](a)
+    try:
+        return a.func(a)
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
+        print(f"dyngrasp {a.command}: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

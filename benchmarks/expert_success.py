@@ -1,0 +1,61 @@
+"""Success of the expert in every env at every randomisation preset, against the open-loop plan replay.
+
+Per env id and preset: N seeded episodes (seeds 0..N-1) of the expert (plan tracked with feedback)
+and of the same plan replayed open loop (``feedback=False``), plus the naive slide-under strike; success
+rate (the env's ``is_success``: soft catch held) with its Wilson 95 % interval, landing spin, peak
+contact force, failure modes and the expert's act latency against the 10 ms control period.
+
+    python benchmarks/expert_success.py [--episodes 100] [--envs dyngrasp/CatchLow-v0 ...]
+        [--presets none default hard] [--policies expert open-loop slide-under]
+
+Prints a table and one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import dyngrasp_env
+from expert.policies import make_policy
+from expert.rollout import evaluate
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--envs", nargs="*", default=list(dyngrasp_env.ENV_IDS))
+    p.add_argument("--presets", nargs="*", default=["none", "default", "hard"])
+    p.add_argument("--policies", nargs="*", default=["expert", "open-loop", "slide-under"])
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args()
+    rows = []
+    for env_id in a.envs:
+        for preset in a.presets:
+            for name in a.policies:
+                try:
+                    s, _ = evaluate(env_id, lambda env, n=name: make_policy(n, env), a.episodes, seed=0,
+                                    randomization=preset, policy_name=name, progress=not a.no_progress)
+                    rows.append(s.to_dict())
+                except RuntimeError as e:  # no plan (e.g. an infeasible task): say so, row without numbers
+                    rows.append({"env_id": env_id, "randomization": preset, "policy": name, "error": str(e)})
+    print(f"\n{'env id':24s} {'preset':8s} {'policy':12s} {'success':>9s} {'95% CI':>13s} "
+          f"{'spin med':>8s} {'force med':>9s} {'lat p99':>8s}  failures")
+    for r in rows:
+        if "error" in r:
+            print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:12s} {'—':>9s}  {r['error'][:60]}")
+            continue
+        lo, hi = r["success_ci95"]
+        f = ", ".join(f"{k} {v}" for k, v in r["failures"].items())
+
+        def g(v, fmt="{:.2f}"):
+            return "—" if v is None else fmt.format(v)
+
+        print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:12s} {100 * r['success_rate']:8.1f}% "
+              f"{100 * lo:5.1f}–{100 * hi:5.1f}% {g(r['landing_spin_median']):>8s} "
+              f"{g(r['peak_force_median'], '{:.1f}'):>9s} {g(r['latency_p99_ms']):>8s}  {f}")
+    print(json.dumps({"benchmark": "expert_success", "episodes": a.episodes, "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()
