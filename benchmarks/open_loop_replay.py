@@ -30,7 +30,7 @@ def replay(res):
     for X, T in zip(res.xs, res.durations, strict=True):
         n = len(X) - 1
         t_knots.append(t0 + np.arange(n) * T / n)
-        v_cmd.append(X[1:, NQ:NQ + 3])
+        v_cmd.append(X[1:, NQ : NQ + 3])
         t0 += T
     t_knots, v_cmd = np.concatenate(t_knots), np.vstack(v_cmd)
     t_end = res.phase_end_times[-1]
@@ -54,9 +54,14 @@ def replay(res):
     plan_go = res.xs[1][:, 5]
     sim_go = np.interp(tr, sim[:, 0], sim[:, 1])
     gap = np.abs(sim_go - plan_go)
-    return {"task": res.task, "max_roll_gap_rad": float(gap.max()), "end_roll_gap_rad": float(gap[-1]),
-            "clipped_steps": clipped, "final_sim_object_angle": float(sim[-1, 1]),
-            "planned_final_object_angle": float(res.xs[-1][-1, 5])}
+    return {
+        "task": res.task,
+        "max_roll_gap_rad": float(gap.max()),
+        "end_roll_gap_rad": float(gap[-1]),
+        "clipped_steps": clipped,
+        "final_sim_object_angle": float(sim[-1, 1]),
+        "planned_final_object_angle": float(res.xs[-1][-1, 5]),
+    }
 
 
 def main() -> None:
@@ -73,9 +78,12 @@ def main() -> None:
             continue
         r = replay(res)
         out.append(r)
-        print(f"{name}: rolling-phase object-angle gap max {r['max_roll_gap_rad']:.3f} rad, at landing "
-              f"{r['end_roll_gap_rad']:.3f} rad; final angle sim {r['final_sim_object_angle']:.2f} vs plan "
-              f"{r['planned_final_object_angle']:.2f}; {r['clipped_steps']} clipped 1-ms steps", flush=True)
+        print(
+            f"{name}: rolling-phase object-angle gap max {r['max_roll_gap_rad']:.3f} rad, at landing "
+            f"{r['end_roll_gap_rad']:.3f} rad; final angle sim {r['final_sim_object_angle']:.2f} vs plan "
+            f"{r['planned_final_object_angle']:.2f}; {r['clipped_steps']} clipped 1-ms steps",
+            flush=True,
+        )
     print(json.dumps({"benchmark": "open_loop_replay", "solver": a.solver, "rows": out}))
 
 

@@ -24,27 +24,63 @@ def main() -> None:
     for name in a.tasks:
         ri = plan(name, solver="ipopt")
         rd = plan(name, solver="ftcddp", max_iterations=a.max_iterations)
-        rows.append({
-            "task": name,
-            "ipopt": {k: ri.to_json()[k] for k in ("status", "iterations", "cost", "solve_time_s", "phase_end_times",
-                                                   "max_eq_violation", "max_ineq_violation", "violated_constraint")},
-            "ftcddp": {k: rd.to_json()[k] for k in ("status", "iterations", "cost", "solve_time_s", "phase_end_times",
-                                                    "max_eq_violation", "max_ineq_violation", "message")},
-            "cost_rel_diff": (rd.cost - ri.cost) / abs(ri.cost) if ri.status == rd.status == "converged" else None,
-            "time_ratio_ftcddp_over_ipopt": rd.solve_time_s / ri.solve_time_s,
-        })
+        rows.append(
+            {
+                "task": name,
+                "ipopt": {
+                    k: ri.to_json()[k]
+                    for k in (
+                        "status",
+                        "iterations",
+                        "cost",
+                        "solve_time_s",
+                        "phase_end_times",
+                        "max_eq_violation",
+                        "max_ineq_violation",
+                        "violated_constraint",
+                    )
+                },
+                "ftcddp": {
+                    k: rd.to_json()[k]
+                    for k in (
+                        "status",
+                        "iterations",
+                        "cost",
+                        "solve_time_s",
+                        "phase_end_times",
+                        "max_eq_violation",
+                        "max_ineq_violation",
+                        "message",
+                    )
+                },
+                "cost_rel_diff": (rd.cost - ri.cost) / abs(ri.cost)
+                if ri.status == rd.status == "converged"
+                else None,
+                "time_ratio_ftcddp_over_ipopt": rd.solve_time_s / ri.solve_time_s,
+            }
+        )
         r = rows[-1]
-        print(f"{name}: IPOPT {ri.status} {ri.iterations} it {ri.solve_time_s:.2f}s J={ri.cost:.4f} | "
-              f"FT-CDDP {rd.status} {rd.iterations} it {rd.solve_time_s:.2f}s J={rd.cost:.4f} "
-              f"viol {max(rd.max_eq_violation, rd.max_ineq_violation):.1e}", flush=True)
+        print(
+            f"{name}: IPOPT {ri.status} {ri.iterations} it {ri.solve_time_s:.2f}s J={ri.cost:.4f} | "
+            f"FT-CDDP {rd.status} {rd.iterations} it {rd.solve_time_s:.2f}s J={rd.cost:.4f} "
+            f"viol {max(rd.max_eq_violation, rd.max_ineq_violation):.1e}",
+            flush=True,
+        )
     print()
-    print("| task | IPOPT status | it | time (s) | cost | FT-CDDP status | it | time (s) | cost | max viol | time ratio |")
+    print(
+        "| task | IPOPT status | it | time (s) | cost | FT-CDDP status | it | time (s) | cost | max viol "
+        "| time ratio |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         i, d = r["ipopt"], r["ftcddp"]
-        print(f"| {r['task']} | {i['status']} | {i['iterations']} | {i['solve_time_s']:.2f} | {i['cost']:.4f} | "
-              f"{d['status']} | {d['iterations']} | {d['solve_time_s']:.2f} | {d['cost']:.4f} | "
-              f"{max(d['max_eq_violation'], d['max_ineq_violation']):.1e} | {r['time_ratio_ftcddp_over_ipopt']:.1f} |")
+        print(
+            f"| {r['task']} | {i['status']} | {i['iterations']} | {i['solve_time_s']:.2f} "
+            f"| {i['cost']:.4f} | "
+            f"{d['status']} | {d['iterations']} | {d['solve_time_s']:.2f} | {d['cost']:.4f} | "
+            f"{max(d['max_eq_violation'], d['max_ineq_violation']):.1e} "
+            f"| {r['time_ratio_ftcddp_over_ipopt']:.1f} |"
+        )
     print(json.dumps({"benchmark": "plan_tasks", "rows": rows}))
 
 

@@ -11,7 +11,8 @@ Boundary conditions of Table I (resolved by :meth:`TaskSpec.resolved_boundary`):
 * **Hard** (terminal equalities), because the hybrid model needs them to be what it is:
   end of approach — the palm's striking edge ``C_r`` touches the object's face at the impact point
   (this is what Table I's ``x_r = −0.1, y_r = 0`` means; the palm *frame* sits 1 cm lower and, when
-  tilted, slightly behind) and the palm moves at Table I's impact velocity ``[ẋ_r, ẏ_r, γ̇_r] = [−v, 0, 0]``; end of rolling — the
+  tilted, slightly behind) and the palm moves at Table I's impact velocity
+  ``[ẋ_r, ẏ_r, γ̇_r] = [−v, 0, 0]``; end of rolling — the
   object's face lands flat on the palm (``γ_o = γ_r``) with no relative spin (``γ̇_o = γ̇_r``), the state
   Case III starts from; end of catching/grasping — palm (and with it the object) at rest.
 * **Soft** (terminal cost ``x̃ᵀ Q_f x̃``): the remaining numbers of the table (attitudes, palm velocities).
@@ -47,7 +48,12 @@ CONTACT_FORCE_BOX = 100.0
 """Loose box on contact-force controls; the real bounds are Eq. 8's inequalities."""
 
 KNOTS = {"approach": 20, "roll": 20, "catch": 25, "grasp": 25}
-DURATION_BOUNDS = {"approach": (0.05, 0.40), "roll": (0.04, 0.30), "catch": (0.10, 0.60), "grasp": (0.10, 0.60)}
+DURATION_BOUNDS = {
+    "approach": (0.05, 0.40),
+    "roll": (0.04, 0.30),
+    "catch": (0.10, 0.60),
+    "grasp": (0.10, 0.60),
+}
 
 
 @dataclass(frozen=True)
@@ -124,8 +130,13 @@ def _soft(expr_target_weight):
     return sum(w * (e - t) ** 2 for e, t, w in expr_target_weight if t is not None and w > 0)
 
 
-def build_ocp(task: TaskSpec | str, object_name: str | None = None, weights: Weights | None = None,
-              knots: dict | None = None, impact_speed: float | None = None) -> TaskOCP:
+def build_ocp(
+    task: TaskSpec | str,
+    object_name: str | None = None,
+    weights: Weights | None = None,
+    knots: dict | None = None,
+    impact_speed: float | None = None,
+) -> TaskOCP:
     """The OCP of Eq. 9 for one Table I column. ``impact_speed`` overrides Table I's ``|ẋ_r|`` at impact."""
     task = get_task(task) if isinstance(task, str) else task
     W = weights or Weights()
@@ -178,8 +189,14 @@ def build_ocp(task: TaskSpec | str, object_name: str | None = None, weights: Wei
             else:
                 eq_blocks.append(("motion_linkage_eq5", cs.motion_linkage_stick(body, qn) / dt))
             if contacts:
-                eq_blocks.append(("force_linkage_eq7", cs.force_linkage(
-                    body, q, f_o, [(loc, fc) for (_, loc), fc in zip(contacts, fcs, strict=True)])))
+                eq_blocks.append(
+                    (
+                        "force_linkage_eq7",
+                        cs.force_linkage(
+                            body, q, f_o, [(loc, fc) for (_, loc), fc in zip(contacts, fcs, strict=True)]
+                        ),
+                    )
+                )
                 for (cname, _), fc in zip(contacts, fcs, strict=True):
                     ineq_blocks.append((f"friction_cone_eq8_{cname}", cs.friction_cone(fc, mu)))
             ineq_blocks.append(("object_above_table", cs.object_above_table(body, qn)))
@@ -195,17 +212,27 @@ def build_ocp(task: TaskSpec | str, object_name: str | None = None, weights: Wei
         pose, vel = bc[stage]
         xbar = [q[0], q[1], q[2], q[5]]
         vbar = [v[0], v[1], v[2], v[5]]
-        running = dt * (ucost + _soft([(q[2], pose[2], W.q_angle), (q[5], pose[3], W.q_angle if case != "I" else 0)]))
+        running = dt * (
+            ucost + _soft([(q[2], pose[2], W.q_angle), (q[5], pose[3], W.q_angle if case != "I" else 0)])
+        )
         if pname == "approach":
             cr = body.palm_point(q, body.palm_contact_local)
-            te_blocks.append(("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height)))
+            te_blocks.append(
+                ("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height))
+            )
             te_blocks.append(("impact_velocity", ca.vertcat(v[0] + v_imp, v[1], v[2])))
             term = _soft([(q[2], pose[2], W.qf_angle)])
         elif pname == "roll":
             te_blocks.append(("landing_attitude", ca.vertcat(q[5] - q[2])))
             te_blocks.append(("landing_relative_spin", ca.vertcat(v[5] - v[2])))
-            term = _soft([(q[2], pose[2], W.qf_angle), (v[0], vel[0], W.qf_velocity),
-                          (v[1], vel[1], W.qf_velocity), (v[2], vel[2], W.qf_angular_velocity)])
+            term = _soft(
+                [
+                    (q[2], pose[2], W.qf_angle),
+                    (v[0], vel[0], W.qf_velocity),
+                    (v[1], vel[1], W.qf_velocity),
+                    (v[2], vel[2], W.qf_angular_velocity),
+                ]
+            )
         else:
             te_blocks.append(("at_rest", ca.vertcat(v[0], v[1], v[2])))
             term = _soft([(q[2], pose[2], W.qf_angle)])
@@ -217,9 +244,31 @@ def build_ocp(task: TaskSpec | str, object_name: str | None = None, weights: Wei
         dur = task.paper_switching_times[stage] - (task.paper_switching_times[stage - 1] if stage else 0.0)
         if pname != "approach":
             dur = task.paper_switching_times[stage] - task.paper_switching_times[stage - 1]
-        phases.append(PhaseOCP(pname, case, x, u, dt, x_next, running, ca.SX(term) if not isinstance(term, ca.SX) else term,
-                               eq, ineq, te, kn[pname], float(np.clip(dur, tmin, tmax)), tmin, tmax,
-                               np.array(lb, float), np.array(ub, float), names, eq_names, ineq_names, te_names))
+        phases.append(
+            PhaseOCP(
+                pname,
+                case,
+                x,
+                u,
+                dt,
+                x_next,
+                running,
+                ca.SX(term) if not isinstance(term, ca.SX) else term,
+                eq,
+                ineq,
+                te,
+                kn[pname],
+                float(np.clip(dur, tmin, tmax)),
+                tmin,
+                tmax,
+                np.array(lb, float),
+                np.array(ub, float),
+                names,
+                eq_names,
+                ineq_names,
+                te_names,
+            )
+        )
 
     xi = ca.SX.sym("x", NX)
     resets = [None, (xi, impact_map(body, xi), "impact"), None]
@@ -309,7 +358,8 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
 
 
 def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):
-    """Controls that produce ``qdd`` through Eq. 18–19 (object wrench split on the contacts by least squares)."""
+    """Controls that produce ``qdd`` through Eq. 18–19 (object wrench split on the contacts by least
+    squares)."""
     from .model import spatial as sp
 
     def a_hat(ref, vref, w, acc, dw):
@@ -350,12 +400,30 @@ def to_solver_problem(ocp: TaskOCP, durations: list[float] | None = None):
 
     phases = []
     for i, ph in enumerate(ocp.phases):
-        model = CasadiActionModel(x=ph.x, u=ph.u, dt=ph.dt, x_next=ph.x_next, running_cost=ph.running_cost,
-                                  terminal_cost=ph.terminal_cost, eq=ph.eq, ineq=ph.ineq,
-                                  terminal_eq=ph.terminal_eq, name=ph.name)
+        model = CasadiActionModel(
+            x=ph.x,
+            u=ph.u,
+            dt=ph.dt,
+            x_next=ph.x_next,
+            running_cost=ph.running_cost,
+            terminal_cost=ph.terminal_cost,
+            eq=ph.eq,
+            ineq=ph.ineq,
+            terminal_eq=ph.terminal_eq,
+            name=ph.name,
+        )
         T = ph.duration if durations is None else durations[i]
-        phases.append(Phase(model, n_knots=ph.n_knots, duration=T, t_min=ph.t_min, t_max=ph.t_max,
-                            u_lb=ph.u_lb, u_ub=ph.u_ub))
+        phases.append(
+            Phase(
+                model,
+                n_knots=ph.n_knots,
+                duration=T,
+                t_min=ph.t_min,
+                t_max=ph.t_max,
+                u_lb=ph.u_lb,
+                u_ub=ph.u_ub,
+            )
+        )
     resets = [None if r is None else ResetMap(x=r[0], x_plus=r[1], name=r[2]) for r in ocp.resets]
     return Problem(ocp.x0, phases=phases, resets=resets)
 
@@ -376,7 +444,9 @@ class IpoptResult:
     message: str
 
 
-def solve_ipopt(ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000, print_level: int = 0) -> IpoptResult:
+def solve_ipopt(
+    ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000, print_level: int = 0
+) -> IpoptResult:
     """Multiple shooting with exactly the discrete dynamics, costs, constraints, bounds and free
     durations FT-CDDP sees (``x_{k+1} = f(x_k, u_k, T/N)`` as equality constraints)."""
     import time
@@ -395,10 +465,21 @@ def solve_ipopt(ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000
         lbw.append([ph.t_min])
         ubw.append([ph.t_max])
         dt = T / N
-        F = ca.Function("f", [ph.x, ph.u, ph.dt], [ph.x_next, ph.running_cost,
-                                                    ph.eq if ph.eq is not None else ca.SX(0, 1),
-                                                    ph.ineq if ph.ineq is not None else ca.SX(0, 1)])
-        Ft = ca.Function("t", [ph.x, ph.dt], [ph.terminal_cost, ph.terminal_eq if ph.terminal_eq is not None else ca.SX(0, 1)])
+        F = ca.Function(
+            "f",
+            [ph.x, ph.u, ph.dt],
+            [
+                ph.x_next,
+                ph.running_cost,
+                ph.eq if ph.eq is not None else ca.SX(0, 1),
+                ph.ineq if ph.ineq is not None else ca.SX(0, 1),
+            ],
+        )
+        Ft = ca.Function(
+            "t",
+            [ph.x, ph.dt],
+            [ph.terminal_cost, ph.terminal_eq if ph.terminal_eq is not None else ca.SX(0, 1)],
+        )
         X = [ca.MX.sym(f"X{i}_{k}", NX) for k in range(N + 1)]
         U = [ca.MX.sym(f"U{i}_{k}", ph.nu) for k in range(N)]
         for k in range(N + 1):
@@ -422,8 +503,8 @@ def solve_ipopt(ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000
         lbg.append([0.0] * NX)
         ubg.append([0.0] * NX)
         for k in range(N):
-            xn, l, ge, gi = F(X[k], U[k], dt)
-            J = J + l
+            xn, stage_cost, ge, gi = F(X[k], U[k], dt)
+            J = J + stage_cost
             g.append(X[k + 1] - xn)
             lbg.append([0.0] * NX)
             ubg.append([0.0] * NX)
@@ -448,13 +529,24 @@ def solve_ipopt(ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000
     wv = ca.vertcat(*w)
     gv = ca.vertcat(*g)
     nlp = {"x": wv, "f": J, "g": gv}
-    opts = {"ipopt.tol": tol, "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": max_iter,
-            "ipopt.print_level": print_level, "print_time": False, "ipopt.mu_strategy": "adaptive"}
+    opts = {
+        "ipopt.tol": tol,
+        "ipopt.constr_viol_tol": 1e-9,
+        "ipopt.max_iter": max_iter,
+        "ipopt.print_level": print_level,
+        "print_time": False,
+        "ipopt.mu_strategy": "adaptive",
+    }
     solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
     lbg_, ubg_ = np.concatenate(lbg), np.concatenate(ubg)
     t0 = time.perf_counter()
-    sol = solver(x0=np.concatenate([np.ravel(a) for a in w0]), lbx=np.concatenate([np.ravel(a) for a in lbw]),
-                 ubx=np.concatenate([np.ravel(a) for a in ubw]), lbg=lbg_, ubg=ubg_)
+    sol = solver(
+        x0=np.concatenate([np.ravel(a) for a in w0]),
+        lbx=np.concatenate([np.ravel(a) for a in lbw]),
+        ubx=np.concatenate([np.ravel(a) for a in ubw]),
+        lbg=lbg_,
+        ubg=ubg_,
+    )
     elapsed = time.perf_counter() - t0
     st = solver.stats()
     wopt = np.asarray(sol["x"]).ravel()
@@ -463,22 +555,49 @@ def solve_ipopt(ocp: TaskOCP, init=None, tol: float = 1e-8, max_iter: int = 1000
     eqv = float(np.max(np.abs(gval[eqm] - lbg_[eqm]))) if eqm.any() else 0.0
     inv = float(np.max(np.maximum(gval[~eqm] - ubg_[~eqm], 0.0))) if (~eqm).any() else 0.0
     # unpack
-    fx = ca.Function("unpack", [wv], [ca.vertcat(*[ca.vertcat(*X) for X in Xv]),
-                                      ca.vertcat(*[ca.vertcat(*U) for U in Uv]), ca.vertcat(*Tv)])
+    fx = ca.Function(
+        "unpack",
+        [wv],
+        [
+            ca.vertcat(*[ca.vertcat(*X) for X in Xv]),
+            ca.vertcat(*[ca.vertcat(*U) for U in Uv]),
+            ca.vertcat(*Tv),
+        ],
+    )
     Xa, Ua, Ta = (np.asarray(a).ravel() for a in fx(wopt))
     xs, us = [], []
     ox = ou = 0
     for ph in ocp.phases:
         N = ph.n_knots
-        xs.append(Xa[ox: ox + (N + 1) * NX].reshape(N + 1, NX))
-        us.append(Ua[ou: ou + N * ph.nu].reshape(N, ph.nu))
+        xs.append(Xa[ox : ox + (N + 1) * NX].reshape(N + 1, NX))
+        us.append(Ua[ou : ou + N * ph.nu].reshape(N, ph.nu))
         ox += (N + 1) * NX
         ou += N * ph.nu
     rs = st.get("return_status", "")
-    return IpoptResult(status=rs, success=bool(st.get("success", False)), xs=xs, us=us,
-                       durations=[float(t) for t in Ta], cost=float(sol["f"]), iterations=int(st.get("iter_count", -1)),
-                       solve_time_s=elapsed, max_eq_violation=eqv, max_ineq_violation=inv, message=rs)
+    return IpoptResult(
+        status=rs,
+        success=bool(st.get("success", False)),
+        xs=xs,
+        us=us,
+        durations=[float(t) for t in Ta],
+        cost=float(sol["f"]),
+        iterations=int(st.get("iter_count", -1)),
+        solve_time_s=elapsed,
+        max_eq_violation=eqv,
+        max_ineq_violation=inv,
+        message=rs,
+    )
 
 
-__all__ = ["ROBOT_LIMITS", "Weights", "PhaseOCP", "TaskOCP", "build_ocp", "initial_guess", "to_solver_problem",
-           "solve_ipopt", "IpoptResult", "math"]
+__all__ = [
+    "ROBOT_LIMITS",
+    "Weights",
+    "PhaseOCP",
+    "TaskOCP",
+    "build_ocp",
+    "initial_guess",
+    "to_solver_problem",
+    "solve_ipopt",
+    "IpoptResult",
+    "math",
+]

@@ -37,10 +37,24 @@ class PlanResult:
     extras: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
-        d = {k: getattr(self, k) for k in ("task", "solver", "status", "iterations", "cost", "durations",
-                                           "phase_end_times", "max_eq_violation", "max_ineq_violation",
-                                           "solve_time_s", "message", "violated_constraint",
-                                           "paper_switching_times")}
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "task",
+                "solver",
+                "status",
+                "iterations",
+                "cost",
+                "durations",
+                "phase_end_times",
+                "max_eq_violation",
+                "max_ineq_violation",
+                "solve_time_s",
+                "message",
+                "violated_constraint",
+                "paper_switching_times",
+            )
+        }
         d.update(self.extras)
         return d
 
@@ -48,8 +62,10 @@ class PlanResult:
         t = ", ".join(f"{v:.3f}" for v in self.phase_end_times)
         p = ", ".join(f"{v:.2f}" for v in self.paper_switching_times)
         lines = [
-            f"task {self.task}: {self.status} ({self.solver}, {self.iterations} iterations, {self.solve_time_s:.2f} s)",
-            f"  cost {self.cost:.6g}; max |g| {self.max_eq_violation:.1e}, max h+ {self.max_ineq_violation:.1e}",
+            f"task {self.task}: {self.status} ({self.solver}, {self.iterations} iterations, "
+            f"{self.solve_time_s:.2f} s)",
+            f"  cost {self.cost:.6g}; max |g| {self.max_eq_violation:.1e}, "
+            f"max h+ {self.max_ineq_violation:.1e}",
             f"  switching times t_f = [{t}] s  (paper [{p}])",
         ]
         for k, v in self.extras.items():
@@ -66,8 +82,15 @@ def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]
     out = []
     for i, ph in enumerate(ocp.phases):
         dt = durations[i] / ph.n_knots
-        fn = ca.Function("c", [ph.x, ph.u, ph.dt], [ph.x_next, ph.eq if ph.eq is not None else ca.SX(0, 1),
-                                                     ph.ineq if ph.ineq is not None else ca.SX(0, 1)])
+        fn = ca.Function(
+            "c",
+            [ph.x, ph.u, ph.dt],
+            [
+                ph.x_next,
+                ph.eq if ph.eq is not None else ca.SX(0, 1),
+                ph.ineq if ph.ineq is not None else ca.SX(0, 1),
+            ],
+        )
         ft = ca.Function("t", [ph.x, ph.dt], [ph.terminal_eq if ph.terminal_eq is not None else ca.SX(0, 1)])
         defect, G, H = 0.0, [], []
         for k in range(ph.n_knots):
@@ -82,14 +105,14 @@ def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]
             V = np.array(vals)
             off = 0
             for nm, n in names:
-                blk = V[:, off:off + n]
+                blk = V[:, off : off + n]
                 viol = np.abs(blk) if kind == "eq" else np.maximum(blk, 0.0)
                 out.append((f"{ph.name}: {nm}", float(viol.max())))
                 off += n
         te = np.asarray(ft(xs[i][-1], dt)).ravel()
         off = 0
         for nm, n in ph.te_names:
-            out.append((f"{ph.name} end: {nm}", float(np.max(np.abs(te[off:off + n])))))
+            out.append((f"{ph.name} end: {nm}", float(np.max(np.abs(te[off : off + n])))))
             off += n
         lo = np.maximum(ph.u_lb - us[i], 0).max() if len(us[i]) else 0.0
         hi = np.maximum(us[i] - ph.u_ub, 0).max() if len(us[i]) else 0.0
@@ -97,9 +120,14 @@ def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]
     return out
 
 
-def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None = None,
-         impact_speed: float | None = None, max_iterations: int | None = None,
-         ocp: TaskOCP | None = None) -> PlanResult:
+def plan(
+    task: TaskSpec | str,
+    solver: str = "ftcddp",
+    object_name: str | None = None,
+    impact_speed: float | None = None,
+    max_iterations: int | None = None,
+    ocp: TaskOCP | None = None,
+) -> PlanResult:
     """Solve one task with FT-CDDP (``solver="ftcddp"``) or the IPOPT transcription (``"ipopt"``)."""
     task = get_task(task) if isinstance(task, str) else task
     ocp = ocp or build_ocp(task, object_name=object_name, impact_speed=impact_speed)
@@ -136,9 +164,12 @@ def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None =
         n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])
         rho = np.array([rx, rz])
         ratio = abs(rho @ np.array([n[1], -n[0]])) / max(rho @ n, 1e-12)
-        worst = (f"impact: sticking impulse |ρ_t| ≤ μ ρ_n (the sticking impulse would need μ ≥ "
-                 f"{_sticking_ratio(ocp, xs[0][-1]):.3f}, object μ = {ocp.body.obj.friction}; the impact slides "
-                 "and the rolling pin of Eq. 5 cannot start)", float(ratio))
+        worst = (
+            f"impact: sticking impulse |ρ_t| ≤ μ ρ_n (the sticking impulse would need μ ≥ "
+            f"{_sticking_ratio(ocp, xs[0][-1]):.3f}, object μ = {ocp.body.obj.friction}; the impact slides "
+            "and the rolling pin of Eq. 5 cannot start)",
+            float(ratio),
+        )
         ok, feasible, solver_infeasible = False, False, True
     if ok and feasible:
         status, violated = "converged", None
@@ -151,10 +182,24 @@ def plan(task: TaskSpec | str, solver: str = "ftcddp", object_name: str | None =
     if status == "converged":
         extras["post_impact_object_spin"] = round(float(xs[1][0, 11]), 4)
         extras["landing_spin"] = round(float(xs[1][-1, 11]), 4)
-    res = PlanResult(task.name, solver, status, int(it), float(cost), [float(t) for t in T],
-                     [float(cum[0]), float(cum[0]), float(cum[1]), float(cum[2])], float(eqv), float(inv), float(st),
-                     msg, violated, list(task.paper_switching_times), xs if status == "converged" else [],
-                     us if status == "converged" else [], extras)
+    res = PlanResult(
+        task.name,
+        solver,
+        status,
+        int(it),
+        float(cost),
+        [float(t) for t in T],
+        [float(cum[0]), float(cum[0]), float(cum[1]), float(cum[2])],
+        float(eqv),
+        float(inv),
+        float(st),
+        msg,
+        violated,
+        list(task.paper_switching_times),
+        xs if status == "converged" else [],
+        us if status == "converged" else [],
+        extras,
+    )
     res._ocp = ocp  # type: ignore[attr-defined]
     res._xs_any, res._us_any = xs, us  # type: ignore[attr-defined]
     return res

@@ -24,7 +24,8 @@ def _timeline(res):
 
 
 def _box(cx, cz, ang, length, thick, ox=0.0, oz=0.0):
-    """Corners of a box whose local frame sits at (cx, cz) with angle ang; box spans [ox, ox+length]×[oz, oz+thick]."""
+    """Corners of a box whose local frame sits at (cx, cz) with angle ang; the box spans
+    [ox, ox+length]×[oz, oz+thick]."""
     c, s = np.cos(ang), np.sin(ang)
     loc = np.array([[ox, oz], [ox + length, oz], [ox + length, oz + thick], [ox, oz + thick]])
     return np.c_[cx + c * loc[:, 0] - s * loc[:, 1], cz + s * loc[:, 0] + c * loc[:, 1]]
@@ -43,8 +44,15 @@ def plot_plan(res, path: str, frames: int = 8) -> None:
         shift = 0.25 * j
         q = X[i, :NQ]
         palm = _box(q[0] + shift, q[1], q[2], body.palm.length, body.palm.thickness)
-        obj = _box(q[3] + shift, q[4], q[5], body.obj.length, body.obj.thickness,
-                   -body.obj.length / 2, -body.obj.thickness / 2)
+        obj = _box(
+            q[3] + shift,
+            q[4],
+            q[5],
+            body.obj.length,
+            body.obj.thickness,
+            -body.obj.length / 2,
+            -body.obj.thickness / 2,
+        )
         ax.add_patch(Polygon(palm, closed=True, color="gold", alpha=0.9))
         ax.add_patch(Polygon(obj, closed=True, color="tab:blue", alpha=0.8))
         ax.text(shift - 0.1, -0.03, f"{t[i]:.2f} s", fontsize=8)

@@ -15,13 +15,13 @@ def _body(task="catch-low"):
     return TwoBody.from_task(TASKS[task])
 
 
-def _newton_euler(m, I, com, p, v_p, w, force, torque_about_p):
+def _newton_euler(m, inertia, com, p, v_p, w, force, torque_about_p):
     """Classical Newton–Euler at the CoM; returns (a_p, dw) for reference point p (gravity included)."""
     r = np.array(com) - np.array(p)
     fx, fz = force
     fz = fz - m * 9.81
     tau_c = torque_about_p - (r[0] * force[1] - r[1] * force[0])  # moment about CoM of the applied wrench
-    dw = tau_c / I
+    dw = tau_c / inertia
     a_c = np.array([fx, fz]) / m
     # a_p = a_c - dw k×r + w² r
     a_p = a_c - dw * np.array([-r[1], r[0]]) + w * w * r
@@ -54,8 +54,16 @@ def test_case_ii_object_matches_newton_euler():
     # Eq. 18: the palm feels f_r - f_o (both moved to O)
     rx, rz = q[3] - q[0], q[4] - q[1]
     fo_at_palm = np.array([f_o[0] + rx * f_o[2] - rz * f_o[1], *f_o[1:]])
-    a_p, dwp = _newton_euler(b.palm.mass, b.palm.inertia, b.palm_com(q), q[:2], v[:2], v[2],
-                             f_r[1:] - f_o[1:], f_r[0] - fo_at_palm[0])
+    a_p, dwp = _newton_euler(
+        b.palm.mass,
+        b.palm.inertia,
+        b.palm_com(q),
+        q[:2],
+        v[:2],
+        v[2],
+        f_r[1:] - f_o[1:],
+        f_r[0] - fo_at_palm[0],
+    )
     np.testing.assert_allclose(qdd[:2], a_p, atol=1e-10)
     assert qdd[2] == pytest.approx(dwp, abs=1e-10)
 
@@ -114,8 +122,13 @@ def _fd_check(fun, args, h=1e-6, rtol=1e-5, atol=1e-6):
             op, om = fun.call(ap), fun.call(am)
             for o in range(fun.n_out()):
                 fd = (np.asarray(op[o], float).ravel() - np.asarray(om[o], float).ravel()) / (2 * h)
-                np.testing.assert_allclose(Js[o][:, k], fd, rtol=rtol, atol=atol,
-                                           err_msg=f"{fun.name()}: output {o} wrt input {j}[{k}]")
+                np.testing.assert_allclose(
+                    Js[o][:, k],
+                    fd,
+                    rtol=rtol,
+                    atol=atol,
+                    err_msg=f"{fun.name()}: output {o} wrt input {j}[{k}]",
+                )
 
 
 @pytest.mark.parametrize("task", ["catch-low", "grasp-low"])
@@ -146,7 +159,9 @@ def test_energy_is_conserved_in_free_flight_of_the_palm():
     e0 = b.energies(x)["palm_kinetic"]
     for _ in range(1000):
         com = b.palm_com(x[:NQ])
-        f_r = np.array([-(com[0] - x[0]) * b.palm.mass * 9.81 * 0 + _grav_torque(b, x), 0.0, b.palm.mass * 9.81])
+        f_r = np.array(
+            [-(com[0] - x[0]) * b.palm.mass * 9.81 * 0 + _grav_torque(b, x), 0.0, b.palm.mass * 9.81]
+        )
         x = b.step("I", x, f_r, None, 1e-4)
     assert b.energies(x)["palm_kinetic"] == pytest.approx(e0, rel=1e-3)
 

@@ -14,7 +14,7 @@ def _pre_impact(task_name, speed, gamma_r=0.0, spin=0.0):
     x = initial_state(b, task)
     x[0], x[1] = b.impact_palm_pose(gamma_r)
     x[2] = gamma_r
-    x[NQ:NQ + 3] = (-speed, 0.0, spin)
+    x[NQ : NQ + 3] = (-speed, 0.0, spin)
     return b, x
 
 
@@ -27,7 +27,7 @@ def test_impact_conserves_momentum_with_the_exchanged_impulse(speed, gamma_r, sp
     # positions and the palm's velocity do not jump (m_r, σ_r → ∞)
     np.testing.assert_array_equal(xp[: NQ + 3], x[: NQ + 3])
     # linear momentum of the object + exchanged impulse
-    np.testing.assert_allclose(m * (xp[NQ + 3:NQ + 5] - x[NQ + 3:NQ + 5]), [rx, rz], atol=1e-12)
+    np.testing.assert_allclose(m * (xp[NQ + 3 : NQ + 5] - x[NQ + 3 : NQ + 5]), [rx, rz], atol=1e-12)
     # angular momentum of the object about the struck point is unchanged (ρ acts there)
     c = np.array([x[3] + ox, x[4] + oz])
 
@@ -91,7 +91,7 @@ def _mujoco_spin(task_name: str, speed: float) -> float:
         spins.append(w)
     env.close()
     assert first is not None, "the palm never struck the object"
-    return float(np.mean(spins[first + 5:first + 21]))
+    return float(np.mean(spins[first + 5 : first + 21]))
 
 
 @pytest.mark.parametrize("task_name,speed", [("catch-low", 0.5), ("catch-high", 1.0)])

@@ -70,7 +70,14 @@ def test_cli_json_and_plot(tmp_path, capsys):
     out = tmp_path / "p.png"
     rc = main(["plan", "--task", "grasp-low", "--solver", "ipopt", "--json", "--plot", str(out)])
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    for k in ("status", "iterations", "cost", "phase_end_times", "max_eq_violation", "max_ineq_violation",
-              "solve_time_s"):
+    for k in (
+        "status",
+        "iterations",
+        "cost",
+        "phase_end_times",
+        "max_eq_violation",
+        "max_ineq_violation",
+        "solve_time_s",
+    ):
         assert k in d
     assert rc == 0 and d["status"] == "converged" and out.stat().st_size > 10_000

@@ -244,11 +244,17 @@ class TwoBody:
         x = np.asarray(x, float)
         q, v = x[:NQ], x[NQ:]
         out = {}
-        for name, I, vh, com, m in (
-            ("palm", self.spatial_inertia_r(q), self.spatial_velocity_r(q, v), self.palm_com(q), self.palm.mass),
+        for name, inertia, vh, com, m in (
+            (
+                "palm",
+                self.spatial_inertia_r(q),
+                self.spatial_velocity_r(q, v),
+                self.palm_com(q),
+                self.palm.mass,
+            ),
             ("object", self.spatial_inertia_o(q), self.spatial_velocity_o(q, v), (q[3], q[4]), self.obj.mass),
         ):
-            out[f"{name}_kinetic"] = 0.5 * float(vh @ I @ vh)
+            out[f"{name}_kinetic"] = 0.5 * float(vh @ inertia @ vh)
             out[f"{name}_potential"] = m * GRAVITY * float(com[1])
         return out
 

@@ -74,4 +74,6 @@ def impact_map(body: TwoBody, x):
 def impact_casadi_function(body: TwoBody) -> ca.Function:
     x = ca.SX.sym("x", 2 * NQ)
     (rx, rz), _, stick = impulse(body, x)
-    return ca.Function("impact", [x], [impact_map(body, x), ca.vertcat(rx, rz), stick], ["x"], ["x_plus", "rho", "stick"])
+    return ca.Function(
+        "impact", [x], [impact_map(body, x), ca.vertcat(rx, rz), stick], ["x"], ["x_plus", "rho", "stick"]
+    )
