@@ -46,7 +46,7 @@ def make_base_policy(name: str, env: gym.Env, **kwargs: Any) -> BasePolicy:
     """Build the base policy ``name`` for ``env`` (a ``gym.make`` env of a dyngrasp id).
 
     ``"expert"`` imports ``expert.policy.ExpertPolicy`` lazily (so that ``training`` works without
-    it) and calls ``ExpertPolicy(env_id, **kwargs)``; ``"zero"`` is :class:`ZeroPolicy`;
+    it) and calls ``ExpertPolicy(env, **kwargs)``; ``"zero"`` is :class:`ZeroPolicy`;
     ``"slide_under"`` and ``"spin_match"`` are the scripted baselines of :mod:`training.scripted`.
     """
     if name == "expert":
@@ -58,10 +58,7 @@ def make_base_policy(name: str, env: gym.Env, **kwargs: Any) -> BasePolicy:
                 f"in this checkout ({e}); merge it from main, or use one of "
                 f"{', '.join(n for n in BASE_POLICIES if n != 'expert')} meanwhile"
             ) from e
-        env_id = env.spec.id if env.spec is not None else None
-        if env_id is None:
-            raise ValueError("the expert needs an env made with gymnasium.make (env.spec.id is unknown)")
-        policy = ExpertPolicy(env_id, **kwargs)
+        policy = ExpertPolicy(env, **kwargs)  # expert/policy.py: ExpertPolicy(env, solver=..., ...)
     elif name == "zero":
         policy = ZeroPolicy(env.action_space, **kwargs)
     elif name in ("slide_under", "spin_match"):
