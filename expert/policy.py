@@ -121,9 +121,13 @@ class ExpertPolicy:
     name = "expert"
 
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
-                 landing_tol: float = 0.08, object_name: str | None = None,
-                 landing_time_constant: float = 0.06, max_closing_spin: float = 15.0,
-                 max_upward_spin: float = 3.0, max_tilt: float = 1.0) -> None:
+                 landing_tol: float = 0.06, object_name: str | None = None,
+                 closing_decel: float = 20.0, closing_offset: float = 0.02, closing_knee: float = 0.2,
+                 closing_gain: float = 30.0, max_closing_spin: float = 20.0, max_upward_spin: float = 15.0,
+                 max_tilt: float = 1.0, skim_height: float = 0.001, roll_height: float = 0.003,
+                 slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
+                 strike_time_constant: float = 0.015,
+                 final_duration: tuple[float, float] = (0.12, 0.25)) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -136,10 +140,20 @@ class ExpertPolicy:
         self.t_max = u.max_episode_seconds
         self.feedback = feedback
         self.landing_tol = landing_tol
-        self.landing_time_constant = landing_time_constant
+        self.closing_decel = closing_decel
+        self.closing_offset = closing_offset
+        self.closing_knee = closing_knee
+        self.closing_gain = closing_gain
         self.max_closing_spin = max_closing_spin
         self.max_upward_spin = max_upward_spin
         self.max_tilt = max_tilt
+        self.skim_height = skim_height
+        self.roll_height = roll_height
+        self.slide_gain = slide_gain
+        self.slide_target = slide_target
+        self.max_slide_speed = max_slide_speed
+        self.strike_time_constant = strike_time_constant
+        self.final_duration = final_duration
         self.strategy = u.task.strategy
         self.target_attitude = u.target_attitude
         obj = object_name
@@ -150,6 +164,7 @@ class ExpertPolicy:
         self.result = plan_for(u.task.name, obj, solver)
         self.plan_time_s = time.perf_counter() - t0
         self.plan = PalmPlan.from_result(self.result)
+        self._v_impact = float(self.result.xs[0][-1][6])  # the plan's palm x velocity at impact (< 0)
         body = self.result._ocp.body  # the planner's two-body geometry (same bodies as the env)
         self._c_o = body.object_contact_local
         self._palm_thickness = body.palm.thickness
@@ -200,19 +215,18 @@ class ExpertPolicy:
         touched = obs[21] > 0.5 or abs(obs[11]) > 1.0
         if self._mode == 0 and touched:
             self._mode, self._t_contact = 1, t
-        if self._mode == 1 and obs[21] > 0.5 and abs(wrap_angle(obs[14])) < self.landing_tol:
+        phi = wrap_angle(float(obs[8]) - float(obs[2]))
+        if self._mode == 1 and abs(phi) < self.landing_tol:
             self._mode, self._t_land = 2, t
             ref = np.asarray(obs[0:3], float) + obs[18:21]
-            self._land_state = (float(ref[2]), float(obs[5]))
+            # the object's spin is the landing spin both bodies share (they were matched)
+            self._land_state = (float(ref[2]), float(obs[11]))
             self._land_palm = (float(ref[0]), float(ref[1]), float(obs[3]))
             g_l, w_l = self._land_state
-            if self.strategy == "catch":
-                # constant deceleration to the final attitude: T = 2 (γ_f − γ_L) / ω_L (if moving towards it)
-                self._final_duration = (2 * (self.target_attitude - g_l) / w_l
-                                        if w_l * (self.target_attitude - g_l) > 0 else 0.2)
-                self._final_duration = min(max(self._final_duration, 0.05), 0.6)
-            else:
-                self._final_duration = max(p.phase_end[2] - p.phase_end[1], 0.2)
+            g_f = self.target_attitude
+            t_lo, t_hi = self.final_duration
+            T = 2 * (g_f - g_l) / w_l if w_l * (g_f - g_l) > 0 else t_hi
+            self._final_duration = min(max(T, t_lo), t_hi)
         if self._mode == 0:
             t_imp = p.phase_end[0]
             blend = max(0.0, 1.0 - t_next / t_imp)
@@ -221,47 +235,57 @@ class ExpertPolicy:
             else:  # late strike: keep the planned impact velocity until contact
                 v_imp = (p.pose_at(t_imp, 0) - p.pose_at(t_imp - self.dt, 0)) / self.dt
                 pose = p.pose_at(t_imp, 0) + v_imp * (t_next - t_imp)
-            return pose + shift + blend * self._start_offset
+            pose = pose + shift + blend * self._start_offset
+            # strike flat, skimming: the plan's tilt at impact gives a weak strike in MuJoCo (DESIGN.md)
+            pose[1], pose[2] = self.skim_height, 0.0
+            return pose
         if self._mode == 1:
-            return self._roll_target(obs)
+            return self._roll_target(obs, phi, t_next)
         return self._final_target(obs, t_next - self._t_land)
 
-    def _roll_target(self, obs: np.ndarray) -> np.ndarray:
-        """Rolling: close the relative angle φ = γ_o − γ_r on the observed object, at a relative spin
-        that vanishes with φ (the plan's landing condition φ = φ̇ = 0), and keep the palm's edge on the
-        object's struck point (the motion linkage of Eq. 5 used as a feedback law)."""
-        g_o, w_o = float(obs[8]), float(obs[11])
+    def _closing_speed(self, phi: float) -> float:
+        """Relative spin |φ̇*| the palm closes the gap with: constant relative deceleration
+        ``closing_decel`` near landing (so |φ̇| < 2 rad/s where the env measures it, φ = 0.05), steeper
+        (``closing_gain``) above the knee, capped."""
+        ph = phi - self.closing_offset
+        knee = self.closing_knee
+        if ph < knee:
+            c = math.sqrt(2.0 * self.closing_decel * max(ph, 0.0))
+        else:
+            c = math.sqrt(2.0 * self.closing_decel * knee) + self.closing_gain * (ph - knee)
+        return min(c, self.max_closing_spin)
+
+    def _roll_target(self, obs: np.ndarray, phi: float, t_next: float) -> np.ndarray:
+        """Rolling: palm spin = observed object spin + closing speed of the relative angle; palm x
+        velocity relaxes from the impact velocity to the object's, minus a slide that brings the object's
+        centroid ``slide_target`` onto the palm; the top leading edge is held still while tilting."""
         ref = np.asarray(obs[0:3], float) + obs[18:21]
-        phi = wrap_angle(g_o - float(obs[2]))
-        closing = min(max(phi, 0.0) / self.landing_time_constant, self.max_closing_spin)
-        w_r = min(w_o + closing, self.max_upward_spin)
-        g_r = min(ref[2] + w_r * self.dt, self.max_tilt)
-        # object pose at the next step, then the palm pose that puts C_r on C_o
-        xo, zo, go = obs[6] + obs[9] * self.dt, obs[7] + obs[10] * self.dt, g_o + w_o * self.dt
-        lx, lz = self._c_o
-        cx = xo + math.cos(go) * lx - math.sin(go) * lz
-        cz = zo + math.sin(go) * lx + math.cos(go) * lz
+        w_o = float(obs[11])
+        g_o_next = float(obs[8]) + w_o * self.dt
+        w_r = min(w_o + self._closing_speed(phi), self.max_upward_spin)
+        g_r = min(ref[2] + w_r * self.dt, self.max_tilt, g_o_next)
+        tc = t_next - self._t_contact
+        vx_f = float(obs[9]) - min(self.slide_gain * max(self.slide_target - float(obs[12]), 0.0),
+                                   self.max_slide_speed)
+        vx = vx_f + (self._v_impact - vx_f) * math.exp(-tc / self.strike_time_constant)
         th = self._palm_thickness
-        x_r, z_r = cx + math.sin(g_r) * th, cz - math.cos(g_r) * th
-        z_r = max(z_r, self._clearance, 0.003 - self._palm_length * math.sin(g_r))
+        x_r = ref[0] + vx * self.dt + th * (math.sin(g_r) - math.sin(ref[2]))
+        z_r = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
         return np.array([x_r, z_r, g_r])
 
     def _final_target(self, obs: np.ndarray, tau: float) -> np.ndarray:
-        """Catch/grasp: from the observed landing state (γ_L, ω_L) to Table I's final attitude at rest,
-        with the constant deceleration that stops there (catch) or a quintic to it (grasp)."""
+        """Catch/grasp: a quintic from the observed landing state (γ_L, ω_L) to Table I's final attitude
+        at rest, over T = 2 (γ_f − γ_L) / ω_L (constant-deceleration time) clipped to ``final_duration``;
+        the palm's x velocity at landing is brought to rest over the same T."""
         g_l, w_l = self._land_state
         g_f = self.target_attitude
         T = self._final_duration
         s = min(tau / T, 1.0)
-        if self.strategy == "catch":
-            # γ(τ) = γ_L + ω_L τ + ½ α τ², α = −ω_L / T, T = 2 (γ_f − γ_L) / ω_L
-            tt = min(tau, T)
-            g = g_l + w_l * tt - 0.5 * (w_l / T) * tt * tt
-        else:
-            h = 10 * s**3 - 15 * s**4 + 6 * s**5
-            g = g_l + w_l * T * (s - 6 * s**3 + 8 * s**4 - 3 * s**5) + (g_f - g_l) * h
+        h = 10 * s**3 - 15 * s**4 + 6 * s**5
+        hv = s - 6 * s**3 + 8 * s**4 - 3 * s**5
+        g = g_l + w_l * T * hv + (g_f - g_l) * h
         x_l, z_l, v_l = self._land_palm
-        tt = min(tau, T)
-        x = x_l + v_l * tt - 0.5 * (v_l / T) * tt * tt
-        z = max(z_l, self._clearance, 0.003 - self._palm_length * math.sin(g))
+        x = x_l + v_l * T * hv + 0.5 * v_l * T * h
+        th = self._palm_thickness
+        z = max(self.roll_height + th * (1 - math.cos(g)), 0.003 - self._palm_length * math.sin(g))
         return np.array([x, z, g])
