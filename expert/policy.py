@@ -1,24 +1,36 @@
 """The planner as a policy: a Table I plan tracked in the MuJoCo env through its velocity interface.
 
-:class:`ExpertPolicy` plans the task once (the hybrid model's multi-phase OCP, Eq. 9) and tracks the
-plan's palm trajectory. What makes it a closed loop is *which point of the plan* it tracks:
+:class:`ExpertPolicy` plans the task once (the hybrid model's multi-phase OCP, Eq. 9). The plan sets
+the approach (its palm x on its own clock, shifted to where the object actually stands, the palm's
+actual start pose blended in) and the impact velocity; the rest is a feedback law on the observed
+object, because the model's rolling phase (struck point pinned to the palm's top edge, Eq. 5) is not
+what MuJoCo does (the palm's front face strikes the object's bottom; the object flies or slides).
 
-* approach — the plan's clock, shifted to where the object actually stands (observed at reset) and
-  blending the palm's actual start pose into the plan; if the strike comes late, the palm keeps the
-  planned impact velocity until it touches (re-timing to the observed impact);
-* roll — the object's observed angle γ_o is the phase variable: the palm goes to the pose the plan
-  has for the angle the object will have at the next control step (γ_o + ω_o Δt). The plan lands the
-  object with matched spin, dγ_r/dγ_o = 1 at landing, so the palm then turns at the object's actual
-  spin whatever the impact gave: the landing stays soft when the model's spin is off;
-* catch/grasp — the plan's clock again, restarted at the observed landing, with the palm pose offset
-  at landing kept (position) and removed smoothly (attitude).
+* approach — the plan's x(t), but *flat and skimming* (z = ``skim_height``, γ_r = 0): the plan's
+  tilt at impact gives a weak strike after which the object falls back (DESIGN.md); late strike:
+  keep the planned impact velocity until contact;
+* roll (from the first contact) — palm spin ω_r = ω_o + c(φ), the observed object spin plus a
+  closing speed of the relative angle φ = γ_o − γ_r: c = √(2 a (φ − φ₀)) below a knee (constant
+  relative deceleration a = ``closing_decel``, so |φ̇| ≈ 1.4 rad/s where the env measures the landing
+  spin, φ = 0.05), linear with gain ``closing_gain`` above it, capped; ω_r ≤ ``max_upward_spin``,
+  γ_r ≤ min(``max_tilt``, predicted γ_o). The palm's x velocity relaxes (time constant
+  ``strike_time_constant``) from the impact velocity to the object's, minus a slide speed
+  ``slide_gain`` · (``slide_target`` − centroid's palm-frame x) that brings the object onto the palm;
+  x is corrected by th·Δsin γ_r so the top leading edge does not push the object while tilting;
+  z keeps the rear and the leading edge off the table (``roll_height``);
+* catch/grasp (|φ| < ``landing_tol``) — a quintic from the observed landing state (γ_L = palm angle,
+  ω_L = object spin, which the two share after a matched landing) to Table I's final attitude at rest
+  over T = 2 (γ_f − γ_L)/ω_L clipped to ``final_duration``; the palm's x velocity is brought to rest
+  over the same T. Strategy II closes the finger at landing.
 
 Each control step the servo reference is moved exactly onto the target pose (``v = (p* − ref)/Δt``,
-``ref`` = palm pose + servo error, both observed). Strategy II closes the finger at landing.
-``feedback=False`` gives the open-loop baseline: the plan replayed on its own clock from t = 0.
+``ref`` = palm pose + servo error, both observed). ``feedback=False`` gives the open-loop baseline:
+the plan replayed on its own clock from t = 0.
 
-Everything is computed from the observation (so SB3's ``predict(obs)`` works); ``info`` is used only
-at reset, for the object's true size if ``use_privileged_params``.
+Measured (see README/the report): nominal CatchLow succeeds; the law is very sensitive to the
+strike's outcome and does not yet meet the issue's targets on the other ids or under randomisation.
+
+Everything is computed from the observation (so SB3's ``predict(obs)`` works).
 """
 
 from __future__ import annotations

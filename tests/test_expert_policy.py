@@ -1,0 +1,40 @@
+"""The expert policy in the MuJoCo envs: what it achieves today (nominal scene, seeded).
+
+Measured, not aspirational: the feedback law catches the nominal CatchLow episode softly; GraspLow
+is not caught yet (the object tips onto the table beside the palm), which the xfail records.
+"""
+
+import gymnasium as gym
+import pytest
+
+import dyngrasp_env  # noqa: F401
+from expert.policy import ExpertPolicy
+from expert.rollout import run_episode
+
+
+@pytest.fixture(scope="module")
+def catch_low():
+    env = gym.make("dyngrasp/CatchLow-v0")
+    yield env
+    env.close()
+
+
+def test_expert_catches_nominal_catch_low_softly(catch_low):
+    res = run_episode(catch_low, ExpertPolicy(catch_low), seed=0)
+    assert res.success, res
+    assert res.landing_spin is not None and res.landing_spin < 2.0
+
+
+def test_open_loop_replay_does_not_catch_nominal_catch_low(catch_low):
+    res = run_episode(catch_low, ExpertPolicy(catch_low, feedback=False), seed=0)
+    assert not res.success
+
+
+@pytest.mark.xfail(strict=True, reason="the feedback law does not catch GraspLow yet (fell_on_table)")
+def test_expert_grasps_nominal_grasp_low():
+    env = gym.make("dyngrasp/GraspLow-v0")
+    try:
+        res = run_episode(env, ExpertPolicy(env), seed=0)
+    finally:
+        env.close()
+    assert res.success, res
