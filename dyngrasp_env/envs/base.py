@@ -173,10 +173,16 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             camera_name=camera_name,
             default_camera_config=default_camera_config or DEFAULT_CAMERA_CONFIG,
         )
+        self._dt = float(self.model.opt.timestep) * self.frame_skip
         self.metadata = {**type(self).metadata, "render_fps": int(np.round(1.0 / self.dt))}
         self._index_model()
         self._params_dirty = False
         self._reset_episode_state()
+
+    @property
+    def dt(self) -> float:
+        """Control period ``timestep · frame_skip`` (s), read once at construction (hot path)."""
+        return self._dt if hasattr(self, "_dt") else float(self.model.opt.timestep) * self.frame_skip
 
     # ------------------------------------------------------------------ MuJoCo plumbing
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -200,6 +206,8 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._ctrl_palm = np.array([m.actuator(f"{j}_{k}").id for k in ("pos", "vel") for j in PALM_JOINTS])
         self._sens = {s: int(m.sensor(s).adr[0]) for s in ("palm_object", "object_table", "palm_table")}
         self._ctrl = np.zeros(m.nu)
+        n = len(self._ctrl_palm)
+        self._ctrl_palm_slice = slice(0, n) if list(self._ctrl_palm) == list(range(n)) else None
         self._scale = self.action_scale.tolist()
 
     def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
@@ -281,7 +289,8 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         qpos[self._qp], qpos[self._qo] = palm_pose, object_pose
         qvel[self._vp], qvel[self._vo] = palm_velocity, object_velocity
         self._init_finger(qpos)
-        self.set_state(qpos, qvel)
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
         self.data.act[self._act] = palm_pose  # the servo reference starts at the palm's pose
         mujoco.mj_forward(self.model, self.data)
         self._measure()
@@ -324,7 +333,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         ctrl = self._ctrl
         sx, sz, sg = self._scale
         v = [a[0] * sx, a[1] * sz, a[2] * sg]
-        ctrl[self._ctrl_palm] = v + v
+        ctrl[self._ctrl_palm if self._ctrl_palm_slice is None else self._ctrl_palm_slice] = v + v
         return ctrl
 
     def _get_reset_info(self) -> dict[str, Any]:
