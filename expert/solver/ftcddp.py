@@ -8,9 +8,9 @@ Outer loop (Algorithm 1) around
      maps, so a later phase's duration is eliminated before the earlier phase is processed;
   3. forward pass: nonlinear rollout with the feedback law, backtracking line search on the
      augmented-Lagrangian merit (the step scales the duration change too);
-  4. outer AL updates (bound-constrained-Lagrangian style): once the merit is stationary to ``omega``
-     the multipliers take their first-order update ``lam <- [lam + c/mu]`` and, if the violation did not
-     fall by ``feas_decrease``, the penalty parameter ``mu`` is decreased (the penalty ``1/mu`` grows).
+  4. outer AL updates, bound-constrained-Lagrangian (BCL) schedule: once the merit is stationary to
+     ``omega`` the multipliers take their first-order update ``lam <- [lam + c/mu]`` if the violation is
+     below ``eta``; otherwise the AL parameter ``mu`` is decreased (the penalty ``1/mu`` grows).
 
 Second-order terms: ``hessian="exact"`` (default) is full DDP -- the dynamics tensor ``f_zz`` contracted
 with ``V_x'``, the reset-map Hessian with ``V_x`` of the next phase and the constraint curvature weighted
@@ -48,16 +48,21 @@ class SolverOptions:
     mu0: float = 1e-1  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
     mu_factor: float = 0.1
     mu_min: float = 1e-9
-    omega0: float = 1e-2  # inner (AL-merit) stationarity needed before the first multiplier update
-    omega_factor: float = 0.1
-    feas_decrease: float = 0.25  # required violation decrease between multiplier updates
-    reg0: float = 1e-9
-    reg_min: float = 1e-12
+    # bound-constrained-Lagrangian schedule (Conn-Gould-Toint, as in ProxDDP): inner tolerance
+    # omega = omega0 mu, feasibility target eta = eta0 mu^alpha_eta, tightened by mu^beta_eta on success
+    omega0: float = 1.0
+    bcl_eta0: float = 1.0
+    bcl_alpha_eta: float = 0.1
+    bcl_beta_eta: float = 0.9
+    reg0: float = 0.0
+    reg_min: float = 1e-10
     reg_max: float = 1e10
     reg_factor: float = 10.0
     ls_c1: float = 1e-4
     ls_factor: float = 0.5
     ls_min_step: float = 1e-4
+    ls_small_step: float = 0.1  # accepted steps below this raise the regularisation
+    reg_bump: float = 1e-6
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -144,8 +149,7 @@ class FTCDDP:
 
     # ------------------------------------------------------------------ backward pass
     def _backward(self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float,
-                  reg: float) -> _Backward | None:
-        second = self.options.hessian == "exact"
+                  reg: float, second: bool) -> _Backward | None:
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -162,6 +166,8 @@ class FTCDDP:
             v_in = mult.ineq[i] + traj.h[i] / mu
             w_in = np.maximum(v_in[:, :nh], 0.0)
             w_eq = mult.eq[i] + traj.g[i] / mu
+            if not second:  # Gauss-Newton: no constraint curvature either
+                w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
             hz = d.hz
             if ph.nb:
@@ -183,7 +189,7 @@ class FTCDDP:
                 fzz = np.zeros((1, 1, 1, 1))
             # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
             lh_te[i] = mult.te[i] + traj.te[i] / mu
-            td = m.terminal_diff(traj.X[i][-1], dt, lh_te[i])
+            td = m.terminal_diff(traj.X[i][-1], dt, lh_te[i] if second else np.zeros_like(lh_te[i]))
             Vy = td.lfy.copy()
             Vyy = td.lfyy.copy()
             if m.nte:
@@ -242,10 +248,10 @@ class FTCDDP:
         traj, mult, mu = self._initial(problem, init)
         constrained = any(p.model.ng or p.model.nh or p.nb or p.model.nte for p in problem.phases)
         reg = o.reg0
-        omega = o.omega0 if init is None or not isinstance(init, SolverResult) else o.tol_stationarity
+        eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
+        omega = o.omega0 * mu
         J_prev = np.inf
         phi = merit(traj, mult, mu)
-        feas_ref = np.inf
         stalled_updates = 0
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
@@ -255,11 +261,17 @@ class FTCDDP:
         kkt = np.inf
         while True:
             # backward pass with increasing regularisation until every Q_uu is positive definite
+            # (full DDP falls back to its Gauss-Newton part for this iteration when the second-order
+            # terms make some Q_uu indefinite; recorded in the history as second_order=False)
             bw = None
             while bw is None:
-                bw = self._backward(problem, traj, mult, mu, reg)
+                second = o.hessian == "exact"
+                bw = self._backward(problem, traj, mult, mu, reg, second)
+                if bw is None and second:
+                    second = False
+                    bw = self._backward(problem, traj, mult, mu, reg, second)
                 if bw is None:
-                    reg = max(reg * o.reg_factor, 1e-8)
+                    reg = max(reg * o.reg_factor, o.reg_bump)
                     if reg > o.reg_max:
                         break
             if bw is None:
@@ -270,11 +282,11 @@ class FTCDDP:
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
             J = traj.cost()
-            history.append(IterationRecord(it, J, phi, feas, kkt, alpha, 1.0 / mu, reg, traj.T.copy(),
+            history.append(IterationRecord(it, J, phi, feas, kkt, alpha, 1.0 / mu, reg, second, traj.T.copy(),
                                            time.perf_counter() - t0))
             if o.verbose:
                 print(f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
-                      f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} T={np.array2string(traj.T, precision=5)}")
+                      f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} 2nd={int(second)} T={np.array2string(traj.T, precision=5)}")
             if not np.isfinite(J):
                 status, message = SolverStatus.DIVERGED, "cost is not finite"
                 break
@@ -287,7 +299,13 @@ class FTCDDP:
             # outer AL update once the merit is stationary enough (Algorithm 1 / Eq. 11-13 duals)
             if constrained and bw.grad_max <= max(omega, o.tol_stationarity) and \
                     (feas > o.tol_feasibility or comp > o.tol_stationarity):
-                if feas > o.feas_decrease * feas_ref and feas > o.tol_feasibility:
+                if feas <= max(eta, o.tol_feasibility):
+                    # BCL: constraints good enough for this penalty -> first-order multiplier update
+                    mult = bw.lam_hat
+                    eta = max(eta * mu**o.bcl_beta_eta, o.tol_feasibility)
+                    omega = max(omega * mu, o.tol_stationarity)
+                else:
+                    # BCL: not feasible enough -> stronger penalty, looser targets
                     if mu <= o.mu_min:
                         stalled_updates += 1
                         if stalled_updates >= 5:
@@ -295,9 +313,8 @@ class FTCDDP:
                                 f"violation {feas:.2e} does not decrease at the largest penalty 1/mu={1 / mu:.1e}")
                             break
                     mu = max(mu * o.mu_factor, o.mu_min)
-                mult = bw.lam_hat
-                feas_ref = feas
-                omega = max(omega * o.omega_factor, o.tol_stationarity)
+                    eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
+                    omega = o.omega0 * mu
                 phi = merit(traj, mult, mu)
                 it += 1
                 alpha = 0.0
@@ -318,14 +335,19 @@ class FTCDDP:
             it += 1
             if accepted is None:
                 alpha = 0.0
-                reg = max(reg * o.reg_factor, 1e-8)
+                reg = max(reg * o.reg_factor, o.reg_bump)
                 if reg > o.reg_max:
                     status, message = SolverStatus.DIVERGED, "line search failed at maximal regularisation"
                     break
                 continue
             J_prev = J
             traj, phi = accepted
-            reg = max(reg / o.reg_factor, o.reg_min)
+            # Levenberg-Marquardt schedule: trust the quadratic model more after full steps, less after
+            # strongly damped ones (the AL's active set changed along the step)
+            if alpha >= 0.5:
+                reg = reg / o.reg_factor if reg / o.reg_factor >= o.reg_min else 0.0
+            elif alpha < o.ls_small_step:
+                reg = max(reg * o.reg_factor, o.reg_bump)
         eq_v, in_v = violations(traj)
         gains = bw.gains if bw is not None else None
         n = problem.n_phases

@@ -25,6 +25,7 @@ class IterationRecord:
     step: float
     penalty: float
     regularization: float
+    second_order: bool
     durations: np.ndarray
     time_s: float
 
