@@ -20,12 +20,14 @@ import numpy as np
 
 
 @nb.njit(cache=True, fastmath=False)
-def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
+def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box):
     """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
 
     ``fz`` (N, nx, nz) dynamics Jacobian w.r.t. ``z = (x, T, u)``; ``Lz``, ``Lzz`` gradient and Hessian
     of the stage AL merit (Eq. 11); ``fzz`` the dynamics tensor when ``exact`` (full DDP).  ``Vy_in``,
     ``Vyy_in`` the value at the phase end, ``p_in`` the adjoint (exact gradient) at the phase end.
+    ``lo``, ``hi`` (N, nu): box of the control step ``u_lb - ubar <= k <= u_ub - ubar`` (if ``has_box``);
+    the reported control gradient is projected on that box (zero where a bound is active).
     Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max)``.
     """
     N, nx, nz = fz.shape
@@ -44,6 +46,11 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
     Quu = np.zeros((nu, nu))
     Quy = np.zeros((nu, ny))
     Lc = np.zeros((nu, nu))
+    free = np.zeros(nu, dtype=np.bool_)
+    idx = np.zeros(nu, dtype=np.int64)
+    tmp = np.zeros(nu)
+    dk = np.zeros(nu)
+    kn = np.zeros(nu)
     pn = np.zeros(ny)
     dV1 = 0.0
     dV2 = 0.0
@@ -70,6 +77,8 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
                 s += B[i, b] * Vy[i]
                 t += B[i, b] * p[i]
             Qu[b] = s
+            if has_box and ((hi[n, b] <= 1e-12 and t < 0.0) or (lo[n, b] >= -1e-12 and t > 0.0)):
+                t = 0.0  # projected gradient: bound active
             if abs(t) > gmax:
                 gmax = abs(t)
         for a in range(ny):
@@ -115,31 +124,9 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
                             Quu[b, c] += w * fzz[n, i, ny + b, ny + c]
                         for c in range(ny):
                             Quy[b, c] += w * fzz[n, i, ny + b, c]
-        # Cholesky of Quu + reg I
-        for b in range(nu):
-            for c in range(b + 1):
-                s = Quu[b, c] + (reg if b == c else 0.0)
-                for m in range(c):
-                    s -= Lc[b, m] * Lc[c, m]
-                if b == c:
-                    if not (s > 1e-14):
-                        return n, Vy, Vyy, p, dV1, dV2, gmax
-                    Lc[b, b] = np.sqrt(s)
-                else:
-                    Lc[b, c] = s / Lc[c, c]
-        # k = -Quu^-1 Qu, K = -Quu^-1 Quy (column by column)
-        for col in range(ny + 1):
-            # forward substitution
-            for b in range(nu):
-                s = -(Qu[b] if col == ny else Quy[b, col])
-                for m in range(b):
-                    s -= Lc[b, m] * _tmp_get(k, K, n, m, col, ny)
-                _tmp_set(k, K, n, b, col, ny, s / Lc[b, b])
-            for b in range(nu - 1, -1, -1):
-                s = _tmp_get(k, K, n, b, col, ny)
-                for m in range(b + 1, nu):
-                    s -= Lc[m, b] * _tmp_get(k, K, n, m, col, ny)
-                _tmp_set(k, K, n, b, col, ny, s / Lc[b, b])
+        # Eq. (14-15) for the controls: box-constrained QP in k (projected Newton), gains on the free set
+        if not _box_qp(Quu, Qu, Quy, reg, lo[n], hi[n], has_box, k[n], K[n], Lc, free, idx, tmp, dk, kn):
+            return n, Vy, Vyy, p, dV1, dV2, gmax
         # value update (uses the unregularised Quu)
         for a in range(ny):
             s = Qy[a]
@@ -168,19 +155,129 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
     return -1, Vy, Vyy, p, dV1, dV2, gmax
 
 
-@nb.njit(inline="always")
-def _tmp_get(k, K, n, b, col, ny):
-    if col == ny:
-        return k[n, b]
-    return K[n, b, col]
+@nb.njit(cache=True)
+def _chol_free(H, reg, free, idx, L):
+    """Cholesky of ``H[free, free] + reg I`` into ``L`` (compact indices ``idx``); -1 if not PD."""
+    nu = H.shape[0]
+    nf = 0
+    for b in range(nu):
+        if free[b]:
+            idx[nf] = b
+            nf += 1
+    for a in range(nf):
+        for c in range(a + 1):
+            s = H[idx[a], idx[c]] + (reg if a == c else 0.0)
+            for m in range(c):
+                s -= L[a, m] * L[c, m]
+            if a == c:
+                if not (s > 1e-14):
+                    return -1
+                L[a, a] = np.sqrt(s)
+            else:
+                L[a, c] = s / L[c, c]
+    return nf
 
 
-@nb.njit(inline="always")
-def _tmp_set(k, K, n, b, col, ny, v):
-    if col == ny:
-        k[n, b] = v
-    else:
-        K[n, b, col] = v
+@nb.njit(cache=True)
+def _chol_solve(L, nf, rhs, out):
+    """``out = (L L^T)^-1 rhs`` on the first ``nf`` (compact) entries."""
+    for a in range(nf):
+        s = rhs[a]
+        for m in range(a):
+            s -= L[a, m] * out[m]
+        out[a] = s / L[a, a]
+    for a in range(nf - 1, -1, -1):
+        s = out[a]
+        for m in range(a + 1, nf):
+            s -= L[m, a] * out[m]
+        out[a] = s / L[a, a]
+
+
+@nb.njit(cache=True)
+def _qp_val(H, g, reg, k):
+    nu = k.shape[0]
+    v = 0.0
+    for b in range(nu):
+        hk = reg * k[b]
+        for c in range(nu):
+            hk += H[b, c] * k[c]
+        v += k[b] * (g[b] + 0.5 * hk)
+    return v
+
+
+@nb.njit(cache=True)
+def _box_qp(H, g, Quy, reg, lo, hi, has_box, k, K, L, free, idx, tmp, dk, kn):
+    """min 1/2 k^T (H + reg I) k + g^T k  s.t. lo <= k <= hi (projected Newton, as in BoxDDP);
+    ``K = -H_ff^-1 Quy_f`` on the free set, zero rows on clamped controls.  False if not PD."""
+    nu = H.shape[0]
+    ny = Quy.shape[1]
+    for b in range(nu):
+        k[b] = 0.0
+        free[b] = True
+    if has_box:
+        for b in range(nu):
+            k[b] = min(max(0.0, lo[b]), hi[b])
+        for _it in range(50):
+            # free set from the projected gradient
+            for b in range(nu):
+                gr = g[b] + reg * k[b]
+                for c in range(nu):
+                    gr += H[b, c] * k[c]
+                tmp[b] = gr
+                free[b] = not ((k[b] <= lo[b] and gr > 0.0) or (k[b] >= hi[b] and gr < 0.0))
+            nf = _chol_free(H, reg, free, idx, L)
+            if nf < 0:
+                return False
+            if nf == 0:
+                break
+            gn = 0.0
+            for a in range(nf):
+                kn[a] = -tmp[idx[a]]
+                gn = max(gn, abs(tmp[idx[a]]))
+            if gn < 1e-13:
+                break
+            _chol_solve(L, nf, kn, dk)
+            f0 = _qp_val(H, g, reg, k)
+            step = 1.0
+            for _ls in range(30):
+                for b in range(nu):
+                    kn[b] = k[b]
+                for a in range(nf):
+                    b = idx[a]
+                    kn[b] = min(max(k[b] + step * dk[a], lo[b]), hi[b])
+                if _qp_val(H, g, reg, kn) <= f0 + 1e-12 * (1.0 + abs(f0)):
+                    break
+                step *= 0.5
+            change = 0.0
+            for b in range(nu):
+                change = max(change, abs(kn[b] - k[b]))
+                k[b] = kn[b]
+            if change < 1e-14:
+                break
+        # final free set for the gains
+        for b in range(nu):
+            gr = g[b] + reg * k[b]
+            for c in range(nu):
+                gr += H[b, c] * k[c]
+            free[b] = not ((k[b] <= lo[b] + 1e-14 and gr >= 0.0) or (k[b] >= hi[b] - 1e-14 and gr <= 0.0))
+    nf = _chol_free(H, reg, free, idx, L)
+    if nf < 0:
+        return False
+    if not has_box:
+        for a in range(nf):
+            tmp[a] = -g[idx[a]]
+        _chol_solve(L, nf, tmp, dk)
+        for a in range(nf):
+            k[idx[a]] = dk[a]
+    for col in range(ny):
+        for b in range(nu):
+            K[b, col] = 0.0
+        for a in range(nf):
+            tmp[a] = -Quy[idx[a], col]
+        _chol_solve(L, nf, tmp, dk)
+        for a in range(nf):
+            K[idx[a], col] = dk[a]
+    return True
 
 
 def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool,
@@ -214,12 +311,15 @@ def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, 
 
 
 def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarray, h: np.ndarray,
-                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float):
+                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float,
+                   predicted_active: np.ndarray | None = None):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
     ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +
     h_z^T lam_hat_I`` and generalised Hessian ``l_zz + g_z^T g_z / mu + [h_z]_A^T [h_z]_A / mu`` (the
     constraint curvature weighted by ``lam_hat`` is already inside ``lzz`` when full DDP is used).
+    ``predicted_active`` (N, nh) adds inequalities to the Hessian's active set ``A`` (not to the gradient):
+    those the trial step of the line search would make active (an active-set prediction).
     Returns ``(Lz, Lzz, lam_hat_eq, lam_hat_in)``.
     """
     Lz = lz.copy()
@@ -233,6 +333,7 @@ def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarra
     lh_in = np.where(act, v, 0.0)
     if h.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_in, hz)
-        hza = hz * act[:, :, None]
+        hact = act if predicted_active is None else (act | predicted_active)
+        hza = hz * hact[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
     return Lz, Lzz, lh_eq, lh_in

@@ -116,10 +116,12 @@ class CasadiActionModel(ActionModel):
         xbar, ubar, kff = ca.SX.sym("xbar", nx), ca.SX.sym("ubar", nu), ca.SX.sym("k", nu)
         Kf, alpha, dT = ca.SX.sym("K", nu * ny), ca.SX.sym("alpha"), ca.SX.sym("dT")
         xk = ca.SX.sym("xk", nx)
-        uk = ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT)
+        ulb, uub = ca.SX.sym("ulb", nu), ca.SX.sym("uub", nu)
+        uk = ca.fmin(ca.fmax(ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT), ulb), uub)
         sub = ca.Function("s", [x, u, dt], [f, l, g, h])
         fn, ln, gn, hn = sub(xk, uk, dt)
-        self._step = ca.Function(f"{name}_step", [xk, xbar, ubar, kff, Kf, alpha, dT, dt], [fn, uk, ln, gn, hn])
+        self._step = ca.Function(f"{name}_step", [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
+                                 [fn, uk, ln, gn, hn])
         self._maps: dict[tuple[str, int], ca.Function] = {}
 
     # ------------------------------------------------------------------ mapped functions
@@ -150,11 +152,11 @@ class CasadiActionModel(ActionModel):
         return TerminalDerivatives(lf=float(lf), lfy=lf_y_vec(lfy), lfyy=np.asarray(H),
                                    te=np.asarray(te).reshape(-1), tey=np.asarray(tey).reshape(self.nte, self.nx + 1))
 
-    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt):
+    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub):
         n = Ubar.shape[0]
         fun = self._mapped("roll", n)
         Kf = np.transpose(K, (0, 2, 1)).reshape(n, -1)  # column-major vec of each (nu, ny) gain
-        Xn, Uo, lo, go, ho = fun(x0, Xbar[:n].T, Ubar.T, k.T, Kf.T, alpha, dT, dt)
+        Xn, Uo, lo, go, ho = fun(x0, Xbar[:n].T, Ubar.T, k.T, Kf.T, alpha, dT, dt, u_lb, u_ub)
         X = np.empty((n + 1, self.nx))
         X[0] = x0
         X[1:] = Xn.full().T

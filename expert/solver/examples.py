@@ -5,9 +5,9 @@
   (state inequality) and a "power" equality ``v - tau * omega = 0`` on an auxiliary control ``v``.
 * :func:`double_integrator_free_time`: rest-to-rest over ``d`` with cost ``sum (c + u^2/2) dt``; exact
   zero-order-hold discretisation, so the discrete optimum is ``T_N* = (18 d^2 / (c (1 - 1/N^2)))^(1/4)``.
-* :func:`impact_pendulum_problem`: a pendulum swings into a wall (free duration, guard as terminal
-  equality), bounces through a reset map (restitution ``e``, the state grows by the impact velocity),
-  and swings to rest; optionally a third, fixed-duration holding phase.
+* :func:`impact_problem`: a cart with drag hits a wall (free duration, guard as terminal equality),
+  bounces through a reset map (restitution ``e``, the state grows by the impact velocity) and comes
+  back to rest; optionally a third, fixed-duration holding phase.
 """
 
 from __future__ import annotations
@@ -92,35 +92,43 @@ def double_integrator_T_star(d: float, c: float, N: int | None = None) -> float:
     return (18.0 * d**2 / (c * corr)) ** 0.25
 
 
-WALL = 1.2  # wall angle [rad]
+WALL = 1.0  # wall position [m]
 RESTITUTION = 0.5
+DRAG = 0.3
 
 
-def impact_pendulum_problem(n_knots=(40, 40), three_phases: bool = False, tau_max: float = 8.0,
-                            T_guess=(0.8, 1.0)) -> Problem:
-    """Swing into a wall at ``theta = WALL``, bounce (``omega+ = -e omega-``), come to rest at 0."""
+def _cart_step(x, u, dt):
+    p, v = x[0], x[1]
+    v_n = v + dt * (u[0] - DRAG * v * ca.sqrt(v**2 + 0.01))  # smooth quadratic drag
+    return p + dt * v_n, v_n
+
+
+def impact_problem(n_knots=(40, 40), three_phases: bool = False, u_max: float = 6.0,
+                   T_guess=(1.0, 1.0)) -> Problem:
+    """A cart hits a wall and rebounds: two (or three) phases joined by an impact reset map.
+
+    Phase 1 (free ``T1``): from rest at 0 to the wall (guard ``p = WALL`` as terminal equality).
+    Reset: ``(p, v) -> (p, -e v, v)`` -- the state grows by the impact velocity (nx 2 -> 3), which
+    phase 2 pays for (``0.5 v_imp^2`` per second).  Phase 2 (free ``T2``): back to rest at 0.4 (terminal
+    equality) without crossing the wall (``p <= WALL``).  Optional phase 3 (fixed 1 s): hold 0.4.
+    """
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
-    th, om, tau = x[0], x[1], u[0]
-    om_n = om + dt * _pendulum_accel(th, om, tau)
-    f1 = ca.vertcat(th + dt * om_n, om_n)
-    # phase 1: reach the wall (guard as terminal equality) at a speed near 3 rad/s
-    m1 = CasadiActionModel(x, u, dt, x_next=f1, running_cost=dt * (0.5 * tau**2 + 0.5),
-                           terminal_cost=5.0 * (om - 3.0) ** 2, terminal_eq=th - WALL, name="approach")
-    # phase 2 state (theta, omega, omega_impact): the reset map changes nx from 2 to 3
+    p_n, v_n = _cart_step(x, u, dt)
+    m1 = CasadiActionModel(x, u, dt, x_next=ca.vertcat(p_n, v_n), running_cost=dt * (0.5 * u[0] ** 2 + 1.0),
+                           terminal_cost=2.0 * (x[1] - 2.0) ** 2, terminal_eq=x[0] - WALL, name="approach")
     x3 = ca.SX.sym("x3", 3)
-    th3, om3, omi = x3[0], x3[1], x3[2]
-    om3_n = om3 + dt * _pendulum_accel(th3, om3, tau)
-    f2 = ca.vertcat(th3 + dt * om3_n, om3_n, omi)
-    lf2 = 50.0 * (th3**2 + om3**2) if not three_phases else 10.0 * (th3 - 0.3) ** 2
-    m2 = CasadiActionModel(x3, u, dt, x_next=f2, running_cost=dt * (0.5 * tau**2 + 0.1 * omi**2 + 0.2),
-                           terminal_cost=lf2, ineq=th3 - WALL, name="rebound")
-    reset = ResetMap(x=x, x_plus=ca.vertcat(th, -RESTITUTION * om, om), name="wall_impact")
-    phases = [Phase(m1, n_knots[0], T_guess[0], t_min=0.3, t_max=3.0, u_lb=-tau_max, u_ub=tau_max),
-              Phase(m2, n_knots[1], T_guess[1], t_min=0.3, t_max=3.0, u_lb=-tau_max, u_ub=tau_max)]
+    p3_n, v3_n = _cart_step(x3, u, dt)
+    f3 = ca.vertcat(p3_n, v3_n, x3[2])
+    m2 = CasadiActionModel(x3, u, dt, x_next=f3, running_cost=dt * (0.5 * u[0] ** 2 + 1.0 + 0.5 * x3[2] ** 2),
+                           ineq=x3[0] - WALL, terminal_eq=ca.vertcat(x3[0] - 0.4, x3[1]), name="rebound")
+    reset = ResetMap(x=x, x_plus=ca.vertcat(x[0], -RESTITUTION * x[1], x[1]), name="wall_impact")
+    phases = [Phase(m1, n_knots[0], T_guess[0], t_min=0.3, t_max=4.0, u_lb=-u_max, u_ub=u_max),
+              Phase(m2, n_knots[1], T_guess[1], t_min=0.3, t_max=4.0, u_lb=-u_max, u_ub=u_max)]
     resets: list = [reset]
     if three_phases:
-        m3 = CasadiActionModel(x3, u, dt, x_next=f2, running_cost=dt * (0.5 * tau**2 + 5.0 * th3**2 + 0.5 * om3**2),
-                               terminal_cost=50.0 * (th3**2 + om3**2), name="hold")
-        phases.append(Phase(m3, n_knots[2], 1.0, u_lb=-tau_max, u_ub=tau_max))
+        m3 = CasadiActionModel(x3, u, dt, x_next=f3,
+                               running_cost=dt * (0.5 * u[0] ** 2 + 20.0 * (x3[0] - 0.4) ** 2 + x3[1] ** 2),
+                               terminal_cost=10.0 * ((x3[0] - 0.4) ** 2 + x3[1] ** 2), name="hold")
+        phases.append(Phase(m3, n_knots[2], 1.0, u_lb=-u_max, u_ub=u_max))
         resets.append(None)
-    return Problem(np.array([0.0, 0.0]), phases, resets)
+    return Problem(np.zeros(2), phases, resets)

@@ -1,5 +1,6 @@
 """Forward pass of FT-CDDP: nonlinear multi-phase rollout with the feedback law and the AL merit.
 
+Controls are clipped to the phase's bounds in the rollout (box handling, see the backward pass).
 The rollout of Algorithm 1 with the line-search step ``alpha`` applied to the feedforward of the
 controls *and* of the durations: ``T_i <- clip(T_i + alpha kT_i + KTx_i dx_0^i, t_min, t_max)``, then
 ``u_k = ubar_k + alpha k_k + K_k [x_k - xbar_k; T_i - Tbar_i]`` with ``dt_i = T_i / N_i``.
@@ -23,9 +24,10 @@ class Trajectory:
     T: np.ndarray
     l: list[np.ndarray]
     g: list[np.ndarray]
-    h: list[np.ndarray]  # model inequalities then control bounds, (N, nh + nb)
+    h: list[np.ndarray]  # model inequalities (then control bounds if they are AL constraints)
     lf: np.ndarray
     te: list[np.ndarray]
+    bviol: list[float]  # control-bound violation per phase (0 with box handling: the rollout clips)
 
     def cost(self) -> float:
         return float(sum(float(np.sum(li)) for li in self.l) + float(np.sum(self.lf)))
@@ -50,9 +52,9 @@ class Multipliers:
 
 
 def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ubar: list[np.ndarray],
-            Tbar: np.ndarray, gains: Gains, alpha: float) -> Trajectory | None:
+            Tbar: np.ndarray, gains: Gains, alpha: float, box: bool = True) -> Trajectory | None:
     """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers."""
-    X, U, ls, gs, hs, lfs, tes = [], [], [], [], [], [], []
+    X, U, ls, gs, hs, lfs, tes, bv = [], [], [], [], [], [], [], []
     T = Tbar.copy()
     x0 = problem.x0
     for i, ph in enumerate(problem.phases):
@@ -64,18 +66,21 @@ def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ub
         dx0 = x0 - Xbar[i][0]
         if ph.free:
             T[i] = min(max(Tbar[i] + alpha * gains.kT[i] + float(gains.KTx[i] @ dx0), ph.t_min), ph.t_max)
+        lb, ub = (ph.u_lb, ph.u_ub) if box else (np.full(ph.nu, -np.inf), np.full(ph.nu, np.inf))
         ro = ph.model.rollout(x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i],
-                              T[i] / ph.n_knots)
+                              T[i] / ph.n_knots, lb, ub)
         if not (np.all(np.isfinite(ro.X)) and np.all(np.isfinite(ro.U))):
             return None
         X.append(ro.X)
         U.append(ro.U)
         ls.append(ro.l)
         gs.append(ro.g)
-        hs.append(np.concatenate([ro.h, ph.bound_residual(ro.U)], axis=1) if ph.nb else ro.h)
+        br = ph.bound_residual(ro.U) if ph.nb else np.zeros((ph.n_knots, 0))
+        bv.append(max(float(np.max(br)), 0.0) if br.size else 0.0)
+        hs.append(np.concatenate([ro.h, br], axis=1) if (ph.nb and not box) else ro.h)
         lfs.append(ro.lf)
         tes.append(ro.te)
-    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes)
+    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv)
 
 
 def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
@@ -93,7 +98,7 @@ def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
 def violations(traj: Trajectory) -> tuple[float, float]:
     """``(max |g|, max [h]_+)`` over path and terminal equalities, path inequalities and control bounds."""
     eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] or [0.0])
-    ineq = max([float(np.max(h)) for h in traj.h if h.size] or [0.0])
+    ineq = max([float(np.max(h)) for h in traj.h if h.size] + traj.bviol + [0.0])
     return eq, max(ineq, 0.0)
 
 

@@ -45,6 +45,7 @@ class SolverOptions:
     tol_feasibility: float = 1e-6
     tol_stationarity: float = 1e-6
     hessian: str = "exact"  # "exact" (full DDP) or "gauss_newton" (iLQR)
+    control_bounds: str = "box"  # "box": box-QP in the backward pass + clipping; "al": AL inequalities
     mu0: float = 1e-1  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
     mu_factor: float = 0.1
     mu_min: float = 1e-9
@@ -54,6 +55,8 @@ class SolverOptions:
     bcl_eta0: float = 1.0
     bcl_alpha_eta: float = 0.1
     bcl_beta_eta: float = 0.9
+    active_set_prediction: bool = True  # see al_stage_terms(predicted_active=...)
+    max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
     reg0: float = 0.0
     reg_min: float = 1e-10
     reg_max: float = 1e10
@@ -66,6 +69,8 @@ class SolverOptions:
     verbose: bool = False
 
     def __post_init__(self) -> None:
+        if self.control_bounds not in ("box", "al"):
+            raise ValueError(f"SolverOptions.control_bounds: 'box' or 'al', got {self.control_bounds!r}")
         if self.hessian not in ("exact", "gauss_newton"):
             raise ValueError(f"SolverOptions.hessian: 'exact' or 'gauss_newton', got {self.hessian!r}")
         for name in ("tol_cost", "tol_feasibility", "tol_stationarity", "mu0", "mu_min"):
@@ -101,12 +106,15 @@ class FTCDDP:
     def __init__(self, options: SolverOptions | None = None) -> None:
         self.options = options or SolverOptions()
 
+    def _nb_al(self, phase) -> int:
+        return phase.nb if self.options.control_bounds == "al" else 0
+
     # ------------------------------------------------------------------ initial guess
     def _initial(self, problem: Problem, init):
         phases = problem.phases
         T = problem.durations()
         mult = Multipliers([np.zeros((p.n_knots, p.model.ng)) for p in phases],
-                           [np.zeros((p.n_knots, p.model.nh + p.nb)) for p in phases],
+                           [np.zeros((p.n_knots, p.model.nh + self._nb_al(p))) for p in phases],
                            [np.zeros(p.model.nte) for p in phases])
         mu = self.options.mu0
         Xbar = [np.zeros((p.n_knots + 1, p.nx)) for p in phases]
@@ -142,14 +150,14 @@ class FTCDDP:
                     _check_array(Xg[i], (p.n_knots + 1, p.nx), f"init X[{i}]")
         gains = Gains(k=[np.zeros((p.n_knots, p.nu)) for p in phases], K=K, kT=np.zeros(len(phases)),
                       KTx=[np.zeros(p.nx) for p in phases])
-        traj = rollout(problem, None, Xbar, U, T, gains, 0.0)
+        traj = rollout(problem, None, Xbar, U, T, gains, 0.0, self.options.control_bounds == "box")
         if traj is None:
             raise ValueError("init: the initial rollout is not finite (NaN/inf states)")
         return traj, mult, mu
 
     # ------------------------------------------------------------------ backward pass
     def _backward(self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float,
-                  reg: float, second: bool) -> _Backward | None:
+                  reg: float, second: bool, predicted_active: list | None = None) -> _Backward | None:
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -170,10 +178,11 @@ class FTCDDP:
                 w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
             hz = d.hz
-            if ph.nb:
+            if self._nb_al(ph):
                 hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
             Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz,
-                                                         mult.eq[i], mult.ineq[i], mu)
+                                                         mult.eq[i], mult.ineq[i], mu,
+                                                         None if predicted_active is None else predicted_active[i])
             # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
             s = 1.0 / N
             fz = d.fz
@@ -214,9 +223,15 @@ class FTCDDP:
                     p[:nx] += J.T @ px0
             k = np.zeros((N, m.nu))
             K = np.zeros((N, m.nu, ny))
+            has_box = ph.nb > 0 and self.options.control_bounds == "box"
+            if has_box:
+                lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
+            else:
+                lo = hi = np.zeros((1, 1))
             fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(np.ascontiguousarray(fz), Lz, np.ascontiguousarray(Lzz),
                                                              np.ascontiguousarray(fzz), second, Vy,
-                                                             np.ascontiguousarray(Vyy), p, reg, m.nu, k, K)
+                                                             np.ascontiguousarray(Vyy), p, reg, m.nu, k, K, lo, hi,
+                                                             has_box)
             if fail >= 0:
                 return None
             kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max,
@@ -246,13 +261,16 @@ class FTCDDP:
                                      "(or use SolverOptions(hessian='gauss_newton'))")
         t0 = time.perf_counter()
         traj, mult, mu = self._initial(problem, init)
-        constrained = any(p.model.ng or p.model.nh or p.nb or p.model.nte for p in problem.phases)
+        constrained = any(p.model.ng or p.model.nh or self._nb_al(p) or p.model.nte for p in problem.phases)
         reg = o.reg0
         eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
         omega = o.omega0 * mu
         J_prev = np.inf
         phi = merit(traj, mult, mu)
         stalled_updates = 0
+        inner_its = 0
+        box = o.control_bounds == "box"
+        has_ineq = any(p.model.nh or self._nb_al(p) for p in problem.phases)
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
         bw = None
@@ -297,8 +315,9 @@ class FTCDDP:
             if it >= o.max_iterations:
                 break
             # outer AL update once the merit is stationary enough (Algorithm 1 / Eq. 11-13 duals)
-            if constrained and bw.grad_max <= max(omega, o.tol_stationarity) and \
-                    (feas > o.tol_feasibility or comp > o.tol_stationarity):
+            inner_done = bw.grad_max <= max(omega, o.tol_stationarity) or inner_its >= o.max_inner_iterations
+            if constrained and inner_done and (feas > o.tol_feasibility or comp > o.tol_stationarity):
+                inner_its = 0
                 if feas <= max(eta, o.tol_feasibility):
                     # BCL: constraints good enough for this penalty -> first-order multiplier update
                     mult = bw.lam_hat
@@ -322,8 +341,10 @@ class FTCDDP:
             # forward pass: backtracking line search on the AL merit (step scales the durations too)
             alpha = 1.0
             accepted = None
+            inner_its += 1
+            predicted = False
             while alpha >= o.ls_min_step:
-                cand = rollout(problem, traj, traj.X, traj.U, traj.T, bw.gains, alpha)
+                cand = rollout(problem, traj, traj.X, traj.U, traj.T, bw.gains, alpha, box)
                 if cand is not None:
                     phi_c = merit(cand, mult, mu)
                     expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
@@ -331,6 +352,15 @@ class FTCDDP:
                                                or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
                         accepted = (cand, phi_c)
                         break
+                    if alpha == 1.0 and not predicted and o.active_set_prediction and has_ineq:
+                        # the full step switched inequalities on that the model did not see: add them
+                        # to the Hessian's active set and recompute the step once (gradient unchanged)
+                        predicted = True
+                        pa = [(mult.ineq[i] + cand.h[i] / mu > 0.0) for i in range(problem.n_phases)]
+                        bw2 = self._backward(problem, traj, mult, mu, reg, second, pa)
+                        if bw2 is not None:
+                            bw = bw2
+                            continue
                 alpha *= o.ls_factor
             it += 1
             if accepted is None:

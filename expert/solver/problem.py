@@ -91,8 +91,8 @@ class ActionModel(ABC):
 
     @abstractmethod
     def rollout(self, x0: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray, k: np.ndarray, K: np.ndarray,
-                alpha: float, dT: float, dt: float) -> Rollout:
-        """Nonlinear rollout with ``u_k = ubar_k + alpha k_k + K_k [x_k - xbar_k; dT]``, step ``dt``."""
+                alpha: float, dT: float, dt: float, u_lb: np.ndarray, u_ub: np.ndarray) -> Rollout:
+        """Rollout with ``u_k = clip(ubar_k + alpha k_k + K_k [x_k - xbar_k; dT], u_lb, u_ub)``, step ``dt``."""
 
     @abstractmethod
     def evaluate(self, X: np.ndarray, U: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
