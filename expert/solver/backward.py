@@ -311,15 +311,12 @@ def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, 
 
 
 def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarray, h: np.ndarray,
-                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float,
-                   predicted_active: np.ndarray | None = None):
+                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
     ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +
     h_z^T lam_hat_I`` and generalised Hessian ``l_zz + g_z^T g_z / mu + [h_z]_A^T [h_z]_A / mu`` (the
     constraint curvature weighted by ``lam_hat`` is already inside ``lzz`` when full DDP is used).
-    ``predicted_active`` (N, nh) adds inequalities to the Hessian's active set ``A`` (not to the gradient):
-    those the trial step of the line search would make active (an active-set prediction).
     Returns ``(Lz, Lzz, lam_hat_eq, lam_hat_in)``.
     """
     Lz = lz.copy()
@@ -333,7 +330,6 @@ def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarra
     lh_in = np.where(act, v, 0.0)
     if h.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_in, hz)
-        hact = act if predicted_active is None else (act | predicted_active)
-        hza = hz * hact[:, :, None]
+        hza = hz * act[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
     return Lz, Lzz, lh_eq, lh_in

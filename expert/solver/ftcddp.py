@@ -55,7 +55,6 @@ class SolverOptions:
     bcl_eta0: float = 1.0
     bcl_alpha_eta: float = 0.1
     bcl_beta_eta: float = 0.9
-    active_set_prediction: bool = True  # see al_stage_terms(predicted_active=...)
     max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
     reg0: float = 0.0
     reg_min: float = 1e-10
@@ -157,7 +156,7 @@ class FTCDDP:
 
     # ------------------------------------------------------------------ backward pass
     def _backward(self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float,
-                  reg: float, second: bool, predicted_active: list | None = None) -> _Backward | None:
+                  reg: float, second: bool) -> _Backward | None:
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -181,8 +180,7 @@ class FTCDDP:
             if self._nb_al(ph):
                 hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
             Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz,
-                                                         mult.eq[i], mult.ineq[i], mu,
-                                                         None if predicted_active is None else predicted_active[i])
+                                                         mult.eq[i], mult.ineq[i], mu)
             # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
             s = 1.0 / N
             fz = d.fz
@@ -270,7 +268,6 @@ class FTCDDP:
         stalled_updates = 0
         inner_its = 0
         box = o.control_bounds == "box"
-        has_ineq = any(p.model.nh or self._nb_al(p) for p in problem.phases)
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
         bw = None
@@ -342,7 +339,6 @@ class FTCDDP:
             alpha = 1.0
             accepted = None
             inner_its += 1
-            predicted = False
             while alpha >= o.ls_min_step:
                 cand = rollout(problem, traj, traj.X, traj.U, traj.T, bw.gains, alpha, box)
                 if cand is not None:
@@ -352,15 +348,6 @@ class FTCDDP:
                                                or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
                         accepted = (cand, phi_c)
                         break
-                    if alpha == 1.0 and not predicted and o.active_set_prediction and has_ineq:
-                        # the full step switched inequalities on that the model did not see: add them
-                        # to the Hessian's active set and recompute the step once (gradient unchanged)
-                        predicted = True
-                        pa = [(mult.ineq[i] + cand.h[i] / mu > 0.0) for i in range(problem.n_phases)]
-                        bw2 = self._backward(problem, traj, mult, mu, reg, second, pa)
-                        if bw2 is not None:
-                            bw = bw2
-                            continue
                 alpha *= o.ls_factor
             it += 1
             if accepted is None:
