@@ -20,7 +20,10 @@ def riccati(A, B, Q, R, Qf, x0, N):
         us.append(-K @ xs[-1])
         xs.append(A @ xs[-1] + B @ us[-1])
     xs, us = np.array(xs), np.array(us)
-    cost = 0.5 * sum(x @ Q @ x + u @ R @ u for x, u in zip(xs[:-1], us)) + 0.5 * xs[-1] @ Qf @ xs[-1]
+    cost = (
+        0.5 * sum(x @ Q @ x + u @ R @ u for x, u in zip(xs[:-1], us, strict=False))
+        + 0.5 * xs[-1] @ Qf @ xs[-1]
+    )
     return xs, us, cost, 0.5 * x0 @ P @ x0
 
 

@@ -14,7 +14,18 @@ from .problem import ActionModel, Phase, Problem, ResetMap
 from .result import IterationRecord, SolverResult, SolverStatus
 
 __all__ = [
-    "ActionModel", "CasadiActionModel", "FTCDDP", "IpoptResult", "IterationRecord", "Phase", "Problem",
-    "ResetMap", "SolverOptions", "SolverResult", "SolverStatus", "check_action_model", "check_reset_map",
+    "ActionModel",
+    "CasadiActionModel",
+    "FTCDDP",
+    "IpoptResult",
+    "IterationRecord",
+    "Phase",
+    "Problem",
+    "ResetMap",
+    "SolverOptions",
+    "SolverResult",
+    "SolverStatus",
+    "check_action_model",
+    "check_reset_map",
     "transcribe_ipopt",
 ]

@@ -280,8 +280,9 @@ def _box_qp(H, g, Quy, reg, lo, hi, has_box, k, K, L, free, idx, tmp, dk, kn):
     return True
 
 
-def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool,
-                       reg: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, float]:
+def eliminate_duration(
+    Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool, reg: float
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Eq. (17) at the first knot of a phase: ``dT = -V_tt^-1 (V_t + V_tx dx)``, clamped to the bounds.
 
     Returns ``(kT, KTx, Vx, Vxx, dV1, dV2)``: the duration law ``dT = alpha kT + KTx dx`` and the value of
@@ -310,8 +311,17 @@ def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, 
     return kT, KTx, Vx0, 0.5 * (Vxx0 + Vxx0.T), Vt * kT, 0.5 * Vtt * kT * kT
 
 
-def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarray, h: np.ndarray,
-                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float):
+def al_stage_terms(
+    lz: np.ndarray,
+    lzz: np.ndarray,
+    g: np.ndarray,
+    gz: np.ndarray,
+    h: np.ndarray,
+    hz: np.ndarray,
+    lam_eq: np.ndarray,
+    lam_in: np.ndarray,
+    mu: float,
+):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
     ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +

@@ -18,8 +18,9 @@ def _as_col(expr, what: str, name: str):
     if isinstance(expr, (int, float)):
         expr = ca.SX(expr)
     if not isinstance(expr, ca.SX):
-        raise ValueError(f"CasadiActionModel '{name}'.{what}: expected a casadi SX expression, "
-                         f"got {type(expr).__name__}")
+        raise ValueError(
+            f"CasadiActionModel '{name}'.{what}: expected a casadi SX expression, got {type(expr).__name__}"
+        )
     return ca.vec(expr)
 
 
@@ -30,7 +31,7 @@ def _unpack(arr: np.ndarray, layout: list[tuple[str, tuple[int, ...]]]) -> dict[
     n = arr.shape[1]
     for name, shape in layout:
         size = int(np.prod(shape)) if shape else 1
-        block = arr[off:off + size, :]
+        block = arr[off : off + size, :]
         if shape:
             # casadi vec() is column-major: reshape (size, N) -> (*shape, N) in Fortran order, move N first
             out[name] = np.ascontiguousarray(np.moveaxis(block.reshape(*shape, n, order="F"), -1, 0))
@@ -49,8 +50,20 @@ class CasadiActionModel(ActionModel):
     ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction).
     """
 
-    def __init__(self, x, u, dt, x_next, running_cost, terminal_cost=None, eq=None, ineq=None,
-                 terminal_eq=None, name: str = "model", expand: bool = True) -> None:
+    def __init__(
+        self,
+        x,
+        u,
+        dt,
+        x_next,
+        running_cost,
+        terminal_cost=None,
+        eq=None,
+        ineq=None,
+        terminal_eq=None,
+        name: str = "model",
+        expand: bool = True,
+    ) -> None:
         self.name = name
         for sym, what in ((x, "x"), (u, "u"), (dt, "dt")):
             if not isinstance(sym, ca.SX) or not sym.is_valid_input():
@@ -62,9 +75,11 @@ class CasadiActionModel(ActionModel):
         f = _as_col(x_next, "x_next", name)
         if f.numel() != self.nx:
             raise ValueError(f"CasadiActionModel '{name}'.x_next: has {f.numel()} entries, x has {self.nx}")
-        l = _as_col(running_cost, "running_cost", name)
-        if l.numel() != 1:
-            raise ValueError(f"CasadiActionModel '{name}'.running_cost: must be scalar, got {l.numel()} entries")
+        lc = _as_col(running_cost, "running_cost", name)
+        if lc.numel() != 1:
+            raise ValueError(
+                f"CasadiActionModel '{name}'.running_cost: must be scalar, got {lc.numel()} entries"
+            )
         lf = _as_col(0.0 if terminal_cost is None else terminal_cost, "terminal_cost", name)
         if lf.numel() != 1:
             raise ValueError(f"CasadiActionModel '{name}'.terminal_cost: must be scalar")
@@ -76,11 +91,11 @@ class CasadiActionModel(ActionModel):
                 raise ValueError(f"CasadiActionModel '{name}'.{what}: must not depend on u")
         self.ng, self.nh, self.nte = int(g.numel()), int(h.numel()), int(te.numel())
         self.expand = expand
-        self.sym = dict(x=x, u=u, dt=dt, f=f, l=l, lf=lf, g=g, h=h, te=te)
+        self.sym = dict(x=x, u=u, dt=dt, f=f, l=lc, lf=lf, g=g, h=h, te=te)
 
         # plain functions (used by the IPOPT transcription and the derivative checker)
         self.f_dyn = ca.Function(f"{name}_f", [x, u, dt], [f])
-        self.f_cost = ca.Function(f"{name}_l", [x, u, dt], [l])
+        self.f_cost = ca.Function(f"{name}_l", [x, u, dt], [lc])
         self.f_eq = ca.Function(f"{name}_g", [x, u, dt], [g])
         self.f_ineq = ca.Function(f"{name}_h", [x, u, dt], [h])
         self.f_term = ca.Function(f"{name}_lf", [x, dt], [lf])
@@ -91,24 +106,39 @@ class CasadiActionModel(ActionModel):
         nz = nx + 1 + nu
         wg, wh = ca.SX.sym("wg", self.ng), ca.SX.sym("wh", self.nh)
         fz = ca.jacobian(f, z)
-        lag = l + (ca.dot(wg, g) if self.ng else 0) + (ca.dot(wh, h) if self.nh else 0)
+        lag = lc + (ca.dot(wg, g) if self.ng else 0) + (ca.dot(wh, h) if self.nh else 0)
         lzz = ca.hessian(lag, z)[0]
-        exprs = [f, fz, l, ca.gradient(l, z), lzz, g, ca.jacobian(g, z), h, ca.jacobian(h, z)]
-        self._layout = [("f", (nx,)), ("fz", (nx, nz)), ("l", ()), ("lz", (nz,)), ("lzz", (nz, nz)),
-                        ("g", (self.ng,)), ("gz", (self.ng, nz)), ("h", (self.nh,)), ("hz", (self.nh, nz))]
-        self._deriv1 = ca.Function(f"{name}_d1", [x, u, dt, wg, wh], [ca.vertcat(*[ca.vec(e) for e in exprs])])
+        exprs = [f, fz, lc, ca.gradient(lc, z), lzz, g, ca.jacobian(g, z), h, ca.jacobian(h, z)]
+        self._layout = [
+            ("f", (nx,)),
+            ("fz", (nx, nz)),
+            ("l", ()),
+            ("lz", (nz,)),
+            ("lzz", (nz, nz)),
+            ("g", (self.ng,)),
+            ("gz", (self.ng, nz)),
+            ("h", (self.nh,)),
+            ("hz", (self.nh, nz)),
+        ]
+        self._deriv1 = ca.Function(
+            f"{name}_d1", [x, u, dt, wg, wh], [ca.vertcat(*[ca.vec(e) for e in exprs])]
+        )
         fzz = ca.jacobian(ca.vec(fz), z)  # (nx*nz, nz): [i + nx*j, m] = d2 f_i / dz_j dz_m
         self._layout2 = self._layout + [("fzz", (nx, nz, nz))]
-        self._deriv2 = ca.Function(f"{name}_d2", [x, u, dt, wg, wh],
-                                   [ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]])])
-        self._eval = ca.Function(f"{name}_ev", [x, u, dt], [ca.vertcat(f, l, g, h)])
+        self._deriv2 = ca.Function(
+            f"{name}_d2", [x, u, dt, wg, wh], [ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]])]
+        )
+        self._eval = ca.Function(f"{name}_ev", [x, u, dt], [ca.vertcat(f, lc, g, h)])
 
         # terminal
         y = ca.vertcat(x, dt)
         wte = ca.SX.sym("wte", self.nte)
         tlag = lf + (ca.dot(wte, te) if self.nte else 0)
-        self._tderiv = ca.Function(f"{name}_td", [x, dt, wte],
-                                   [lf, ca.gradient(lf, y), ca.hessian(tlag, y)[0], te, ca.jacobian(te, y)])
+        self._tderiv = ca.Function(
+            f"{name}_td",
+            [x, dt, wte],
+            [lf, ca.gradient(lf, y), ca.hessian(tlag, y)[0], te, ca.jacobian(te, y)],
+        )
         self._tval = ca.Function(f"{name}_tv", [x, dt], [lf, te])
 
         # closed-loop step for the rollout: u = ubar + alpha k + K [x - xbar; dT]
@@ -117,11 +147,14 @@ class CasadiActionModel(ActionModel):
         Kf, alpha, dT = ca.SX.sym("K", nu * ny), ca.SX.sym("alpha"), ca.SX.sym("dT")
         xk = ca.SX.sym("xk", nx)
         ulb, uub = ca.SX.sym("ulb", nu), ca.SX.sym("uub", nu)
-        uk = ca.fmin(ca.fmax(ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT), ulb), uub)
-        sub = ca.Function("s", [x, u, dt], [f, l, g, h])
+        uk = ca.fmin(
+            ca.fmax(ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT), ulb), uub
+        )
+        sub = ca.Function("s", [x, u, dt], [f, lc, g, h])
         fn, ln, gn, hn = sub(xk, uk, dt)
-        self._step = ca.Function(f"{name}_step", [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
-                                 [fn, uk, ln, gn, hn])
+        self._step = ca.Function(
+            f"{name}_step", [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub], [fn, uk, ln, gn, hn]
+        )
         self._maps: dict[tuple[str, int], ca.Function] = {}
 
     # ------------------------------------------------------------------ mapped functions
@@ -144,13 +177,28 @@ class CasadiActionModel(ActionModel):
         wh = w_ineq.T if self.nh else np.zeros((0, n))
         out = fun(X[:n].T, U.T, dt, wg, wh).full()
         d = _unpack(out, self._layout2 if second_order else self._layout)
-        return StageDerivatives(f=d["f"], fz=d["fz"], l=d["l"], lz=d["lz"], lzz=d["lzz"], g=d["g"], gz=d["gz"],
-                                h=d["h"], hz=d["hz"], fzz=d.get("fzz"))
+        return StageDerivatives(
+            f=d["f"],
+            fz=d["fz"],
+            l=d["l"],
+            lz=d["lz"],
+            lzz=d["lzz"],
+            g=d["g"],
+            gz=d["gz"],
+            h=d["h"],
+            hz=d["hz"],
+            fzz=d.get("fzz"),
+        )
 
     def terminal_diff(self, xN, dt, w_te):
         lf, lfy, H, te, tey = self._tderiv(xN, dt, w_te if self.nte else np.zeros(0))
-        return TerminalDerivatives(lf=float(lf), lfy=lf_y_vec(lfy), lfyy=np.asarray(H),
-                                   te=np.asarray(te).reshape(-1), tey=np.asarray(tey).reshape(self.nte, self.nx + 1))
+        return TerminalDerivatives(
+            lf=float(lf),
+            lfy=lf_y_vec(lfy),
+            lfyy=np.asarray(H),
+            te=np.asarray(te).reshape(-1),
+            tey=np.asarray(tey).reshape(self.nte, self.nx + 1),
+        )
 
     def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub):
         n = Ubar.shape[0]
@@ -161,14 +209,21 @@ class CasadiActionModel(ActionModel):
         X[0] = x0
         X[1:] = Xn.full().T
         lf, te = self._tval(X[-1], dt)
-        return Rollout(X=X, U=Uo.full().T, l=lo.full().reshape(-1), g=go.full().T.reshape(n, self.ng),
-                       h=ho.full().T.reshape(n, self.nh), lf=float(lf), te=np.asarray(te).reshape(-1))
+        return Rollout(
+            X=X,
+            U=Uo.full().T,
+            l=lo.full().reshape(-1),
+            g=go.full().T.reshape(n, self.ng),
+            h=ho.full().T.reshape(n, self.nh),
+            lf=float(lf),
+            te=np.asarray(te).reshape(-1),
+        )
 
     def evaluate(self, X, U, dt):
         n = U.shape[0]
         out = self._mapped("ev", n)(X[:n].T, U.T, dt).full()
         nx, ng = self.nx, self.ng
-        return (out[:nx].T, out[nx], out[nx + 1:nx + 1 + ng].T, out[nx + 1 + ng:].T)
+        return (out[:nx].T, out[nx], out[nx + 1 : nx + 1 + ng].T, out[nx + 1 + ng :].T)
 
 
 def lf_y_vec(v) -> np.ndarray:

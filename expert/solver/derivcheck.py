@@ -16,21 +16,22 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / (1.0 + np.max(np.abs(b)))) if a.size else 0.0
 
 
-def check_action_model(model: ActionModel, x: np.ndarray, u: np.ndarray, dt: float, eps: float = 1e-6,
-                       seed: int = 0) -> dict[str, float]:
+def check_action_model(
+    model: ActionModel, x: np.ndarray, u: np.ndarray, dt: float, eps: float = 1e-6, seed: int = 0
+) -> dict[str, float]:
     """Largest relative error of every derivative at ``(x, u, dt)``; ``z = (x, dt, u)`` ordering."""
     rng = np.random.default_rng(seed)
-    nx, nu = model.nx, model.nu
+    nx, _nu = model.nx, model.nu
     wg, wh, wte = rng.normal(size=(1, model.ng)), rng.normal(size=(1, model.nh)), rng.normal(size=model.nte)
     z0 = np.concatenate([x, [dt], u])
 
     def split(z):
-        return z[:nx][None], z[nx + 1:][None], float(z[nx])
+        return z[:nx][None], z[nx + 1 :][None], float(z[nx])
 
     def values(z):
         X, U, d = split(z)
-        f, l, g, h = model.evaluate(X, U, d)
-        return f[0], np.atleast_1d(l)[0], g[0], h[0]
+        f, lc, g, h = model.evaluate(X, U, d)
+        return f[0], np.atleast_1d(lc)[0], g[0], h[0]
 
     def derivs(z, second=True):
         X, U, d = split(z)
@@ -38,8 +39,14 @@ def check_action_model(model: ActionModel, x: np.ndarray, u: np.ndarray, dt: flo
 
     D = derivs(z0)
     nz = z0.size
-    num = {"fz": np.zeros((nx, nz)), "lz": np.zeros(nz), "gz": np.zeros((model.ng, nz)),
-           "hz": np.zeros((model.nh, nz)), "lzz": np.zeros((nz, nz)), "fzz": np.zeros((nx, nz, nz))}
+    num = {
+        "fz": np.zeros((nx, nz)),
+        "lz": np.zeros(nz),
+        "gz": np.zeros((model.ng, nz)),
+        "hz": np.zeros((model.nh, nz)),
+        "lzz": np.zeros((nz, nz)),
+        "fzz": np.zeros((nx, nz, nz)),
+    }
     for j in range(nz):
         e = np.zeros(nz)
         e[j] = eps
@@ -54,9 +61,13 @@ def check_action_model(model: ActionModel, x: np.ndarray, u: np.ndarray, dt: flo
         lag_m = Dm.lz[0] + wg[0] @ Dm.gz[0] + wh[0] @ Dm.hz[0]
         num["lzz"][:, j] = (lag_p - lag_m) / (2 * eps)
         num["fzz"][:, :, j] = (Dp.fz[0] - Dm.fz[0]) / (2 * eps)
-    f, l, g, h = values(z0)
-    out = {"f": _rel(D.f[0], f), "l": _rel(np.atleast_1d(D.l[0]), np.atleast_1d(l)), "g": _rel(D.g[0], g),
-           "h": _rel(D.h[0], h)}
+    f, lc, g, h = values(z0)
+    out = {
+        "f": _rel(D.f[0], f),
+        "l": _rel(np.atleast_1d(D.l[0]), np.atleast_1d(lc)),
+        "g": _rel(D.g[0], g),
+        "h": _rel(D.h[0], h),
+    }
     for key in ("fz", "lz", "gz", "hz", "lzz", "fzz"):
         out[key] = _rel(getattr(D, key)[0], num[key])
     # terminal terms w.r.t. y = (x, dt)

@@ -33,9 +33,15 @@ def lq_problem(N: int = 40, seed: int = 0):
     R = np.eye(nu) * 0.5
     Qf = np.eye(nx) * 10.0
     x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
-    model = CasadiActionModel(x, u, h, x_next=ca.DM(A) @ x + ca.DM(B) @ u,
-                              running_cost=0.5 * ca.bilin(ca.DM(Q), x, x) + 0.5 * ca.bilin(ca.DM(R), u, u),
-                              terminal_cost=0.5 * ca.bilin(ca.DM(Qf), x, x), name="lq")
+    model = CasadiActionModel(
+        x,
+        u,
+        h,
+        x_next=ca.DM(A) @ x + ca.DM(B) @ u,
+        running_cost=0.5 * ca.bilin(ca.DM(Q), x, x) + 0.5 * ca.bilin(ca.DM(R), u, u),
+        terminal_cost=0.5 * ca.bilin(ca.DM(Qf), x, x),
+        name="lq",
+    )
     x0 = rng.normal(size=nx)
     return Problem(x0, [Phase(model, N, N * dt)]), A, B, Q, R, Qf, dt
 
@@ -44,8 +50,9 @@ def _pendulum_accel(th, om, tau):
     return tau - GRAV * ca.sin(th) - DAMP * om
 
 
-def pendulum_model(omega_max: float | None = None, power_eq: bool = False, name: str = "pendulum",
-                   w_terminal: float = 100.0) -> CasadiActionModel:
+def pendulum_model(
+    omega_max: float | None = None, power_eq: bool = False, name: str = "pendulum", w_terminal: float = 100.0
+) -> CasadiActionModel:
     x = ca.SX.sym("x", 2)
     nu = 2 if power_eq else 1
     u = ca.SX.sym("u", nu)
@@ -53,20 +60,26 @@ def pendulum_model(omega_max: float | None = None, power_eq: bool = False, name:
     th, om, tau = x[0], x[1], u[0]
     om_n = om + dt * _pendulum_accel(th, om, tau)
     x_next = ca.vertcat(th + dt * om_n, om_n)  # semi-implicit Euler
-    l = dt * (0.5 * tau**2 + 0.05 * om**2)
+    lc = dt * (0.5 * tau**2 + 0.05 * om**2)
     eq = None
     if power_eq:
         v = u[1]
-        l += dt * 0.5 * v**2
+        lc += dt * 0.5 * v**2
         eq = v - tau * om
     ineq = None if omega_max is None else ca.vertcat(om - omega_max, -om - omega_max)
     lf = 0.5 * w_terminal * ((th - np.pi) ** 2 + om**2)
-    return CasadiActionModel(x, u, dt, x_next=x_next, running_cost=l, terminal_cost=lf, eq=eq, ineq=ineq,
-                             name=name)
+    return CasadiActionModel(
+        x, u, dt, x_next=x_next, running_cost=lc, terminal_cost=lf, eq=eq, ineq=ineq, name=name
+    )
 
 
-def pendulum_problem(N: int = 60, T: float = 3.0, tau_max: float | None = None, omega_max: float | None = None,
-                     power_eq: bool = False) -> Problem:
+def pendulum_problem(
+    N: int = 60,
+    T: float = 3.0,
+    tau_max: float | None = None,
+    omega_max: float | None = None,
+    power_eq: bool = False,
+) -> Problem:
     model = pendulum_model(omega_max=omega_max, power_eq=power_eq)
     nu = model.nu
     lb = ub = None
@@ -77,12 +90,20 @@ def pendulum_problem(N: int = 60, T: float = 3.0, tau_max: float | None = None, 
     return Problem(np.zeros(2), [Phase(model, N, T, u_lb=lb, u_ub=ub)])
 
 
-def double_integrator_free_time(N: int = 40, d: float = 1.0, c: float = 1.0, T0: float = 1.0,
-                                t_min: float = 0.2, t_max: float = 10.0) -> Problem:
+def double_integrator_free_time(
+    N: int = 40, d: float = 1.0, c: float = 1.0, T0: float = 1.0, t_min: float = 0.2, t_max: float = 10.0
+) -> Problem:
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
     x_next = ca.vertcat(x[0] + dt * x[1] + 0.5 * dt**2 * u[0], x[1] + dt * u[0])  # exact ZOH
-    model = CasadiActionModel(x, u, dt, x_next=x_next, running_cost=dt * (c + 0.5 * u[0] ** 2),
-                              terminal_eq=ca.vertcat(x[0] - d, x[1]), name="double_integrator")
+    model = CasadiActionModel(
+        x,
+        u,
+        dt,
+        x_next=x_next,
+        running_cost=dt * (c + 0.5 * u[0] ** 2),
+        terminal_eq=ca.vertcat(x[0] - d, x[1]),
+        name="double_integrator",
+    )
     return Problem(np.zeros(2), [Phase(model, N, T0, t_min=t_min, t_max=t_max)])
 
 
@@ -103,8 +124,9 @@ def _cart_step(x, u, dt):
     return p + dt * v_n, v_n
 
 
-def impact_problem(n_knots=(40, 40), three_phases: bool = False, u_max: float = 6.0,
-                   T_guess=(1.0, 1.0)) -> Problem:
+def impact_problem(
+    n_knots=(40, 40), three_phases: bool = False, u_max: float = 6.0, T_guess=(1.0, 1.0)
+) -> Problem:
     """A cart hits a wall and rebounds: two (or three) phases joined by an impact reset map.
 
     Phase 1 (free ``T1``): from rest at 0 to the wall (guard ``p = WALL`` as terminal equality).
@@ -114,21 +136,45 @@ def impact_problem(n_knots=(40, 40), three_phases: bool = False, u_max: float = 
     """
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
     p_n, v_n = _cart_step(x, u, dt)
-    m1 = CasadiActionModel(x, u, dt, x_next=ca.vertcat(p_n, v_n), running_cost=dt * (0.5 * u[0] ** 2 + 1.0),
-                           terminal_cost=2.0 * (x[1] - 2.0) ** 2, terminal_eq=x[0] - WALL, name="approach")
+    m1 = CasadiActionModel(
+        x,
+        u,
+        dt,
+        x_next=ca.vertcat(p_n, v_n),
+        running_cost=dt * (0.5 * u[0] ** 2 + 1.0),
+        terminal_cost=2.0 * (x[1] - 2.0) ** 2,
+        terminal_eq=x[0] - WALL,
+        name="approach",
+    )
     x3 = ca.SX.sym("x3", 3)
     p3_n, v3_n = _cart_step(x3, u, dt)
     f3 = ca.vertcat(p3_n, v3_n, x3[2])
-    m2 = CasadiActionModel(x3, u, dt, x_next=f3, running_cost=dt * (0.5 * u[0] ** 2 + 1.0 + 0.5 * x3[2] ** 2),
-                           ineq=x3[0] - WALL, terminal_eq=ca.vertcat(x3[0] - 0.4, x3[1]), name="rebound")
+    m2 = CasadiActionModel(
+        x3,
+        u,
+        dt,
+        x_next=f3,
+        running_cost=dt * (0.5 * u[0] ** 2 + 1.0 + 0.5 * x3[2] ** 2),
+        ineq=x3[0] - WALL,
+        terminal_eq=ca.vertcat(x3[0] - 0.4, x3[1]),
+        name="rebound",
+    )
     reset = ResetMap(x=x, x_plus=ca.vertcat(x[0], -RESTITUTION * x[1], x[1]), name="wall_impact")
-    phases = [Phase(m1, n_knots[0], T_guess[0], t_min=0.3, t_max=4.0, u_lb=-u_max, u_ub=u_max),
-              Phase(m2, n_knots[1], T_guess[1], t_min=0.3, t_max=4.0, u_lb=-u_max, u_ub=u_max)]
+    phases = [
+        Phase(m1, n_knots[0], T_guess[0], t_min=0.3, t_max=4.0, u_lb=-u_max, u_ub=u_max),
+        Phase(m2, n_knots[1], T_guess[1], t_min=0.3, t_max=4.0, u_lb=-u_max, u_ub=u_max),
+    ]
     resets: list = [reset]
     if three_phases:
-        m3 = CasadiActionModel(x3, u, dt, x_next=f3,
-                               running_cost=dt * (0.5 * u[0] ** 2 + 20.0 * (x3[0] - 0.4) ** 2 + x3[1] ** 2),
-                               terminal_cost=10.0 * ((x3[0] - 0.4) ** 2 + x3[1] ** 2), name="hold")
+        m3 = CasadiActionModel(
+            x3,
+            u,
+            dt,
+            x_next=f3,
+            running_cost=dt * (0.5 * u[0] ** 2 + 20.0 * (x3[0] - 0.4) ** 2 + x3[1] ** 2),
+            terminal_cost=10.0 * ((x3[0] - 0.4) ** 2 + x3[1] ** 2),
+            name="hold",
+        )
         phases.append(Phase(m3, n_knots[2], 1.0, u_lb=-u_max, u_ub=u_max))
         resets.append(None)
     return Problem(np.zeros(2), phases, resets)

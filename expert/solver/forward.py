@@ -22,7 +22,7 @@ class Trajectory:
     X: list[np.ndarray]
     U: list[np.ndarray]
     T: np.ndarray
-    l: list[np.ndarray]
+    l: list[np.ndarray]  # noqa: E741  running costs
     g: list[np.ndarray]
     h: list[np.ndarray]  # model inequalities (then control bounds if they are AL constraints)
     lf: np.ndarray
@@ -48,11 +48,21 @@ class Multipliers:
     te: list[np.ndarray]
 
     def copy(self) -> Multipliers:
-        return Multipliers([a.copy() for a in self.eq], [a.copy() for a in self.ineq], [a.copy() for a in self.te])
+        return Multipliers(
+            [a.copy() for a in self.eq], [a.copy() for a in self.ineq], [a.copy() for a in self.te]
+        )
 
 
-def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ubar: list[np.ndarray],
-            Tbar: np.ndarray, gains: Gains, alpha: float, box: bool = True) -> Trajectory | None:
+def rollout(
+    problem: Problem,
+    ref: Trajectory | None,
+    Xbar: list[np.ndarray],
+    Ubar: list[np.ndarray],
+    Tbar: np.ndarray,
+    gains: Gains,
+    alpha: float,
+    box: bool = True,
+) -> Trajectory | None:
     """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers."""
     X, U, ls, gs, hs, lfs, tes, bv = [], [], [], [], [], [], [], []
     T = Tbar.copy()
@@ -67,8 +77,9 @@ def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ub
         if ph.free:
             T[i] = min(max(Tbar[i] + alpha * gains.kT[i] + float(gains.KTx[i] @ dx0), ph.t_min), ph.t_max)
         lb, ub = (ph.u_lb, ph.u_ub) if box else (np.full(ph.nu, -np.inf), np.full(ph.nu, np.inf))
-        ro = ph.model.rollout(x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i],
-                              T[i] / ph.n_knots, lb, ub)
+        ro = ph.model.rollout(
+            x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i], T[i] / ph.n_knots, lb, ub
+        )
         if not (np.all(np.isfinite(ro.X)) and np.all(np.isfinite(ro.U))):
             return None
         X.append(ro.X)
@@ -86,10 +97,10 @@ def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ub
 def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
     """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser)."""
     m = traj.cost()
-    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te):
+    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te, strict=False):
         if g.size:
             m += 0.5 * mu * (float(np.sum((lam + g / mu) ** 2)) - float(np.sum(lam**2)))
-    for h, lam in zip(traj.h, mult.ineq):
+    for h, lam in zip(traj.h, mult.ineq, strict=False):
         if h.size:
             m += 0.5 * mu * (float(np.sum(np.maximum(lam + h / mu, 0.0) ** 2)) - float(np.sum(lam**2)))
     return m
@@ -104,5 +115,7 @@ def violations(traj: Trajectory) -> tuple[float, float]:
 
 def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
     """``max |min(-h, lam_hat)|``: zero iff ``h <= 0``, ``lam_hat >= 0`` and ``lam_hat h = 0``."""
-    vals = [float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in) if h.size]
+    vals = [
+        float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in, strict=False) if h.size
+    ]
     return max(vals or [0.0])

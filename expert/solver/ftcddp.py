@@ -112,9 +112,11 @@ class FTCDDP:
     def _initial(self, problem: Problem, init):
         phases = problem.phases
         T = problem.durations()
-        mult = Multipliers([np.zeros((p.n_knots, p.model.ng)) for p in phases],
-                           [np.zeros((p.n_knots, p.model.nh + self._nb_al(p))) for p in phases],
-                           [np.zeros(p.model.nte) for p in phases])
+        mult = Multipliers(
+            [np.zeros((p.n_knots, p.model.ng)) for p in phases],
+            [np.zeros((p.n_knots, p.model.nh + self._nb_al(p))) for p in phases],
+            [np.zeros(p.model.nte) for p in phases],
+        )
         mu = self.options.mu0
         Xbar = [np.zeros((p.n_knots + 1, p.nx)) for p in phases]
         K = [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in phases]
@@ -124,22 +126,39 @@ class FTCDDP:
             if len(init.us) != len(phases):
                 raise ValueError(f"init.us: result has {len(init.us)} phases, problem has {len(phases)}")
             U = [_check_array(init.us[i], (p.n_knots, p.nu), f"init.us[{i}]") for i, p in enumerate(phases)]
-            Xbar = [_check_array(init.xs[i], (p.n_knots + 1, p.nx), f"init.xs[{i}]") for i, p in enumerate(phases)]
-            K = [_check_array(init.K[i], (p.n_knots, p.nu, p.nx + 1), f"init.K[{i}]") for i, p in enumerate(phases)]
-            T = np.array([min(max(float(d), p.t_min), p.t_max) if p.free else p.duration
-                          for d, p in zip(_check_array(init.durations, (len(phases),), "init.durations"), phases)])
-            for i, p in enumerate(phases):
-                mult.eq[i] = _check_array(init.eq_multipliers[i], mult.eq[i].shape, f"init.eq_multipliers[{i}]")
-                mult.ineq[i] = _check_array(init.ineq_multipliers[i], mult.ineq[i].shape,
-                                            f"init.ineq_multipliers[{i}]")
-                mult.te[i] = _check_array(init.terminal_multipliers[i], mult.te[i].shape,
-                                          f"init.terminal_multipliers[{i}]")
+            Xbar = [
+                _check_array(init.xs[i], (p.n_knots + 1, p.nx), f"init.xs[{i}]") for i, p in enumerate(phases)
+            ]
+            K = [
+                _check_array(init.K[i], (p.n_knots, p.nu, p.nx + 1), f"init.K[{i}]")
+                for i, p in enumerate(phases)
+            ]
+            T = np.array(
+                [
+                    min(max(float(d), p.t_min), p.t_max) if p.free else p.duration
+                    for d, p in zip(
+                        _check_array(init.durations, (len(phases),), "init.durations"), phases, strict=False
+                    )
+                ]
+            )
+            for i in range(len(phases)):
+                mult.eq[i] = _check_array(
+                    init.eq_multipliers[i], mult.eq[i].shape, f"init.eq_multipliers[{i}]"
+                )
+                mult.ineq[i] = _check_array(
+                    init.ineq_multipliers[i], mult.ineq[i].shape, f"init.ineq_multipliers[{i}]"
+                )
+                mult.te[i] = _check_array(
+                    init.terminal_multipliers[i], mult.te[i].shape, f"init.terminal_multipliers[{i}]"
+                )
             mu = max(float(init.penalty), self.options.mu_min)
         else:
             try:
                 Xg, Ug = init
             except (TypeError, ValueError):
-                raise ValueError("init: expected None, a SolverResult or a tuple (X, U) of per-phase lists") from None
+                raise ValueError(
+                    "init: expected None, a SolverResult or a tuple (X, U) of per-phase lists"
+                ) from None
             if len(Ug) != len(phases) or (Xg is not None and len(Xg) != len(phases)):
                 raise ValueError(f"init: expected per-phase lists of length {len(phases)}")
             U = [_check_array(Ug[i], (p.n_knots, p.nu), f"init U[{i}]") for i, p in enumerate(phases)]
@@ -147,16 +166,21 @@ class FTCDDP:
                 # single shooting: X is validated; the first rollout is open loop from x0
                 for i, p in enumerate(phases):
                     _check_array(Xg[i], (p.n_knots + 1, p.nx), f"init X[{i}]")
-        gains = Gains(k=[np.zeros((p.n_knots, p.nu)) for p in phases], K=K, kT=np.zeros(len(phases)),
-                      KTx=[np.zeros(p.nx) for p in phases])
+        gains = Gains(
+            k=[np.zeros((p.n_knots, p.nu)) for p in phases],
+            K=K,
+            kT=np.zeros(len(phases)),
+            KTx=[np.zeros(p.nx) for p in phases],
+        )
         traj = rollout(problem, None, Xbar, U, T, gains, 0.0, self.options.control_bounds == "box")
         if traj is None:
             raise ValueError("init: the initial rollout is not finite (NaN/inf states)")
         return traj, mult, mu
 
     # ------------------------------------------------------------------ backward pass
-    def _backward(self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float,
-                  reg: float, second: bool) -> _Backward | None:
+    def _backward(
+        self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float, reg: float, second: bool
+    ) -> _Backward | None:
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -178,9 +202,12 @@ class FTCDDP:
             d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
             hz = d.hz
             if self._nb_al(ph):
-                hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
-            Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz,
-                                                         mult.eq[i], mult.ineq[i], mu)
+                hz = np.concatenate(
+                    [hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1
+                )
+            Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(
+                d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz, mult.eq[i], mult.ineq[i], mu
+            )
             # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
             s = 1.0 / N
             fz = d.fz
@@ -226,14 +253,28 @@ class FTCDDP:
                 lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
             else:
                 lo = hi = np.zeros((1, 1))
-            fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(np.ascontiguousarray(fz), Lz, np.ascontiguousarray(Lzz),
-                                                             np.ascontiguousarray(fzz), second, Vy,
-                                                             np.ascontiguousarray(Vyy), p, reg, m.nu, k, K, lo, hi,
-                                                             has_box)
+            fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(
+                np.ascontiguousarray(fz),
+                Lz,
+                np.ascontiguousarray(Lzz),
+                np.ascontiguousarray(fzz),
+                second,
+                Vy,
+                np.ascontiguousarray(Vyy),
+                p,
+                reg,
+                m.nu,
+                k,
+                K,
+                lo,
+                hi,
+                has_box,
+            )
             if fail >= 0:
                 return None
-            kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max,
-                                                               ph.free, reg)
+            kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(
+                Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max, ph.free, reg
+            )
             px0 = p0[:nx]
             gmax = max(gmax, gm)
             if ph.free:
@@ -255,8 +296,10 @@ class FTCDDP:
         if o.hessian == "exact":
             for i, r in enumerate(problem.resets):
                 if r is not None and not r.has_hessian:
-                    raise ValueError(f"Problem.resets[{i}] ('{r.name}'): no hess given; exact DDP needs it "
-                                     "(or use SolverOptions(hessian='gauss_newton'))")
+                    raise ValueError(
+                        f"Problem.resets[{i}] ('{r.name}'): no hess given; exact DDP needs it "
+                        "(or use SolverOptions(hessian='gauss_newton'))"
+                    )
         t0 = time.perf_counter()
         traj, mult, mu = self._initial(problem, init)
         constrained = any(p.model.ng or p.model.nh or self._nb_al(p) or p.model.nte for p in problem.phases)
@@ -297,17 +340,35 @@ class FTCDDP:
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
             J = traj.cost()
-            history.append(IterationRecord(it, J, phi, feas, kkt, alpha, 1.0 / mu, reg, second, traj.T.copy(),
-                                           time.perf_counter() - t0))
+            history.append(
+                IterationRecord(
+                    it,
+                    J,
+                    phi,
+                    feas,
+                    kkt,
+                    alpha,
+                    1.0 / mu,
+                    reg,
+                    second,
+                    traj.T.copy(),
+                    time.perf_counter() - t0,
+                )
+            )
             if o.verbose:
-                print(f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
-                      f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} 2nd={int(second)} T={np.array2string(traj.T, precision=5)}")
+                print(
+                    f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
+                    f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} 2nd={int(second)} "
+                    f"T={np.array2string(traj.T, precision=5)}"
+                )
             if not np.isfinite(J):
                 status, message = SolverStatus.DIVERGED, "cost is not finite"
                 break
             if abs(J - J_prev) < o.tol_cost and feas <= o.tol_feasibility and kkt <= o.tol_stationarity:
-                status, message = SolverStatus.CONVERGED, (
-                    f"|dJ|={abs(J - J_prev):.1e} < {o.tol_cost:g}, feasibility {feas:.1e}, KKT {kkt:.1e}")
+                status, message = (
+                    SolverStatus.CONVERGED,
+                    (f"|dJ|={abs(J - J_prev):.1e} < {o.tol_cost:g}, feasibility {feas:.1e}, KKT {kkt:.1e}"),
+                )
                 break
             if it >= o.max_iterations:
                 break
@@ -325,8 +386,13 @@ class FTCDDP:
                     if mu <= o.mu_min:
                         stalled_updates += 1
                         if stalled_updates >= 5:
-                            status, message = SolverStatus.INFEASIBLE, (
-                                f"violation {feas:.2e} does not decrease at the largest penalty 1/mu={1 / mu:.1e}")
+                            status, message = (
+                                SolverStatus.INFEASIBLE,
+                                (
+                                    f"violation {feas:.2e} does not decrease at the largest penalty "
+                                    f"1/mu={1 / mu:.1e}"
+                                ),
+                            )
                             break
                     mu = max(mu * o.mu_factor, o.mu_min)
                     eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
@@ -344,8 +410,10 @@ class FTCDDP:
                 if cand is not None:
                     phi_c = merit(cand, mult, mu)
                     expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
-                    if np.isfinite(phi_c) and (phi_c - phi <= o.ls_c1 * min(expected, 0.0)
-                                               or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
+                    if np.isfinite(phi_c) and (
+                        phi_c - phi <= o.ls_c1 * min(expected, 0.0)
+                        or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))
+                    ):
                         accepted = (cand, phi_c)
                         break
                 alpha *= o.ls_factor
@@ -368,12 +436,27 @@ class FTCDDP:
         eq_v, in_v = violations(traj)
         gains = bw.gains if bw is not None else None
         n = problem.n_phases
-        return SolverResult(
-            status=status, message=message, xs=traj.X, us=traj.U,
-            k=gains.k if gains else [np.zeros((p.n_knots, p.nu)) for p in problem.phases],
-            K=gains.K if gains else [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in problem.phases],
-            durations=traj.T.copy(),
-            eq_multipliers=bw.lam_hat.eq if bw else mult.eq, ineq_multipliers=bw.lam_hat.ineq if bw else mult.ineq,
-            terminal_multipliers=bw.lam_hat.te if bw else mult.te, cost=traj.cost(), max_eq_violation=eq_v,
-            max_ineq_violation=in_v, stationarity=float(kkt), iterations=it,
-            solve_time_s=time.perf_counter() - t0, penalty=mu, history=history) if n else None
+        return (
+            SolverResult(
+                status=status,
+                message=message,
+                xs=traj.X,
+                us=traj.U,
+                k=gains.k if gains else [np.zeros((p.n_knots, p.nu)) for p in problem.phases],
+                K=gains.K if gains else [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in problem.phases],
+                durations=traj.T.copy(),
+                eq_multipliers=bw.lam_hat.eq if bw else mult.eq,
+                ineq_multipliers=bw.lam_hat.ineq if bw else mult.ineq,
+                terminal_multipliers=bw.lam_hat.te if bw else mult.te,
+                cost=traj.cost(),
+                max_eq_violation=eq_v,
+                max_ineq_violation=in_v,
+                stationarity=float(kkt),
+                iterations=it,
+                solve_time_s=time.perf_counter() - t0,
+                penalty=mu,
+                history=history,
+            )
+            if n
+            else None
+        )

@@ -34,8 +34,14 @@ class IpoptResult:
 class IpoptTranscription:
     """Built once (``transcribe_ipopt``), solved many times with different guesses / initial states."""
 
-    def __init__(self, problem: Problem, tol: float = 1e-10, constr_viol_tol: float = 1e-9,
-                 max_iter: int = 3000, options: dict | None = None) -> None:
+    def __init__(
+        self,
+        problem: Problem,
+        tol: float = 1e-10,
+        constr_viol_tol: float = 1e-9,
+        max_iter: int = 3000,
+        options: dict | None = None,
+    ) -> None:
         self.problem = problem
         w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
         self._slices = []
@@ -71,7 +77,9 @@ class IpoptTranscription:
         for i, ph in enumerate(problem.phases):
             m = ph.model
             if not isinstance(m, CasadiActionModel):
-                raise ValueError(f"transcribe_ipopt: phase {i} ('{ph.name}') model is not a CasadiActionModel")
+                raise ValueError(
+                    f"transcribe_ipopt: phase {i} ('{ph.name}') model is not a CasadiActionModel"
+                )
             N, nx, nu = ph.n_knots, m.nx, m.nu
             X = ca.SX.sym(f"X{i}", nx, N + 1)
             U = ca.SX.sym(f"U{i}", nu, N)
@@ -108,8 +116,14 @@ class IpoptTranscription:
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         nlp = {"x": ca.vertcat(*w), "p": x0p, "f": J, "g": ca.vertcat(*g)}
-        opts = {"ipopt.tol": tol, "ipopt.constr_viol_tol": constr_viol_tol, "ipopt.max_iter": max_iter,
-                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+        opts = {
+            "ipopt.tol": tol,
+            "ipopt.constr_viol_tol": constr_viol_tol,
+            "ipopt.max_iter": max_iter,
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+        }
         opts.update(options or {})
         self.solver = ca.nlpsol("ref", "ipopt", nlp, opts)
 
@@ -138,11 +152,22 @@ class IpoptTranscription:
             T.append(w[st][0] if st is not None else pr.phases[i].duration)
         eq = max([float(np.max(np.abs(gv[s]))) for s in self._eq_rows] or [0.0])
         ineq = max([float(np.max(gv[s])) for s in self._in_rows] or [0.0])
-        bnd = max([float(np.max(np.maximum(u - p.u_ub, p.u_lb - u))) for u, p in zip(us_o, pr.phases)] or [0.0])
-        return IpoptResult(success=bool(st_["success"]), status=str(st_["return_status"]), xs=xs_o, us=us_o,
-                           durations=np.array(T), cost=float(sol["f"]), max_eq_violation=eq,
-                           max_ineq_violation=max(ineq, bnd, 0.0), iterations=int(st_["iter_count"]),
-                           solve_time_s=elapsed)
+        bnd = max(
+            [float(np.max(np.maximum(u - p.u_ub, p.u_lb - u))) for u, p in zip(us_o, pr.phases, strict=False)]
+            or [0.0]
+        )
+        return IpoptResult(
+            success=bool(st_["success"]),
+            status=str(st_["return_status"]),
+            xs=xs_o,
+            us=us_o,
+            durations=np.array(T),
+            cost=float(sol["f"]),
+            max_eq_violation=eq,
+            max_ineq_violation=max(ineq, bnd, 0.0),
+            iterations=int(st_["iter_count"]),
+            solve_time_s=elapsed,
+        )
 
 
 def transcribe_ipopt(problem: Problem, **kwargs) -> IpoptTranscription:

@@ -33,7 +33,7 @@ class StageDerivatives:
 
     f: np.ndarray  # (N, nx)
     fz: np.ndarray  # (N, nx, nz)
-    l: np.ndarray  # (N,)
+    l: np.ndarray  # noqa: E741  (N,) running cost
     lz: np.ndarray  # (N, nz)
     lzz: np.ndarray  # (N, nz, nz)
     g: np.ndarray  # (N, ng)
@@ -60,7 +60,7 @@ class Rollout:
 
     X: np.ndarray  # (N+1, nx)
     U: np.ndarray  # (N, nu)
-    l: np.ndarray  # (N,)
+    l: np.ndarray  # noqa: E741  (N,) running cost
     g: np.ndarray  # (N, ng)
     h: np.ndarray  # (N, nh)
     lf: float
@@ -81,8 +81,15 @@ class ActionModel(ABC):
     nte: int
 
     @abstractmethod
-    def calc_diff(self, X: np.ndarray, U: np.ndarray, dt: float, w_eq: np.ndarray, w_ineq: np.ndarray,
-                  second_order: bool) -> StageDerivatives:
+    def calc_diff(
+        self,
+        X: np.ndarray,
+        U: np.ndarray,
+        dt: float,
+        w_eq: np.ndarray,
+        w_ineq: np.ndarray,
+        second_order: bool,
+    ) -> StageDerivatives:
         """Derivatives at knots ``X[:N], U`` (``X`` may have ``N+1`` rows; the last is ignored)."""
 
     @abstractmethod
@@ -90,9 +97,20 @@ class ActionModel(ABC):
         """Terminal cost / equality derivatives at ``xN``."""
 
     @abstractmethod
-    def rollout(self, x0: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray, k: np.ndarray, K: np.ndarray,
-                alpha: float, dT: float, dt: float, u_lb: np.ndarray, u_ub: np.ndarray) -> Rollout:
-        """Rollout with ``u_k = clip(ubar_k + alpha k_k + K_k [x_k - xbar_k; dT], u_lb, u_ub)``, step ``dt``."""
+    def rollout(
+        self,
+        x0: np.ndarray,
+        Xbar: np.ndarray,
+        Ubar: np.ndarray,
+        k: np.ndarray,
+        K: np.ndarray,
+        alpha: float,
+        dT: float,
+        dt: float,
+        u_lb: np.ndarray,
+        u_ub: np.ndarray,
+    ) -> Rollout:
+        """Rollout ``u_k = clip(ubar_k + alpha k_k + K_k [x_k - xbar_k; dT], u_lb, u_ub)``, step ``dt``."""
 
     @abstractmethod
     def evaluate(self, X: np.ndarray, U: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
@@ -108,9 +126,18 @@ class ResetMap:
     without ``hess`` may only be used with ``SolverOptions(hessian="gauss_newton")`` (checked at solve).
     """
 
-    def __init__(self, x=None, x_plus=None, name: str = "reset", *, fn: Callable | None = None,
-                 jac: Callable | None = None, hess: Callable | None = None,
-                 nx_in: int | None = None, nx_out: int | None = None) -> None:
+    def __init__(
+        self,
+        x=None,
+        x_plus=None,
+        name: str = "reset",
+        *,
+        fn: Callable | None = None,
+        jac: Callable | None = None,
+        hess: Callable | None = None,
+        nx_in: int | None = None,
+        nx_out: int | None = None,
+    ) -> None:
         self.name = name
         self.is_casadi = x is not None
         if self.is_casadi:
@@ -128,7 +155,9 @@ class ResetMap:
             self.has_hessian = True
         else:
             if fn is None or jac is None or nx_in is None or nx_out is None:
-                raise ValueError(f"ResetMap '{name}': give either (x, x_plus) casadi or fn, jac, nx_in, nx_out")
+                raise ValueError(
+                    f"ResetMap '{name}': give either (x, x_plus) casadi or fn, jac, nx_in, nx_out"
+                )
             self.nx_in, self.nx_out = int(nx_in), int(nx_out)
             self._fn, self._jac, self._hess = fn, jac, hess
             self.casadi_function = None
@@ -139,37 +168,52 @@ class ResetMap:
             return np.asarray(self.casadi_function(x)).reshape(-1)
         out = np.asarray(self._fn(x), dtype=float).reshape(-1)
         if out.shape != (self.nx_out,):
-            raise ValueError(f"ResetMap '{self.name}': fn returned shape {out.shape}, expected ({self.nx_out},)")
+            raise ValueError(
+                f"ResetMap '{self.name}': fn returned shape {out.shape}, expected ({self.nx_out},)"
+            )
         return out
 
     def diff(self, x: np.ndarray, second_order: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """``(x_plus, J, H)`` with ``J`` of shape ``(nx_out, nx_in)`` and ``H`` ``(nx_out, nx_in, nx_in)``."""
         if self.is_casadi:
             xp, J, Hs = self._fun(x)
-            H = np.asarray(Hs).reshape(self.nx_out, self.nx_in, self.nx_in, order="F") if second_order else None
+            H = (
+                np.asarray(Hs).reshape(self.nx_out, self.nx_in, self.nx_in, order="F")
+                if second_order
+                else None
+            )
             return np.asarray(xp).reshape(-1), np.asarray(J), H
         xp = self(x)
         J = np.asarray(self._jac(x), dtype=float)
         if J.shape != (self.nx_out, self.nx_in):
-            raise ValueError(f"ResetMap '{self.name}': jac returned shape {J.shape}, "
-                             f"expected ({self.nx_out}, {self.nx_in})")
+            raise ValueError(
+                f"ResetMap '{self.name}': jac returned shape {J.shape}, "
+                f"expected ({self.nx_out}, {self.nx_in})"
+            )
         H = None
         if second_order:
             if self._hess is None:
-                raise ValueError(f"ResetMap '{self.name}': hess is required for second-order (exact) DDP; "
-                                 "pass hess= or use SolverOptions(hessian='gauss_newton')")
+                raise ValueError(
+                    f"ResetMap '{self.name}': hess is required for second-order (exact) DDP; "
+                    "pass hess= or use SolverOptions(hessian='gauss_newton')"
+                )
             H = np.asarray(self._hess(x), dtype=float)
             if H.shape != (self.nx_out, self.nx_in, self.nx_in):
-                raise ValueError(f"ResetMap '{self.name}': hess returned shape {H.shape}, expected "
-                                 f"({self.nx_out}, {self.nx_in}, {self.nx_in})")
+                raise ValueError(
+                    f"ResetMap '{self.name}': hess returned shape {H.shape}, expected "
+                    f"({self.nx_out}, {self.nx_in}, {self.nx_in})"
+                )
         return xp, J, H
 
 
 def _bound_vector(value, nu: int, default: float, field: str) -> np.ndarray:
     if value is None:
         return np.full(nu, default)
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (nu,)).copy() if np.ndim(value) == 0 else \
-        np.asarray(value, dtype=float).reshape(-1)
+    arr = (
+        np.broadcast_to(np.asarray(value, dtype=float), (nu,)).copy()
+        if np.ndim(value) == 0
+        else np.asarray(value, dtype=float).reshape(-1)
+    )
     if arr.shape != (nu,):
         raise ValueError(f"Phase.{field}: expected shape ({nu},), got {np.shape(value)}")
     if np.any(np.isnan(arr)):
@@ -184,8 +228,17 @@ class Phase:
     Control bounds act at running knots and are handled as inequality constraints of the AL (Eq. 13).
     """
 
-    def __init__(self, model: ActionModel, n_knots: int, duration: float, t_min: float | None = None,
-                 t_max: float | None = None, u_lb=None, u_ub=None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        model: ActionModel,
+        n_knots: int,
+        duration: float,
+        t_min: float | None = None,
+        t_max: float | None = None,
+        u_lb=None,
+        u_ub=None,
+        name: str | None = None,
+    ) -> None:
         self.model = model
         self.name = name or getattr(model, "name", "phase")
         if int(n_knots) != n_knots or n_knots < 1:
@@ -204,8 +257,9 @@ class Phase:
             if t_min <= 0:
                 raise ValueError(f"Phase '{self.name}'.t_min: must be > 0, got {t_min}")
             if not (t_min <= duration <= t_max):
-                raise ValueError(f"Phase '{self.name}'.duration: {duration} outside [t_min, t_max] = "
-                                 f"[{t_min}, {t_max}]")
+                raise ValueError(
+                    f"Phase '{self.name}'.duration: {duration} outside [t_min, t_max] = [{t_min}, {t_max}]"
+                )
         self.t_min = float(t_min) if t_min is not None else self.duration
         self.t_max = float(t_max) if t_max is not None else self.duration
         self.free = self.t_min < self.t_max
@@ -213,8 +267,10 @@ class Phase:
         self.u_lb = _bound_vector(u_lb, nu, -np.inf, "u_lb")
         self.u_ub = _bound_vector(u_ub, nu, np.inf, "u_ub")
         if np.any(self.u_lb > self.u_ub):
-            raise ValueError(f"Phase '{self.name}'.u_lb: u_lb > u_ub at indices "
-                             f"{np.nonzero(self.u_lb > self.u_ub)[0].tolist()}")
+            raise ValueError(
+                f"Phase '{self.name}'.u_lb: u_lb > u_ub at indices "
+                f"{np.nonzero(self.u_lb > self.u_ub)[0].tolist()}"
+            )
         self.lb_idx = np.nonzero(np.isfinite(self.u_lb))[0]
         self.ub_idx = np.nonzero(np.isfinite(self.u_ub))[0]
         self.nb = len(self.lb_idx) + len(self.ub_idx)
@@ -229,8 +285,9 @@ class Phase:
 
     def bound_residual(self, U: np.ndarray) -> np.ndarray:
         """Control bounds as inequalities ``[u - u_ub; u_lb - u] <= 0`` (finite entries only), (N, nb)."""
-        return np.concatenate([U[:, self.ub_idx] - self.u_ub[self.ub_idx],
-                               self.u_lb[self.lb_idx] - U[:, self.lb_idx]], axis=1)
+        return np.concatenate(
+            [U[:, self.ub_idx] - self.u_ub[self.ub_idx], self.u_lb[self.lb_idx] - U[:, self.lb_idx]], axis=1
+        )
 
     def bound_jacobian(self) -> np.ndarray:
         """Constant Jacobian of :meth:`bound_residual` w.r.t. ``z = (x, dt, u)``, shape (nb, nz)."""
@@ -266,20 +323,26 @@ class Problem:
         if len(resets) == n and resets[-1] is None:
             resets = resets[:-1]
         if len(resets) != n - 1:
-            raise ValueError(f"Problem.resets: expected {n - 1} entries (one between each pair of phases), "
-                             f"got {len(resets)}")
+            raise ValueError(
+                f"Problem.resets: expected {n - 1} entries (one between each pair of phases), "
+                f"got {len(resets)}"
+            )
         for i, r in enumerate(resets):
             a, b = phases[i], phases[i + 1]
             if r is None:
                 if a.nx != b.nx:
-                    raise ValueError(f"Problem.resets[{i}]: phases '{a.name}' (nx={a.nx}) and '{b.name}' "
-                                     f"(nx={b.nx}) differ in state dimension; a ResetMap is required")
+                    raise ValueError(
+                        f"Problem.resets[{i}]: phases '{a.name}' (nx={a.nx}) and '{b.name}' "
+                        f"(nx={b.nx}) differ in state dimension; a ResetMap is required"
+                    )
                 continue
             if not isinstance(r, ResetMap):
                 raise ValueError(f"Problem.resets[{i}]: expected ResetMap or None, got {type(r).__name__}")
             if r.nx_in != a.nx or r.nx_out != b.nx:
-                raise ValueError(f"Problem.resets[{i}] ('{r.name}'): maps {r.nx_in} -> {r.nx_out} but phases "
-                                 f"need {a.nx} -> {b.nx}")
+                raise ValueError(
+                    f"Problem.resets[{i}] ('{r.name}'): maps {r.nx_in} -> {r.nx_out} but phases "
+                    f"need {a.nx} -> {b.nx}"
+                )
         self.resets = resets
 
     @property

@@ -84,10 +84,22 @@ class SolverResult:
             return np.concatenate([a[m:], np.repeat(a[-1:], m, axis=0)], axis=0)
 
         return SolverResult(
-            status=self.status, message=f"shifted by {n}", xs=[sh(x) for x in self.xs],
-            us=[sh(u) for u in self.us], k=[sh(v) for v in self.k], K=[sh(v) for v in self.K],
-            durations=self.durations.copy(), eq_multipliers=[sh(v) for v in self.eq_multipliers],
+            status=self.status,
+            message=f"shifted by {n}",
+            xs=[sh(x) for x in self.xs],
+            us=[sh(u) for u in self.us],
+            k=[sh(v) for v in self.k],
+            K=[sh(v) for v in self.K],
+            durations=self.durations.copy(),
+            eq_multipliers=[sh(v) for v in self.eq_multipliers],
             ineq_multipliers=[sh(v) for v in self.ineq_multipliers],
-            terminal_multipliers=[v.copy() for v in self.terminal_multipliers], cost=self.cost,
-            max_eq_violation=self.max_eq_violation, max_ineq_violation=self.max_ineq_violation,
-            stationarity=self.stationarity, iterations=0, solve_time_s=0.0, penalty=self.penalty, history=[])
+            terminal_multipliers=[v.copy() for v in self.terminal_multipliers],
+            cost=self.cost,
+            max_eq_violation=self.max_eq_violation,
+            max_ineq_violation=self.max_ineq_violation,
+            stationarity=self.stationarity,
+            iterations=0,
+            solve_time_s=0.0,
+            penalty=self.penalty,
+            history=[],
+        )

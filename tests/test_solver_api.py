@@ -1,0 +1,139 @@
+"""API behaviour: bad input gives errors naming the field, warm start / receding horizon, result object."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from expert.solver import (
+    FTCDDP,
+    CasadiActionModel,
+    Phase,
+    Problem,
+    ResetMap,
+    SolverOptions,
+    SolverResult,
+    SolverStatus,
+)
+from expert.solver.examples import impact_problem, pendulum_problem
+
+
+def _model(nx=2, nu=1):
+    x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
+    rate = ca.vertcat(x[1], u[0], ca.SX.zeros(nx - 2))
+    return CasadiActionModel(x, u, dt, x + dt * rate, dt * ca.sumsqr(u) + dt * ca.sumsqr(x), name="m")
+
+
+def test_bad_durations_and_shapes():
+    m = _model()
+    with pytest.raises(ValueError, match="t_min"):
+        Phase(m, 10, 1.0, t_min=2.0, t_max=1.0)
+    with pytest.raises(ValueError, match="duration"):
+        Phase(m, 10, 3.0, t_min=0.5, t_max=2.0)
+    with pytest.raises(ValueError, match="n_knots"):
+        Phase(m, 0, 1.0)
+    with pytest.raises(ValueError, match="u_lb"):
+        Phase(m, 10, 1.0, u_lb=[0.0, 1.0])
+    with pytest.raises(ValueError, match="u_lb"):
+        Phase(m, 10, 1.0, u_lb=1.0, u_ub=-1.0)
+    with pytest.raises(ValueError, match="x0"):
+        Problem(np.zeros(3), [Phase(m, 10, 1.0)])
+    with pytest.raises(ValueError, match="x0"):
+        Problem([np.nan, 0.0], [Phase(m, 10, 1.0)])
+    with pytest.raises(ValueError, match="x_next"):
+        x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+        CasadiActionModel(x, u, dt, x[0], 0.0)
+    with pytest.raises(ValueError, match="terminal_cost"):
+        x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+        CasadiActionModel(x, u, dt, x, 0.0, terminal_cost=u[0] ** 2)
+
+
+def test_bad_resets():
+    m2, m3 = _model(2), _model(3)
+    with pytest.raises(ValueError, match=r"resets\[0\]"):
+        Problem(np.zeros(2), [Phase(m2, 5, 1.0), Phase(m3, 5, 1.0)])  # nx changes without a reset
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(ValueError, match=r"resets\[0\]"):
+        Problem(np.zeros(2), [Phase(m2, 5, 1.0), Phase(m3, 5, 1.0)], [ResetMap(x=x, x_plus=x)])
+    bad_jac = ResetMap(
+        fn=lambda x: np.r_[x, 0.0],
+        jac=lambda x: np.eye(2),
+        hess=lambda x: np.zeros((3, 2, 2)),
+        nx_in=2,
+        nx_out=3,
+        name="bad",
+    )
+    pr = Problem(np.zeros(2), [Phase(m2, 5, 1.0), Phase(m3, 5, 1.0)], [bad_jac])
+    with pytest.raises(ValueError, match="jac returned shape"):
+        FTCDDP().solve(pr)
+    no_hess = ResetMap(
+        fn=lambda x: np.r_[x, 0.0],
+        jac=lambda x: np.vstack([np.eye(2), np.zeros((1, 2))]),
+        nx_in=2,
+        nx_out=3,
+        name="nohess",
+    )
+    pr = Problem(np.zeros(2), [Phase(m2, 5, 1.0), Phase(m3, 5, 1.0)], [no_hess])
+    with pytest.raises(ValueError, match="hess"):
+        FTCDDP().solve(pr)
+    res = FTCDDP(SolverOptions(hessian="gauss_newton")).solve(pr)  # explicitly allowed
+    assert res.converged
+
+
+def test_bad_initial_guess():
+    pr = pendulum_problem(N=20)
+    U = [np.zeros((20, 1))]
+    U[0][3, 0] = np.nan
+    with pytest.raises(ValueError, match=r"init U\[0\]"):
+        FTCDDP().solve(pr, init=(None, U))
+    with pytest.raises(ValueError, match=r"init U\[0\]"):
+        FTCDDP().solve(pr, init=(None, [np.zeros((19, 1))]))
+    with pytest.raises(ValueError, match="init"):
+        FTCDDP().solve(pr, init=42)
+    with pytest.raises(ValueError, match="hessian"):
+        SolverOptions(hessian="newton")
+
+
+def test_result_object_and_history():
+    pr = impact_problem((20, 20))
+    res = FTCDDP().solve(pr)
+    assert isinstance(res, SolverResult) and res.status is SolverStatus.CONVERGED and res.message
+    assert [x.shape for x in res.xs] == [(21, 2), (21, 3)]
+    assert [u.shape for u in res.us] == [(20, 1), (20, 1)]
+    assert res.k[0].shape == (20, 1) and res.K[1].shape == (20, 1, 4)
+    assert res.ineq_multipliers[1].shape == (20, 1) and res.terminal_multipliers[1].shape == (2,)
+    assert np.all(res.ineq_multipliers[1] >= 0)
+    h = res.history
+    assert len(h) == res.iterations + 1 and h[-1].feasibility <= 1e-6
+    assert all(np.isfinite([r.cost, r.feasibility, r.step, r.penalty, r.time_s]).all() for r in h)
+    assert res.solve_time_s > 0 and res.iterations > 0
+
+
+def test_max_iterations_status():
+    res = FTCDDP(SolverOptions(max_iterations=2)).solve(pendulum_problem(N=30))
+    assert res.status is SolverStatus.MAX_ITERATIONS and "max_iterations" in res.message
+
+
+def test_infeasible_status():
+    x, u, dt = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    # x must reach 1 with |u| <= 0.1 in 1 s: impossible
+    m = CasadiActionModel(x, u, dt, x + dt * u, dt * u[0] ** 2, terminal_eq=x - 1.0, name="infeasible")
+    res = FTCDDP(SolverOptions(max_iterations=300)).solve(
+        Problem([0.0], [Phase(m, 10, 1.0, u_lb=-0.1, u_ub=0.1)])
+    )
+    assert res.status is SolverStatus.INFEASIBLE, res.message
+
+
+def test_warm_start_after_shift_is_fast_and_consistent():
+    pr = impact_problem((30, 30, 30), three_phases=True)
+    solver = FTCDDP()
+    res = solver.solve(pr)
+    assert res.converged
+    new = pr.with_x0(res.xs[0][1])
+    warm = solver.solve(new, init=res.shifted(1))
+    cold = solver.solve(new)
+    assert warm.converged and cold.converged
+    assert abs(warm.cost - cold.cost) <= 1e-6 * abs(cold.cost)
+    assert warm.iterations < cold.iterations
+    # a warm start from the solution of the same problem needs (almost) nothing
+    again = solver.solve(pr, init=res)
+    assert again.converged and again.iterations <= 2

@@ -1,0 +1,70 @@
+"""Test 5: finite-difference checks of every dynamics / cost / constraint / reset map used in the tests."""
+
+import numpy as np
+import pytest
+
+from expert.solver import ResetMap, check_action_model, check_reset_map
+from expert.solver.examples import double_integrator_free_time, impact_problem, lq_problem, pendulum_problem
+
+TOL = 1e-6
+
+
+def _models():
+    probs = {
+        "lq": lq_problem()[0],
+        "pendulum": pendulum_problem(omega_max=4.0),
+        "pendulum_power": pendulum_problem(power_eq=True),
+        "double_integrator": double_integrator_free_time(),
+        "impact3": impact_problem((5, 5, 5), three_phases=True),
+    }
+    out = []
+    for name, pr in probs.items():
+        for ph in pr.phases:
+            out.append((f"{name}:{ph.name}", ph.model))
+    return out, probs
+
+
+MODELS, PROBLEMS = _models()
+
+
+@pytest.mark.parametrize("name,model", MODELS, ids=[m[0] for m in MODELS])
+def test_action_model_derivatives(name, model):
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        x = rng.normal(size=model.nx)
+        u = rng.normal(size=model.nu)
+        dt = 0.05 + 0.05 * rng.random()
+        err = check_action_model(model, x, u, dt)
+        bad = {k: v for k, v in err.items() if v > TOL}
+        assert not bad, f"{name}: {bad}"
+
+
+def test_reset_map_derivatives():
+    reset = PROBLEMS["impact3"].resets[0]
+    err = check_reset_map(reset, np.array([1.0, 2.3]))
+    assert max(err.values()) <= TOL, err
+
+
+def test_checker_detects_wrong_derivatives():
+    """The checker can fail: a reset map with a wrong Jacobian and a model with a perturbed f_z."""
+    wrong = ResetMap(
+        fn=lambda x: np.array([x[0] ** 2]),
+        jac=lambda x: np.array([[x[0]]]),
+        hess=lambda x: np.array([[[2.0]]]),
+        nx_in=1,
+        nx_out=1,
+    )
+    assert check_reset_map(wrong, np.array([1.5]))["jac"] > 0.1
+    model = PROBLEMS["pendulum"].phases[0].model
+
+    class Broken:
+        def __getattr__(self, item):
+            return getattr(model, item)
+
+        def calc_diff(self, *a, **k):
+            d = model.calc_diff(*a, **k)
+            d.fz[:, 1, 0] += 1e-3  # a small error in one entry
+            return d
+
+    err = check_action_model(Broken(), np.array([0.3, -0.2]), np.array([0.5]), 0.05)
+    assert err["fz"] > 1e-4
