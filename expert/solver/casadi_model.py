@@ -25,20 +25,54 @@ def _as_col(expr, what: str, name: str):
 
 
 def _unpack(arr: np.ndarray, layout: list[tuple[str, tuple[int, ...]]]) -> dict[str, np.ndarray]:
-    """Split a (total, N) column-stacked casadi output into per-knot numpy arrays (N, *shape)."""
+    """Split a per-knot (N, total) array of column-major ``vec`` blocks into arrays (N, *shape)."""
     out: dict[str, np.ndarray] = {}
     off = 0
-    n = arr.shape[1]
+    n = arr.shape[0]
     for name, shape in layout:
         size = int(np.prod(shape)) if shape else 1
-        block = arr[off : off + size, :]
+        block = arr[:, off : off + size]
         if shape:
-            # casadi vec() is column-major: reshape (size, N) -> (*shape, N) in Fortran order, move N first
-            out[name] = np.ascontiguousarray(np.moveaxis(block.reshape(*shape, n, order="F"), -1, 0))
+            nd = len(shape)
+            rev = block.reshape(n, *shape[::-1])  # column-major: the first index runs fastest
+            out[name] = np.array(rev.transpose(0, *range(nd, 0, -1)), order="C")  # own copy: buffers are reused
         else:
-            out[name] = block[0].copy()
+            out[name] = block[:, 0].copy()
         off += size
     return out
+
+
+class _Fast:
+    """Zero-copy evaluation of a casadi Function through its buffer API (no DM conversions).
+
+    Arguments are written column-major into preallocated buffers; a per-knot (N, m) C-ordered numpy
+    array is exactly the column-major (m, N) casadi matrix.  Arguments smaller than the buffer are
+    broadcast over knots (scalars, per-phase vectors).  Returns views of the output buffers.
+    """
+
+    def __init__(self, fun: ca.Function) -> None:
+        self.fun = fun
+        self._buf, self._eval = fun.buffer()
+        self._ins = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self._outs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        for i, a in enumerate(self._ins):
+            if fun.nnz_in(i) != fun.numel_in(i):
+                raise ValueError(f"casadi function {fun.name()}: input {i} must be dense")
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._outs):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for a, v in zip(self._ins, args, strict=True):
+            if a.size == 0:
+                continue
+            v = np.asarray(v, dtype=float).reshape(-1)
+            if v.size == a.size:
+                a[:] = v
+            else:
+                a.reshape(-1, v.size)[:] = v
+        self._eval()
+        return self._outs
 
 
 class CasadiActionModel(ActionModel):
@@ -47,7 +81,8 @@ class CasadiActionModel(ActionModel):
     Parameters are symbols ``x`` (nx), ``u`` (nu), ``dt`` (scalar) and expressions of them:
     ``x_next``, ``running_cost`` (per knot, multiply by ``dt`` yourself for an integral),
     ``terminal_cost(x, dt)``, ``eq`` (``g = 0``), ``ineq`` (``h <= 0``), ``terminal_eq(x, dt) = 0``.
-    ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction).
+    ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction);
+    ``jit=True`` compiles the per-knot functions to C with the system compiler (casadi ``jit``).
     """
 
     def __init__(
@@ -63,6 +98,7 @@ class CasadiActionModel(ActionModel):
         terminal_eq=None,
         name: str = "model",
         expand: bool = True,
+        jit: bool = False,
     ) -> None:
         self.name = name
         for sym, what in ((x, "x"), (u, "u"), (dt, "dt")):
@@ -120,28 +156,34 @@ class CasadiActionModel(ActionModel):
             ("h", (self.nh,)),
             ("hz", (self.nh, nz)),
         ]
+        dense = ca.densify
+        jit_opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}} if jit else {}
         self._deriv1 = ca.Function(
-            f"{name}_d1", [x, u, dt, wg, wh], [ca.vertcat(*[ca.vec(e) for e in exprs])]
+            f"{name}_d1", [x, u, dt, wg, wh], [dense(ca.vertcat(*[ca.vec(e) for e in exprs]))], jit_opts
         )
         fzz = ca.jacobian(ca.vec(fz), z)  # (nx*nz, nz): [i + nx*j, m] = d2 f_i / dz_j dz_m
         self._layout2 = self._layout + [("fzz", (nx, nz, nz))]
         self._deriv2 = ca.Function(
-            f"{name}_d2", [x, u, dt, wg, wh], [ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]])]
+            f"{name}_d2",
+            [x, u, dt, wg, wh],
+            [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]]))],
+            jit_opts,
         )
-        self._eval = ca.Function(f"{name}_ev", [x, u, dt], [ca.vertcat(f, lc, g, h)])
+        self._eval = ca.Function(f"{name}_ev", [x, u, dt], [dense(ca.vertcat(f, lc, g, h))])
 
-        # terminal
+        # terminal: one packed dense vector [lf, lf_y, H_yy, te, te_y]
         y = ca.vertcat(x, dt)
         wte = ca.SX.sym("wte", self.nte)
         tlag = lf + (ca.dot(wte, te) if self.nte else 0)
-        self._tderiv = ca.Function(
-            f"{name}_td",
-            [x, dt, wte],
-            [lf, ca.gradient(lf, y), ca.hessian(tlag, y)[0], te, ca.jacobian(te, y)],
+        tparts = [lf, ca.gradient(lf, y), ca.hessian(tlag, y)[0], te, ca.jacobian(te, y)]
+        self._tderiv = _Fast(
+            ca.Function(
+                f"{name}_td", [x, dt, wte], [dense(ca.vertcat(*[ca.vec(e) for e in tparts]))], jit_opts
+            )
         )
-        self._tval = ca.Function(f"{name}_tv", [x, dt], [lf, te])
+        self._tval = _Fast(ca.Function(f"{name}_tv", [x, dt], [dense(ca.vertcat(lf, te))]))
 
-        # closed-loop step for the rollout: u = ubar + alpha k + K [x - xbar; dT]
+        # closed-loop step for the rollout: u = clip(ubar + alpha k + K [x - xbar; dT], u_lb, u_ub)
         ny = nx + 1
         xbar, ubar, kff = ca.SX.sym("xbar", nx), ca.SX.sym("ubar", nu), ca.SX.sym("k", nu)
         Kf, alpha, dT = ca.SX.sym("K", nu * ny), ca.SX.sym("alpha"), ca.SX.sym("dT")
@@ -153,30 +195,32 @@ class CasadiActionModel(ActionModel):
         sub = ca.Function("s", [x, u, dt], [f, lc, g, h])
         fn, ln, gn, hn = sub(xk, uk, dt)
         self._step = ca.Function(
-            f"{name}_step", [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub], [fn, uk, ln, gn, hn]
+            f"{name}_step",
+            [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
+            [dense(fn), dense(uk), dense(ln), dense(gn), dense(hn)],
+            jit_opts,
         )
-        self._maps: dict[tuple[str, int], ca.Function] = {}
+        self.jit = jit
+        self._maps: dict[tuple[str, int], _Fast] = {}
 
     # ------------------------------------------------------------------ mapped functions
-    def _mapped(self, kind: str, n: int) -> ca.Function:
+    def _mapped(self, kind: str, n: int) -> _Fast:
         key = (kind, n)
         fun = self._maps.get(key)
         if fun is None:
             base = {"d1": self._deriv1, "d2": self._deriv2, "ev": self._eval}.get(kind)
-            fun = self._step.mapaccum(f"{self.name}_roll{n}", n) if kind == "roll" else base.map(n)
-            if self.expand:
-                fun = fun.expand()
-            self._maps[key] = fun
+            f = self._step.mapaccum(f"{self.name}_roll{n}", n) if kind == "roll" else base.map(n)
+            if self.expand and not self.jit:
+                f = f.expand()
+            fun = self._maps[key] = _Fast(f)
         return fun
 
     # ------------------------------------------------------------------ ActionModel interface
     def calc_diff(self, X, U, dt, w_eq, w_ineq, second_order):
         n = U.shape[0]
         fun = self._mapped("d2" if second_order else "d1", n)
-        wg = w_eq.T if self.ng else np.zeros((0, n))
-        wh = w_ineq.T if self.nh else np.zeros((0, n))
-        out = fun(X[:n].T, U.T, dt, wg, wh).full()
-        d = _unpack(out, self._layout2 if second_order else self._layout)
+        (out,) = fun(X[:n], U, dt, w_eq, w_ineq)
+        d = _unpack(out.reshape(n, -1), self._layout2 if second_order else self._layout)
         return StageDerivatives(
             f=d["f"],
             fz=d["fz"],
@@ -191,39 +235,46 @@ class CasadiActionModel(ActionModel):
         )
 
     def terminal_diff(self, xN, dt, w_te):
-        lf, lfy, H, te, tey = self._tderiv(xN, dt, w_te if self.nte else np.zeros(0))
-        return TerminalDerivatives(
-            lf=float(lf),
-            lfy=lf_y_vec(lfy),
-            lfyy=np.asarray(H),
-            te=np.asarray(te).reshape(-1),
-            tey=np.asarray(tey).reshape(self.nte, self.nx + 1),
-        )
+        nx, nte = self.nx, self.nte
+        ny = nx + 1
+        (v,) = self._tderiv(xN, dt, w_te)
+        o = 1 + ny
+        H = v[o : o + ny * ny].reshape(ny, ny).T.copy()
+        o += ny * ny
+        te = v[o : o + nte].copy()
+        tey = v[o + nte : o + nte + nte * ny].reshape(ny, nte).T.copy()
+        return TerminalDerivatives(lf=float(v[0]), lfy=v[1 : 1 + ny].copy(), lfyy=H, te=te, tey=tey)
 
     def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub):
         n = Ubar.shape[0]
         fun = self._mapped("roll", n)
-        Kf = np.transpose(K, (0, 2, 1)).reshape(n, -1)  # column-major vec of each (nu, ny) gain
-        Xn, Uo, lo, go, ho = fun(x0, Xbar[:n].T, Ubar.T, k.T, Kf.T, alpha, dT, dt, u_lb, u_ub)
+        Kf = np.transpose(K, (0, 2, 1))  # per knot: column-major vec of the (nu, ny) gain
+        Xn, Uo, lo, go, ho = fun(x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
         X = np.empty((n + 1, self.nx))
         X[0] = x0
-        X[1:] = Xn.full().T
-        lf, te = self._tval(X[-1], dt)
+        X[1:] = Xn.reshape(n, self.nx)
+        lf_te = self._tval(X[-1], dt)[0]
         return Rollout(
             X=X,
-            U=Uo.full().T,
-            l=lo.full().reshape(-1),
-            g=go.full().T.reshape(n, self.ng),
-            h=ho.full().T.reshape(n, self.nh),
-            lf=float(lf),
-            te=np.asarray(te).reshape(-1),
+            U=Uo.reshape(n, self.nu).copy(),
+            l=lo.copy(),
+            g=go.reshape(n, self.ng).copy(),
+            h=ho.reshape(n, self.nh).copy(),
+            lf=float(lf_te[0]),
+            te=lf_te[1:].copy(),
         )
 
     def evaluate(self, X, U, dt):
         n = U.shape[0]
-        out = self._mapped("ev", n)(X[:n].T, U.T, dt).full()
+        (out,) = self._mapped("ev", n)(X[:n], U, dt)
+        out = out.reshape(n, -1)
         nx, ng = self.nx, self.ng
-        return (out[:nx].T, out[nx], out[nx + 1 : nx + 1 + ng].T, out[nx + 1 + ng :].T)
+        return (
+            out[:, :nx].copy(),
+            out[:, nx].copy(),
+            out[:, nx + 1 : nx + 1 + ng].copy(),
+            out[:, nx + 1 + ng :].copy(),
+        )
 
 
 def lf_y_vec(v) -> np.ndarray:
