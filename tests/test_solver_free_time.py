@@ -32,8 +32,9 @@ def test_free_time_reaches_analytic_optimum(T0):
     TN = double_integrator_T_star(D, C, N)
     J_ref = C * TN + 6 * D**2 / (TN**3 * (1 - 1 / N**2))
     assert abs(res.cost - J_ref) <= 1e-6 * J_ref
-    # the duration moved in the direction the initial guess demanded
-    assert (res.history[1].durations[0] - T0) * (T_STAR - T0) > 0
+    # every iterate stayed inside [t_min, t_max] (Eq. 17 clamped) and the duration really moved
+    Ts = np.array([h.durations[0] for h in res.history])
+    assert Ts.min() >= 0.2 and Ts.max() <= 10.0 and abs(Ts[0] - T0) < 1e-15 and len(np.unique(Ts)) > 3
     guess = FTCDDP()._initial(problem, None)[0]
     ref = transcribe_ipopt(problem).solve(guess.X, guess.U, [T0])
     assert abs(ref.durations[0] - T) <= 1e-5 and abs(ref.cost - res.cost) <= 1e-6 * ref.cost

@@ -46,7 +46,7 @@ class SolverOptions:
     tol_stationarity: float = 1e-6
     hessian: str = "exact"  # "exact" (full DDP) or "gauss_newton" (iLQR)
     control_bounds: str = "box"  # "box": box-QP in the backward pass + clipping; "al": AL inequalities
-    mu0: float = 1e-1  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
+    mu0: float = 1e-2  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
     mu_factor: float = 0.1
     mu_min: float = 1e-9
     # bound-constrained-Lagrangian schedule (Conn-Gould-Toint, as in ProxDDP): inner tolerance
