@@ -9,6 +9,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ._fast import Fast as _Fast
 from .problem import ActionModel, Rollout, StageDerivatives, TerminalDerivatives
 
 
@@ -24,55 +25,32 @@ def _as_col(expr, what: str, name: str):
     return ca.vec(expr)
 
 
-def _unpack(arr: np.ndarray, layout: list[tuple[str, tuple[int, ...]]]) -> dict[str, np.ndarray]:
-    """Split a per-knot (N, total) array of column-major ``vec`` blocks into arrays (N, *shape)."""
-    out: dict[str, np.ndarray] = {}
-    off = 0
-    n = arr.shape[0]
+def _gather_plan(layout: list[tuple[str, tuple[int, ...]]]):
+    """Column permutation turning packed column-major ``vec`` blocks into C-ordered blocks, and slices."""
+    perm, slices, off, pos = [], {}, 0, 0
     for name, shape in layout:
         size = int(np.prod(shape)) if shape else 1
-        block = arr[:, off : off + size]
         if shape:
-            nd = len(shape)
-            rev = block.reshape(n, *shape[::-1])  # column-major: the first index runs fastest
-            out[name] = np.array(rev.transpose(0, *range(nd, 0, -1)), order="C")  # own copy: buffers are reused
+            idx = np.arange(size).reshape(shape[::-1]).transpose(*range(len(shape) - 1, -1, -1)).ravel()
         else:
-            out[name] = block[:, 0].copy()
+            idx = np.arange(1)
+        perm.append(idx + off)
+        slices[name] = (pos, size, shape)
         off += size
+        pos += size
+    return np.concatenate(perm), slices
+
+
+def _unpack(arr: np.ndarray, plan) -> dict[str, np.ndarray]:
+    """Per-knot (N, total) packed array -> dict of (N, *shape) arrays (views of one gathered copy)."""
+    perm, slices = plan
+    n = arr.shape[0]
+    G = arr[:, perm]  # one gather = one copy (the casadi buffer is reused by the next call)
+    out = {}
+    for name, (pos, size, shape) in slices.items():
+        block = G[:, pos : pos + size]
+        out[name] = block.reshape(n, *shape) if shape else block[:, 0]
     return out
-
-
-class _Fast:
-    """Zero-copy evaluation of a casadi Function through its buffer API (no DM conversions).
-
-    Arguments are written column-major into preallocated buffers; a per-knot (N, m) C-ordered numpy
-    array is exactly the column-major (m, N) casadi matrix.  Arguments smaller than the buffer are
-    broadcast over knots (scalars, per-phase vectors).  Returns views of the output buffers.
-    """
-
-    def __init__(self, fun: ca.Function) -> None:
-        self.fun = fun
-        self._buf, self._eval = fun.buffer()
-        self._ins = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
-        self._outs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-        for i, a in enumerate(self._ins):
-            if fun.nnz_in(i) != fun.numel_in(i):
-                raise ValueError(f"casadi function {fun.name()}: input {i} must be dense")
-            self._buf.set_arg(i, memoryview(a))
-        for i, a in enumerate(self._outs):
-            self._buf.set_res(i, memoryview(a))
-
-    def __call__(self, *args) -> list[np.ndarray]:
-        for a, v in zip(self._ins, args, strict=True):
-            if a.size == 0:
-                continue
-            v = np.asarray(v, dtype=float).reshape(-1)
-            if v.size == a.size:
-                a[:] = v
-            else:
-                a.reshape(-1, v.size)[:] = v
-        self._eval()
-        return self._outs
 
 
 class CasadiActionModel(ActionModel):
@@ -169,6 +147,7 @@ class CasadiActionModel(ActionModel):
             [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]]))],
             jit_opts,
         )
+        self._plan1, self._plan2 = _gather_plan(self._layout), _gather_plan(self._layout2)
         self._eval = ca.Function(f"{name}_ev", [x, u, dt], [dense(ca.vertcat(f, lc, g, h))])
 
         # terminal: one packed dense vector [lf, lf_y, H_yy, te, te_y]
@@ -220,7 +199,7 @@ class CasadiActionModel(ActionModel):
         n = U.shape[0]
         fun = self._mapped("d2" if second_order else "d1", n)
         (out,) = fun(X[:n], U, dt, w_eq, w_ineq)
-        d = _unpack(out.reshape(n, -1), self._layout2 if second_order else self._layout)
+        d = _unpack(out.reshape(n, -1), self._plan2 if second_order else self._plan1)
         return StageDerivatives(
             f=d["f"],
             fz=d["fz"],

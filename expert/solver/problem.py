@@ -151,7 +151,11 @@ class ResetMap:
             Hs = ca.jacobian(ca.vec(J), x)
             self._x_sym, self._x_plus = x, x_plus
             self.casadi_function = ca.Function(f"{name}_reset", [x], [x_plus])
-            self._fun = ca.Function(f"{name}_reset_d", [x], [x_plus, J, Hs])
+            from ._fast import Fast
+
+            dense = ca.densify
+            self._fast = Fast(ca.Function(f"{name}_reset_d", [x], [dense(x_plus), dense(J), dense(Hs)]))
+            self._fast_val = Fast(ca.Function(f"{name}_reset_v", [x], [dense(x_plus)]))
             self.has_hessian = True
         else:
             if fn is None or jac is None or nx_in is None or nx_out is None:
@@ -165,7 +169,7 @@ class ResetMap:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.is_casadi:
-            return np.asarray(self.casadi_function(x)).reshape(-1)
+            return self._fast_val(x)[0].copy()
         out = np.asarray(self._fn(x), dtype=float).reshape(-1)
         if out.shape != (self.nx_out,):
             raise ValueError(
@@ -176,13 +180,10 @@ class ResetMap:
     def diff(self, x: np.ndarray, second_order: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """``(x_plus, J, H)`` with ``J`` of shape ``(nx_out, nx_in)`` and ``H`` ``(nx_out, nx_in, nx_in)``."""
         if self.is_casadi:
-            xp, J, Hs = self._fun(x)
-            H = (
-                np.asarray(Hs).reshape(self.nx_out, self.nx_in, self.nx_in, order="F")
-                if second_order
-                else None
-            )
-            return np.asarray(xp).reshape(-1), np.asarray(J), H
+            xp, J, Hs = self._fast(x)
+            no, ni = self.nx_out, self.nx_in
+            H = Hs.reshape(ni, ni, no).transpose(2, 1, 0).copy() if second_order else None
+            return xp.copy(), J.reshape(ni, no).T.copy(), H
         xp = self(x)
         J = np.asarray(self._jac(x), dtype=float)
         if J.shape != (self.nx_out, self.nx_in):
