@@ -14,13 +14,11 @@ from expert.solver import (
     SolverResult,
     SolverStatus,
 )
-from expert.solver.examples import impact_problem, pendulum_problem
+from expert.solver.examples import impact_problem, infeasible_problem, pendulum_problem, toy_model
 
 
 def _model(nx=2, nu=1):
-    x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
-    rate = ca.vertcat(x[1], u[0], ca.SX.zeros(nx - 2))
-    return CasadiActionModel(x, u, dt, x + dt * rate, dt * ca.sumsqr(u) + dt * ca.sumsqr(x), name="m")
+    return toy_model(nx, nu, name="m")
 
 
 def test_bad_durations_and_shapes():
@@ -114,12 +112,7 @@ def test_max_iterations_status():
 
 
 def test_infeasible_status():
-    x, u, dt = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("dt")
-    # x must reach 1 with |u| <= 0.1 in 1 s: impossible
-    m = CasadiActionModel(x, u, dt, x + dt * u, dt * u[0] ** 2, terminal_eq=x - 1.0, name="infeasible")
-    res = FTCDDP(SolverOptions(max_iterations=300)).solve(
-        Problem([0.0], [Phase(m, 10, 1.0, u_lb=-0.1, u_ub=0.1)])
-    )
+    res = FTCDDP(SolverOptions(max_iterations=300)).solve(infeasible_problem())
     assert res.status is SolverStatus.INFEASIBLE, res.message
 
 

@@ -4,7 +4,15 @@ import numpy as np
 import pytest
 
 from expert.solver import ResetMap, check_action_model, check_reset_map
-from expert.solver.examples import double_integrator_free_time, impact_problem, lq_problem, pendulum_problem
+from expert.solver.examples import (
+    double_integrator_free_time,
+    impact_problem,
+    infeasible_problem,
+    lq_problem,
+    pendulum_problem,
+    sine_models,
+    toy_model,
+)
 
 TOL = 1e-6
 
@@ -16,8 +24,9 @@ def _models():
         "pendulum_power": pendulum_problem(power_eq=True),
         "double_integrator": double_integrator_free_time(),
         "impact3": impact_problem((5, 5, 5), three_phases=True),
+        "infeasible": infeasible_problem(),
     }
-    out = []
+    out = [("toy2", toy_model(2)), ("toy3", toy_model(3)), *((m.name, m) for m in sine_models())]
     for name, pr in probs.items():
         for ph in pr.phases:
             out.append((f"{name}:{ph.name}", ph.model))

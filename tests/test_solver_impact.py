@@ -1,11 +1,10 @@
 """Test 4: phases joined by a reset map (cart hitting a wall, nx 2 -> 3 at the impact) vs IPOPT."""
 
-import casadi as ca
 import numpy as np
 import pytest
 
 from expert.solver import FTCDDP, Phase, Problem, ResetMap, SolverOptions, transcribe_ipopt
-from expert.solver.examples import RESTITUTION, WALL, impact_problem
+from expert.solver.examples import RESTITUTION, WALL, impact_problem, sine_models
 
 
 def _cold_ipopt(problem):
@@ -49,20 +48,7 @@ def test_callable_reset_map_equals_casadi_one():
 
 def test_continuous_phases_without_reset_equal_single_phase():
     """Two fixed phases with no reset map = one phase with the same knots (consistency of the recursion)."""
-    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
-    f = ca.vertcat(x[0] + dt * x[1], x[1] + dt * (u[0] - ca.sin(x[0])))
-    from expert.solver import CasadiActionModel
-
-    run = CasadiActionModel(x, u, dt, f, dt * (0.5 * u[0] ** 2 + x[0] ** 2), name="run")
-    end = CasadiActionModel(
-        x,
-        u,
-        dt,
-        f,
-        dt * (0.5 * u[0] ** 2 + x[0] ** 2),
-        terminal_cost=10 * ((x[0] - 1) ** 2 + x[1] ** 2),
-        name="end",
-    )
+    run, end = sine_models()
     one = Problem([0.0, 0.0], [Phase(end, 40, 2.0)])
     two = Problem([0.0, 0.0], [Phase(run, 20, 1.0), Phase(end, 20, 1.0)])
     a, b = FTCDDP().solve(one), FTCDDP().solve(two)

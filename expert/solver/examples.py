@@ -178,3 +178,27 @@ def impact_problem(
         phases.append(Phase(m3, n_knots[2], 1.0, u_lb=-u_max, u_ub=u_max))
         resets.append(None)
     return Problem(np.zeros(2), phases, resets)
+
+
+def toy_model(nx: int = 2, nu: int = 1, name: str = "toy") -> CasadiActionModel:
+    """Chain of integrators with quadratic cost (used by the API tests)."""
+    x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
+    rate = ca.vertcat(x[1], u[0], ca.SX.zeros(nx - 2))
+    return CasadiActionModel(x, u, dt, x + dt * rate, dt * ca.sumsqr(u) + dt * ca.sumsqr(x), name=name)
+
+
+def sine_models() -> tuple[CasadiActionModel, CasadiActionModel]:
+    """Pendulum-like running model and the same with a terminal cost (phase-splitting test)."""
+    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    f = ca.vertcat(x[0] + dt * x[1], x[1] + dt * (u[0] - ca.sin(x[0])))
+    lc = dt * (0.5 * u[0] ** 2 + x[0] ** 2)
+    run = CasadiActionModel(x, u, dt, f, lc, name="run")
+    end = CasadiActionModel(x, u, dt, f, lc, terminal_cost=10 * ((x[0] - 1) ** 2 + x[1] ** 2), name="end")
+    return run, end
+
+
+def infeasible_problem() -> Problem:
+    """x must reach 1 in 1 s with |u| <= 0.1: no feasible point."""
+    x, u, dt = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    m = CasadiActionModel(x, u, dt, x + dt * u, dt * u[0] ** 2, terminal_eq=x - 1.0, name="infeasible")
+    return Problem([0.0], [Phase(m, 10, 1.0, u_lb=-0.1, u_ub=0.1)])
