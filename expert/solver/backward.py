@@ -19,7 +19,7 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, error_model="numpy")
 def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box):
     """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
 
@@ -155,7 +155,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
     return -1, Vy, Vyy, p, dV1, dV2, gmax
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _chol_free(H, reg, free, idx, L):
     """Cholesky of ``H[free, free] + reg I`` into ``L`` (compact indices ``idx``); -1 if not PD."""
     nu = H.shape[0]
@@ -178,7 +178,7 @@ def _chol_free(H, reg, free, idx, L):
     return nf
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _chol_solve(L, nf, rhs, out):
     """``out = (L L^T)^-1 rhs`` on the first ``nf`` (compact) entries."""
     for a in range(nf):
@@ -193,7 +193,7 @@ def _chol_solve(L, nf, rhs, out):
         out[a] = s / L[a, a]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _qp_val(H, g, reg, k):
     nu = k.shape[0]
     v = 0.0
@@ -205,7 +205,7 @@ def _qp_val(H, g, reg, k):
     return v
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _box_qp(H, g, Quy, reg, lo, hi, has_box, k, K, L, free, idx, tmp, dk, kn):
     """min 1/2 k^T (H + reg I) k + g^T k  s.t. lo <= k <= hi (projected Newton, as in BoxDDP);
     ``K = -H_ff^-1 Quy_f`` on the free set, zero rows on clamped controls.  False if not PD."""

@@ -15,7 +15,17 @@ Outer loop (Algorithm 1) around
 Second-order terms: ``hessian="exact"`` (default) is full DDP -- the dynamics tensor ``f_zz`` contracted
 with ``V_x'``, the reset-map Hessian with ``V_x`` of the next phase and the constraint curvature weighted
 by the multiplier estimates are all included.  ``hessian="gauss_newton"`` (iLQR) drops exactly those
-three terms, on request only.  Control bounds are inequality constraints of the AL (not a box-QP).
+three terms.  In exact mode an iteration whose second-order terms make some ``Q_uu`` indefinite is
+redone in its Gauss-Newton form before any regularisation is added; this is a choice of Newton model,
+not of derivatives (those are always exact), and ``history[i].second_order`` records it per iteration.
+
+Control bounds (``Phase.u_lb/u_ub``): ``control_bounds="box"`` (default) solves the control part of the
+knot QP as a box-QP by projected Newton (as Crocoddyl's BoxDDP), with zero feedback rows for clamped
+controls, and the rollout clips the controls, so bounds hold exactly at every iterate;
+``control_bounds="al"`` treats them as AL inequalities like ``h``.
+
+Path constraints ``g``, ``h`` and the bounds are enforced at the running knots ``0..N-1`` of every phase,
+``terminal_eq`` at knot ``N`` of its phase.
 
 Stopping: ``|J_n - J_{n-1}| < tol_cost`` AND ``max(max|g|, max[h]_+) <= tol_feasibility`` AND
 ``KKT <= tol_stationarity`` where KKT is the larger of the exact gradient of the Lagrangian w.r.t. all
