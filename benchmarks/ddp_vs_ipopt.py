@@ -5,7 +5,8 @@ dynamics, costs, constraints, bounds, reset maps and free durations), same initi
 initial rollout) and the same tolerances: feasibility 1e-6, stationarity 1e-6 (IPOPT: ``tol`` and
 ``constr_viol_tol``).  Times are medians over ``--repeat`` solves after one warm-up solve (casadi
 function construction and numba compilation are excluded from both).  Also times a warm-started
-re-solve after a one-knot shift (receding horizon), for FT-CDDP and for IPOPT from the shifted guess.
+re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the first phase is
+free, i.e. ends at an event, else ``mode="knots"``), for FT-CDDP and for IPOPT from the shifted guess.
 
 Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 5] [--knots 300]``
 Prints a table and, last, one JSON line ``{"benchmark": "ddp_vs_ipopt", ...}``.
@@ -75,7 +76,8 @@ def main() -> None:
         ref, t_ip = timed(lambda tr=tr, g=guess, pr=pr: tr.solve(g.X, g.U, pr.durations()), args.repeat)
         # receding horizon: the state one knot later, warm start from the shifted result
         new = pr.with_x0(res.xs[0][1])
-        sh = res.shifted(1)
+        # an event-ended (free) first phase shrinks by dt_0; a fixed horizon slides by one knot
+        sh = res.shifted(1, mode="time" if pr.phases[0].free else "knots")
         warm, t_warm = timed(lambda new=new, sh=sh: solver.solve(new, init=sh), args.repeat)
         tr2 = transcribe_ipopt(new, tol=TOL, constr_viol_tol=TOL)
         _, t_ipw = timed(lambda tr2=tr2, sh=sh: tr2.solve(sh.xs, sh.us, sh.durations), args.repeat)

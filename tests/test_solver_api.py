@@ -122,11 +122,19 @@ def test_warm_start_after_shift_is_fast_and_consistent():
     res = solver.solve(pr)
     assert res.converged
     new = pr.with_x0(res.xs[0][1])
-    warm = solver.solve(new, init=res.shifted(1))
     cold = solver.solve(new)
-    assert warm.converged and cold.converged
-    assert abs(warm.cost - cold.cost) <= 1e-6 * abs(cold.cost)
-    assert warm.iterations < cold.iterations
+    assert cold.converged
+    for mode in ("knots", "time"):
+        sh = res.shifted(1, mode=mode)
+        assert [x.shape for x in sh.xs] == [x.shape for x in res.xs]
+        warm = solver.solve(new, init=sh)
+        assert warm.converged, (mode, warm.message)
+        assert abs(warm.cost - cold.cost) <= 1e-6 * abs(cold.cost)
+        assert warm.iterations < cold.iterations
+    sh = res.shifted(1, mode="time")
+    assert sh.durations[0] == pytest.approx(res.durations[0] * (1 - 1 / 30))
+    np.testing.assert_allclose(sh.xs[0][0], res.xs[0][1], atol=1e-12)  # new grid starts one knot later
+    np.testing.assert_allclose(sh.xs[0][-1], res.xs[0][-1], atol=1e-12)  # and ends at the same event
     # a warm start from the solution of the same problem needs (almost) nothing
     again = solver.solve(pr, init=res)
     assert again.converged and again.iterations <= 2

@@ -67,15 +67,22 @@ class SolverResult:
     def feasibility(self) -> float:
         return max(self.max_eq_violation, self.max_ineq_violation)
 
-    def shifted(self, n: int = 1) -> SolverResult:
-        """Warm start for receding horizon: every per-knot array moved ``n`` knots earlier.
+    def shifted(self, n: int = 1, mode: str = "knots") -> SolverResult:
+        """Warm start for receding horizon (pass the new state via ``problem.with_x0``, this as ``init``).
 
-        Knots leave the front of each phase and the last knot is repeated at its end, so knot counts
-        and durations are kept; multipliers and the penalty carry over.  Pass the new measured state as
-        the new problem's ``x0`` (``problem.with_x0``) and this object as ``init``.
+        ``mode="knots"``: every per-knot array of every phase moves ``n`` knots earlier, the last knot is
+        repeated; knot counts and durations are kept (a horizon sliding at constant phase lengths).
+        ``mode="time"``: time advances by ``n dt_0``: the first phase is resampled (linear interpolation
+        of states, controls, multipliers; nearest gains) onto its ``N_0`` knots over the remaining
+        ``T_0 - n dt_0``, its duration shrinks accordingly and later phases are unchanged (an event,
+        e.g. an impact, keeps its absolute time).  Multipliers and the penalty carry over in both modes.
         """
         if n < 0:
             raise ValueError("SolverResult.shifted: n must be >= 0")
+        if mode not in ("knots", "time"):
+            raise ValueError(f"SolverResult.shifted: mode must be 'knots' or 'time', got {mode!r}")
+        if mode == "time":
+            return self._time_shifted(n)
 
         def sh(a: np.ndarray) -> np.ndarray:
             if n == 0 or a.shape[0] == 0:
@@ -93,6 +100,52 @@ class SolverResult:
             durations=self.durations.copy(),
             eq_multipliers=[sh(v) for v in self.eq_multipliers],
             ineq_multipliers=[sh(v) for v in self.ineq_multipliers],
+            terminal_multipliers=[v.copy() for v in self.terminal_multipliers],
+            cost=self.cost,
+            max_eq_violation=self.max_eq_violation,
+            max_ineq_violation=self.max_ineq_violation,
+            stationarity=self.stationarity,
+            iterations=0,
+            solve_time_s=0.0,
+            penalty=self.penalty,
+            history=[],
+        )
+
+    def _time_shifted(self, n: int) -> SolverResult:
+        N = self.us[0].shape[0]
+        T0 = float(self.durations[0])
+        dt = T0 / N
+        T_new = T0 - n * dt
+        if T_new <= 0:
+            raise ValueError("SolverResult.shifted: the shift consumes the whole first phase")
+        t_old_x = np.arange(N + 1) * dt
+        t_new_x = n * dt + np.arange(N + 1) * (T_new / N)
+        t_old_u, t_new_u = t_old_x[:-1], t_new_x[:-1]
+
+        def interp(a: np.ndarray, t_old: np.ndarray, t_new: np.ndarray) -> np.ndarray:
+            if a.size == 0:
+                return a.copy()
+            flat = a.reshape(a.shape[0], -1)
+            out = np.stack([np.interp(t_new, t_old, flat[:, j]) for j in range(flat.shape[1])], axis=1)
+            return out.reshape((len(t_new),) + a.shape[1:])
+
+        nearest = np.clip(np.rint(t_new_u / dt).astype(int), 0, N - 1)
+        xs = [interp(self.xs[0], t_old_x, t_new_x)] + [x.copy() for x in self.xs[1:]]
+        us = [interp(self.us[0], t_old_u, t_new_u)] + [u.copy() for u in self.us[1:]]
+        durations = self.durations.copy()
+        durations[0] = T_new
+        return SolverResult(
+            status=self.status,
+            message=f"time-shifted by {n} knot(s)",
+            xs=xs,
+            us=us,
+            k=[np.zeros_like(v) for v in self.k],
+            K=[self.K[0][nearest]] + [v.copy() for v in self.K[1:]],
+            durations=durations,
+            eq_multipliers=[interp(self.eq_multipliers[0], t_old_u, t_new_u)]
+            + [v.copy() for v in self.eq_multipliers[1:]],
+            ineq_multipliers=[interp(self.ineq_multipliers[0], t_old_u, t_new_u)]
+            + [v.copy() for v in self.ineq_multipliers[1:]],
             terminal_multipliers=[v.copy() for v in self.terminal_multipliers],
             cost=self.cost,
             max_eq_violation=self.max_eq_violation,
