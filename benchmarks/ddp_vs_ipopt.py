@@ -8,7 +8,9 @@ function construction and numba compilation are excluded from both).  Also times
 re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the first phase is
 free, i.e. ends at an event, else ``mode="knots"``), for FT-CDDP and for IPOPT from the shifted guess.
 
-Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 5] [--knots 300]``
+Model kernels: casadi ``jit`` (C, ``-O3 -march=native``) by default, ``--no-jit`` for the casadi VM;
+IPOPT's NLP functions use casadi's VM as usual for ``nlpsol`` (no jit for IPOPT).
+Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 5] [--knots 300] [--no-jit]``
 Prints a table and, last, one JSON line ``{"benchmark": "ddp_vs_ipopt", ...}``.
 """
 
@@ -58,7 +60,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--knots", type=int, default=300)
+    ap.add_argument("--no-jit", action="store_true", help="casadi VM instead of jit-compiled model kernels")
     args = ap.parse_args()
+    ex.JIT = not args.no_jit
     opts = SolverOptions(max_iterations=500, tol_cost=1e-9, tol_feasibility=TOL, tol_stationarity=TOL)
     solver = FTCDDP(opts)
     rows = []
@@ -119,6 +123,7 @@ def main() -> None:
         "knots": args.knots,
         "repeat": args.repeat,
         "machine": platform.processor() or platform.machine(),
+        "jit": ex.JIT,
         "min_ratio": min(ratios),
         "geomean_ratio": float(np.exp(np.mean(np.log(ratios)))),
         "all_3x_faster": all(r >= 3.0 for r in ratios),

@@ -18,6 +18,15 @@ import numpy as np
 from .casadi_model import CasadiActionModel
 from .problem import Phase, Problem, ResetMap
 
+JIT = (
+    False  # build the example models with casadi jit (see CasadiActionModel(jit=...)); the benchmark sets it
+)
+
+
+def _model(*args, **kwargs) -> CasadiActionModel:
+    return CasadiActionModel(*args, jit=JIT, **kwargs)
+
+
 GRAV = 9.81
 DAMP = 0.1
 
@@ -33,7 +42,7 @@ def lq_problem(N: int = 40, seed: int = 0):
     R = np.eye(nu) * 0.5
     Qf = np.eye(nx) * 10.0
     x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
-    model = CasadiActionModel(
+    model = _model(
         x,
         u,
         h,
@@ -68,9 +77,7 @@ def pendulum_model(
         eq = v - tau * om
     ineq = None if omega_max is None else ca.vertcat(om - omega_max, -om - omega_max)
     lf = 0.5 * w_terminal * ((th - np.pi) ** 2 + om**2)
-    return CasadiActionModel(
-        x, u, dt, x_next=x_next, running_cost=lc, terminal_cost=lf, eq=eq, ineq=ineq, name=name
-    )
+    return _model(x, u, dt, x_next=x_next, running_cost=lc, terminal_cost=lf, eq=eq, ineq=ineq, name=name)
 
 
 def pendulum_problem(
@@ -95,7 +102,7 @@ def double_integrator_free_time(
 ) -> Problem:
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
     x_next = ca.vertcat(x[0] + dt * x[1] + 0.5 * dt**2 * u[0], x[1] + dt * u[0])  # exact ZOH
-    model = CasadiActionModel(
+    model = _model(
         x,
         u,
         dt,
@@ -136,7 +143,7 @@ def impact_problem(
     """
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
     p_n, v_n = _cart_step(x, u, dt)
-    m1 = CasadiActionModel(
+    m1 = _model(
         x,
         u,
         dt,
@@ -149,7 +156,7 @@ def impact_problem(
     x3 = ca.SX.sym("x3", 3)
     p3_n, v3_n = _cart_step(x3, u, dt)
     f3 = ca.vertcat(p3_n, v3_n, x3[2])
-    m2 = CasadiActionModel(
+    m2 = _model(
         x3,
         u,
         dt,
@@ -166,7 +173,7 @@ def impact_problem(
     ]
     resets: list = [reset]
     if three_phases:
-        m3 = CasadiActionModel(
+        m3 = _model(
             x3,
             u,
             dt,
@@ -184,7 +191,7 @@ def toy_model(nx: int = 2, nu: int = 1, name: str = "toy") -> CasadiActionModel:
     """Chain of integrators with quadratic cost (used by the API tests)."""
     x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
     rate = ca.vertcat(x[1], u[0], ca.SX.zeros(nx - 2))
-    return CasadiActionModel(x, u, dt, x + dt * rate, dt * ca.sumsqr(u) + dt * ca.sumsqr(x), name=name)
+    return _model(x, u, dt, x + dt * rate, dt * ca.sumsqr(u) + dt * ca.sumsqr(x), name=name)
 
 
 def sine_models() -> tuple[CasadiActionModel, CasadiActionModel]:
@@ -192,13 +199,13 @@ def sine_models() -> tuple[CasadiActionModel, CasadiActionModel]:
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
     f = ca.vertcat(x[0] + dt * x[1], x[1] + dt * (u[0] - ca.sin(x[0])))
     lc = dt * (0.5 * u[0] ** 2 + x[0] ** 2)
-    run = CasadiActionModel(x, u, dt, f, lc, name="run")
-    end = CasadiActionModel(x, u, dt, f, lc, terminal_cost=10 * ((x[0] - 1) ** 2 + x[1] ** 2), name="end")
+    run = _model(x, u, dt, f, lc, name="run")
+    end = _model(x, u, dt, f, lc, terminal_cost=10 * ((x[0] - 1) ** 2 + x[1] ** 2), name="end")
     return run, end
 
 
 def infeasible_problem() -> Problem:
     """x must reach 1 in 1 s with |u| <= 0.1: no feasible point."""
     x, u, dt = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("dt")
-    m = CasadiActionModel(x, u, dt, x + dt * u, dt * u[0] ** 2, terminal_eq=x - 1.0, name="infeasible")
+    m = _model(x, u, dt, x + dt * u, dt * u[0] ** 2, terminal_eq=x - 1.0, name="infeasible")
     return Problem([0.0], [Phase(m, 10, 1.0, u_lb=-0.1, u_ub=0.1)])
