@@ -3,14 +3,14 @@
 Same problem object for both (IPOPT gets a multiple-shooting transcription with identical discrete
 dynamics, costs, constraints, bounds, reset maps and free durations), same initial guess (the DDP's
 initial rollout) and the same tolerances: feasibility 1e-6, stationarity 1e-6 (IPOPT: ``tol`` and
-``constr_viol_tol``).  Times are medians over ``--repeat`` solves after one warm-up solve (casadi
-function construction and numba compilation are excluded from both).  Also times a warm-started
+``constr_viol_tol``).  Times are the best of ``--repeat`` alternating solves after one warm-up solve
+(casadi function construction, jit and numba compilation are excluded from both).  Also times a warm-started
 re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the first phase is
 free, i.e. ends at an event, else ``mode="knots"``), for FT-CDDP and for IPOPT from the shifted guess.
 
-Model kernels: casadi ``jit`` (C, ``-O3 -march=native``) by default, ``--no-jit`` for the casadi VM;
-IPOPT's NLP functions use casadi's VM as usual for ``nlpsol`` (no jit for IPOPT).
-Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 5] [--knots 300] [--no-jit]``
+Both solvers evaluate the model with casadi's VM by default (``--jit`` compiles the DDP's kernels;
+measured here it does not change the totals beyond the noise of this shared machine).
+Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 7] [--knots 300] [--jit]``
 Prints a table and, last, one JSON line ``{"benchmark": "ddp_vs_ipopt", ...}``.
 """
 
@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
 import time
 
 import numpy as np
@@ -46,23 +45,30 @@ def problems(n: int) -> dict:
     }
 
 
-def timed(fn, repeat: int):
-    out = fn()  # warm-up (first-call costs excluded)
-    times = []
+def timed_pair(fa, fb, repeat: int):
+    """Best-of-``repeat`` wall time of ``fa`` and ``fb``, run alternately (the machine is shared, so the
+    minimum is the least load-dependent statistic and alternation exposes both to the same load)."""
+    out_a, out_b = fa(), fb()  # warm-up (first-call costs excluded)
+    ta, tb = [], []
     for _ in range(repeat):
         t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return out, statistics.median(times)
+        out_a = fa()
+        ta.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        out_b = fb()
+        tb.append(time.perf_counter() - t)
+    return out_a, min(ta), out_b, min(tb)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--knots", type=int, default=300)
-    ap.add_argument("--no-jit", action="store_true", help="casadi VM instead of jit-compiled model kernels")
+    ap.add_argument(
+        "--jit", action="store_true", help="jit-compile the DDP's model kernels (IPOPT stays on the VM)"
+    )
     args = ap.parse_args()
-    ex.JIT = not args.no_jit
+    ex.JIT = args.jit
     opts = SolverOptions(max_iterations=500, tol_cost=1e-9, tol_feasibility=TOL, tol_stationarity=TOL)
     solver = FTCDDP(opts)
     rows = []
@@ -74,17 +80,23 @@ def main() -> None:
     print(hdr)
     print("-" * len(hdr))
     for name, pr in problems(args.knots).items():
-        res, t_ddp = timed(lambda pr=pr: solver.solve(pr), args.repeat)
         guess = solver._initial(pr, None)[0]
         tr = transcribe_ipopt(pr, tol=TOL, constr_viol_tol=TOL)
-        ref, t_ip = timed(lambda tr=tr, g=guess, pr=pr: tr.solve(g.X, g.U, pr.durations()), args.repeat)
+        res, t_ddp, ref, t_ip = timed_pair(
+            lambda pr=pr: solver.solve(pr),
+            lambda tr=tr, g=guess, pr=pr: tr.solve(g.X, g.U, pr.durations()),
+            args.repeat,
+        )
         # receding horizon: the state one knot later, warm start from the shifted result
         new = pr.with_x0(res.xs[0][1])
         # an event-ended (free) first phase shrinks by dt_0; a fixed horizon slides by one knot
         sh = res.shifted(1, mode="time" if pr.phases[0].free else "knots")
-        warm, t_warm = timed(lambda new=new, sh=sh: solver.solve(new, init=sh), args.repeat)
         tr2 = transcribe_ipopt(new, tol=TOL, constr_viol_tol=TOL)
-        _, t_ipw = timed(lambda tr2=tr2, sh=sh: tr2.solve(sh.xs, sh.us, sh.durations), args.repeat)
+        warm, t_warm, _, t_ipw = timed_pair(
+            lambda new=new, sh=sh: solver.solve(new, init=sh),
+            lambda tr2=tr2, sh=sh: tr2.solve(sh.xs, sh.us, sh.durations),
+            args.repeat,
+        )
         n_knots = sum(p.n_knots for p in pr.phases)
         viol = max(res.max_eq_violation, res.max_ineq_violation)
         iviol = max(ref.max_eq_violation, ref.max_ineq_violation)
