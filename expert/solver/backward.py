@@ -19,7 +19,9 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True, error_model="numpy")
+# reassociation/contraction let LLVM vectorise the small dense loops (~2x measured); NaN/inf semantics
+# are kept (no "nnan"/"ninf"), so the positive-definiteness tests still catch NaN.
+@nb.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
 def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box):
     """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
 
@@ -125,7 +127,49 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
                         for c in range(ny):
                             Quy[b, c] += w * fzz[n, i, ny + b, c]
         # Eq. (14-15) for the controls: box-constrained QP in k (projected Newton), gains on the free set
-        if not _box_qp(Quu, Qu, Quy, reg, lo[n], hi[n], has_box, k[n], K[n], Lc, free, idx, tmp, dk, kn):
+        if nu == 1:  # scalar fast path (same result as _box_qp)
+            q = Quu[0, 0] + reg
+            if not (q > 1e-14):
+                return n, Vy, Vyy, p, dV1, dV2, gmax
+            kk = -Qu[0] / q
+            clamped = False
+            if has_box:
+                if kk <= lo[n, 0]:
+                    kk, clamped = lo[n, 0], True
+                elif kk >= hi[n, 0]:
+                    kk, clamped = hi[n, 0], True
+            k[n, 0] = kk
+            for c in range(ny):
+                K[n, 0, c] = 0.0 if clamped else -Quy[0, c] / q
+        elif not has_box:  # unconstrained controls: Cholesky of Quu + reg I, solves inline
+            for b in range(nu):
+                for c in range(b + 1):
+                    s = Quu[b, c] + (reg if b == c else 0.0)
+                    for m in range(c):
+                        s -= Lc[b, m] * Lc[c, m]
+                    if b == c:
+                        if not (s > 1e-14):
+                            return n, Vy, Vyy, p, dV1, dV2, gmax
+                        Lc[b, b] = np.sqrt(s)
+                    else:
+                        Lc[b, c] = s / Lc[c, c]
+            for col in range(ny + 1):
+                for b in range(nu):
+                    s = -(Qu[b] if col == ny else Quy[b, col])
+                    for m in range(b):
+                        s -= Lc[b, m] * tmp[m]
+                    tmp[b] = s / Lc[b, b]
+                for b in range(nu - 1, -1, -1):
+                    s = tmp[b]
+                    for m in range(b + 1, nu):
+                        s -= Lc[m, b] * tmp[m]
+                    tmp[b] = s / Lc[b, b]
+                for b in range(nu):
+                    if col == ny:
+                        k[n, b] = tmp[b]
+                    else:
+                        K[n, b, col] = tmp[b]
+        elif not _box_qp(Quu, Qu, Quy, reg, lo[n], hi[n], has_box, k[n], K[n], Lc, free, idx, tmp, dk, kn):
             return n, Vy, Vyy, p, dV1, dV2, gmax
         # value update (uses the unregularised Quu)
         for a in range(ny):
