@@ -143,6 +143,9 @@ class CasadiActionModel(ActionModel):
             f"{name}_d1", [x, u, dt, wg, wh], [dense(ca.vertcat(*[ca.vec(e) for e in exprs]))]
         )
         fzz = ca.jacobian(ca.vec(fz), z)  # (nx*nz, nz): [i + nx*j, m] = d2 f_i / dz_j dz_m
+        # structurally affine dynamics (in x, dt, u jointly): the second-order dynamics term is exactly
+        # zero, so "second order" derivatives skip the (zero) tensor -- exact, only cheaper
+        self.dynamics_affine = fzz.nnz() == 0
         self._layout2 = self._layout + [("fzz", (nx, nz, nz))]
         self._deriv2 = ca.Function(
             f"{name}_d2",
@@ -203,9 +206,10 @@ class CasadiActionModel(ActionModel):
     # ------------------------------------------------------------------ ActionModel interface
     def calc_diff(self, X, U, dt, w_eq, w_ineq, second_order):
         n = U.shape[0]
-        fun = self._mapped("d2" if second_order else "d1", n)
+        tensor = second_order and not self.dynamics_affine
+        fun = self._mapped("d2" if tensor else "d1", n)
         (out,) = fun(X[:n], U, dt, w_eq, w_ineq)
-        d = _unpack(out.reshape(n, -1), self._plan2 if second_order else self._plan1)
+        d = _unpack(out.reshape(n, -1), self._plan2 if tensor else self._plan1)
         return StageDerivatives(
             f=d["f"],
             fz=d["fz"],

@@ -68,8 +68,10 @@ def check_action_model(
         "g": _rel(D.g[0], g),
         "h": _rel(D.h[0], h),
     }
-    for key in ("fz", "lz", "gz", "hz", "lzz", "fzz"):
+    for key in ("fz", "lz", "gz", "hz", "lzz"):
         out[key] = _rel(getattr(D, key)[0], num[key])
+    # a model may return fzz=None for affine dynamics: then the numerical tensor must vanish
+    out["fzz"] = _rel(np.zeros_like(num["fzz"]) if D.fzz is None else D.fzz[0], num["fzz"])
     # terminal terms w.r.t. y = (x, dt)
     y0 = np.concatenate([x, [dt]])
     T0 = model.terminal_diff(x, dt, wte)

@@ -225,7 +225,8 @@ class FTCDDP:
             Lz[:, nx] *= s
             Lzz[:, nx, :] *= s
             Lzz[:, :, nx] *= s
-            if second:
+            use_fzz = second and d.fzz is not None
+            if use_fzz:
                 fzz = d.fzz
                 fzz[:, :, nx, :] *= s
                 fzz[:, :, :, nx] *= s
@@ -268,7 +269,7 @@ class FTCDDP:
                 Lz,
                 np.ascontiguousarray(Lzz),
                 np.ascontiguousarray(fzz),
-                second,
+                use_fzz,
                 Vy,
                 np.ascontiguousarray(Vyy),
                 p,

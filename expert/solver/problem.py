@@ -40,7 +40,7 @@ class StageDerivatives:
     gz: np.ndarray  # (N, ng, nz)
     h: np.ndarray  # (N, nh)
     hz: np.ndarray  # (N, nh, nz)
-    fzz: np.ndarray | None = None  # (N, nx, nz, nz)
+    fzz: np.ndarray | None = None  # (N, nx, nz, nz); None also when the dynamics are affine (tensor = 0)
 
 
 @dataclass
