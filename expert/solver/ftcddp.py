@@ -455,6 +455,7 @@ class FTCDDP:
                 us=traj.U,
                 k=gains.k if gains else [np.zeros((p.n_knots, p.nu)) for p in problem.phases],
                 K=gains.K if gains else [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in problem.phases],
+                duration_gains=gains.KTx if gains else [np.zeros(p.nx) for p in problem.phases],
                 durations=traj.T.copy(),
                 eq_multipliers=bw.lam_hat.eq if bw else mult.eq,
                 ineq_multipliers=bw.lam_hat.ineq if bw else mult.ineq,

@@ -36,8 +36,12 @@ class SolverResult:
 
     ``xs[i]`` (N_i+1, nx_i), ``us[i]`` (N_i, nu_i), ``k[i]`` (N_i, nu_i), ``K[i]`` (N_i, nu_i, nx_i + 1)
     (last column: gain on the duration change of the phase), ``durations`` (n_phases,),
-    ``eq_multipliers[i]`` (N_i, ng_i), ``ineq_multipliers[i]`` (N_i, nh_i + nb_i) (model inequalities
-    first, then control upper bounds, then lower bounds), ``terminal_multipliers[i]`` (nte_i,).
+    ``eq_multipliers[i]`` (N_i, ng_i), ``ineq_multipliers[i]`` (N_i, nh_i) (with
+    ``control_bounds="al"`` followed by the finite upper then lower control bounds),
+    ``terminal_multipliers[i]`` (nte_i,), ``duration_gains[i]`` (nx_i,): Eq. (17)'s feedback
+    ``dT_i = duration_gains[i] @ (x_0^i - xs[i][0])`` of a free duration on the state entering the phase
+    (zero for fixed or clamped durations).  Multipliers are the first-order estimates at the final
+    iterate.  ``iterations`` counts backward passes followed by a step or by a multiplier update.
     """
 
     status: SolverStatus
@@ -58,6 +62,7 @@ class SolverResult:
     solve_time_s: float
     penalty: float
     history: list[IterationRecord] = field(default_factory=list)
+    duration_gains: list[np.ndarray] = field(default_factory=list)
 
     @property
     def converged(self) -> bool:
@@ -97,6 +102,7 @@ class SolverResult:
             us=[sh(u) for u in self.us],
             k=[sh(v) for v in self.k],
             K=[sh(v) for v in self.K],
+            duration_gains=[v.copy() for v in self.duration_gains],
             durations=self.durations.copy(),
             eq_multipliers=[sh(v) for v in self.eq_multipliers],
             ineq_multipliers=[sh(v) for v in self.ineq_multipliers],
@@ -141,6 +147,7 @@ class SolverResult:
             us=us,
             k=[np.zeros_like(v) for v in self.k],
             K=[self.K[0][nearest]] + [v.copy() for v in self.K[1:]],
+            duration_gains=[v.copy() for v in self.duration_gains],
             durations=durations,
             eq_multipliers=[interp(self.eq_multipliers[0], t_old_u, t_new_u)]
             + [v.copy() for v in self.eq_multipliers[1:]],

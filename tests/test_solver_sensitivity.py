@@ -1,0 +1,54 @@
+"""Feedback gains are the sensitivities of the optimum (independent check by re-solving perturbed).
+
+At a converged full-DDP solution of an unconstrained problem, ``K_0`` equals ``d u_0* / d x_0``; with a
+free duration, ``duration_gains`` equals ``d T* / d x_0`` (Eq. 17).  Both are compared with central
+differences of re-solved problems.
+"""
+
+import numpy as np
+
+from expert.solver import FTCDDP, SolverOptions
+from expert.solver.examples import double_integrator_free_time, pendulum_problem
+
+OPTS = SolverOptions(tol_feasibility=1e-11, tol_stationarity=1e-11, tol_cost=1e-13, max_iterations=300)
+
+
+def test_state_gain_is_optimal_control_sensitivity():
+    pr = pendulum_problem(N=60)
+    res = FTCDDP(OPTS).solve(pr)
+    assert res.converged
+    eps = 1e-5
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = eps
+        up = FTCDDP(OPTS).solve(pr.with_x0(pr.x0 + e), init=res)
+        dn = FTCDDP(OPTS).solve(pr.with_x0(pr.x0 - e), init=res)
+        du = (up.us[0][0] - dn.us[0][0]) / (2 * eps)
+        np.testing.assert_allclose(res.K[0][0][:, j], du, rtol=1e-4, atol=1e-6)
+
+
+def test_duration_gain_is_optimal_time_sensitivity():
+    """With a constraint (here the terminal equality) the gains are those of the AL subproblem with fixed
+    multipliers: they approach the true sensitivity as O(mu) -- checked for two final penalties."""
+    errors = []
+    for mu0 in (1e-2, 1e-4):
+        opts = SolverOptions(
+            tol_feasibility=1e-11, tol_stationarity=1e-11, tol_cost=1e-13, max_iterations=300, mu0=mu0
+        )
+        pr = double_integrator_free_time(N=40, T0=1.5)
+        res = FTCDDP(opts).solve(pr)
+        assert res.converged and res.penalty == mu0
+        eps = 1e-5
+        err = 0.0
+        for j in range(2):
+            e = np.zeros(2)
+            e[j] = eps
+            up = FTCDDP(opts).solve(pr.with_x0(pr.x0 + e), init=res)
+            dn = FTCDDP(opts).solve(pr.with_x0(pr.x0 - e), init=res)
+            dT = (up.durations[0] - dn.durations[0]) / (2 * eps)
+            err = max(err, abs(res.duration_gains[0][j] - dT) / max(1.0, abs(dT)))
+        assert err <= 2 * res.penalty, (mu0, err)
+        errors.append(err)
+        # moving the start towards the goal shortens the optimal duration
+        assert res.duration_gains[0][0] < 0
+    assert errors[1] < 0.1 * errors[0]
