@@ -324,6 +324,7 @@ def _box_qp(H, g, Quy, reg, lo, hi, has_box, k, K, L, free, idx, tmp, dk, kn):
     return True
 
 
+@nb.njit(cache=True, error_model="numpy")
 def eliminate_duration(
     Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool, reg: float
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, float]:
@@ -337,7 +338,7 @@ def eliminate_duration(
     Vx, Vt = Vy[:nx], Vy[nx]
     Vxx, Vtx, Vtt = Vyy[:nx, :nx], Vyy[nx, :nx], Vyy[nx, nx]
     if not free:
-        return 0.0, np.zeros(nx), Vx.copy(), Vxx.copy(), 0.0, 0.0
+        return 0.0, np.zeros(nx), Vx.copy(), np.ascontiguousarray(Vxx), 0.0, 0.0
     Vtt_r = Vtt + reg * max(1.0, abs(Vtt))
     if Vtt_r <= 1e-12 * (1.0 + abs(Vt)):
         # no curvature: gradient step limited to a tenth of the admissible interval
@@ -387,3 +388,119 @@ def al_stage_terms(
         hza = hz * act[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
     return Lz, Lzz, lh_eq, lh_in
+
+
+_FM = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@nb.njit(cache=True, error_model="numpy", fastmath=_FM)
+def assemble_stage(
+    raw, o_fz, o_lz, o_lzz, o_gz, o_hz, o_fzz, nx, nu, ng, nh, g, h, hz_extra, lam_eq, lam_in, mu, s, with_fzz
+):
+    """Compiled :func:`al_stage_terms` + the ``dt -> T`` change of variables, read straight from the packed
+    per-knot casadi output ``raw`` (N, total) of column-major blocks at the given offsets.
+
+    Rows ``nh..`` of ``h`` (AL control bounds) use the constant Jacobian ``hz_extra``.  Returns ``fz``,
+    ``Lz``, ``Lzz``, ``fzz`` (w.r.t. ``z = (x, T, u)``) and the multiplier estimates ``lam_hat``.
+    """
+    N = raw.shape[0]
+    nz = nx + 1 + nu
+    nh_all = h.shape[1]
+    fz = np.empty((N, nx, nz))
+    Lz = np.empty((N, nz))
+    Lzz = np.empty((N, nz, nz))
+    fzz = np.zeros((N if with_fzz else 1, nx, nz, nz))
+    lh_eq = np.empty((N, ng))
+    lh_in = np.empty((N, nh_all))
+    sc = np.ones(nz)
+    sc[nx] = s
+    row = np.empty(nz)
+    for n in range(N):
+        for i in range(nx):
+            for j in range(nz):
+                fz[n, i, j] = raw[n, o_fz + i + nx * j] * sc[j]
+        for a in range(nz):
+            Lz[n, a] = raw[n, o_lz + a]
+            for b in range(nz):
+                Lzz[n, a, b] = raw[n, o_lzz + a + nz * b]
+        for c in range(ng):
+            lh = lam_eq[n, c] + g[n, c] / mu
+            lh_eq[n, c] = lh
+            for j in range(nz):
+                row[j] = raw[n, o_gz + c + ng * j]
+                Lz[n, j] += lh * row[j]
+            for a in range(nz):
+                ra = row[a] / mu
+                for b in range(nz):
+                    Lzz[n, a, b] += ra * row[b]
+        for c in range(nh_all):
+            v = lam_in[n, c] + h[n, c] / mu
+            if v > 0.0:
+                lh_in[n, c] = v
+                for j in range(nz):
+                    row[j] = raw[n, o_hz + c + nh * j] if c < nh else hz_extra[c - nh, j]
+                    Lz[n, j] += v * row[j]
+                for a in range(nz):
+                    ra = row[a] / mu
+                    for b in range(nz):
+                        Lzz[n, a, b] += ra * row[b]
+            else:
+                lh_in[n, c] = 0.0
+        for a in range(nz):
+            Lz[n, a] *= sc[a]
+            for b in range(nz):
+                Lzz[n, a, b] *= sc[a] * sc[b]
+        if with_fzz:
+            for i in range(nx):
+                for j in range(nz):
+                    for m in range(nz):
+                        fzz[n, i, j, m] = raw[n, o_fzz + i + nx * j + nx * nz * m] * sc[j] * sc[m]
+    return fz, Lz, Lzz, fzz, lh_eq, lh_in
+
+
+@nb.njit(cache=True, error_model="numpy")
+def phase_end_value(lfy, lfyy, te, tey, lam_te, mu, s, has_next, J, H, use_H, Vx0, Vxx0, px0):
+    """Value and adjoint at the terminal knot of a phase, on ``y = (x, T)``: terminal cost, the
+    terminal-equality AL term, and the next phase's start value pulled back through the reset map
+    (``J``, ``H`` its Jacobian / Hessian; identity map when ``J`` is the identity)."""
+    ny = lfy.shape[0]
+    nx = ny - 1
+    nte = te.shape[0]
+    lh = np.empty(nte)
+    Vy = lfy.copy()
+    Vyy = lfyy.copy()
+    for c in range(nte):
+        lh[c] = lam_te[c] + te[c] / mu
+        for a in range(ny):
+            Vy[a] += tey[c, a] * lh[c]
+            for b in range(ny):
+                Vyy[a, b] += tey[c, a] * tey[c, b] / mu
+    Vy[nx] *= s
+    for a in range(ny):
+        Vyy[nx, a] *= s
+    for a in range(ny):
+        Vyy[a, nx] *= s
+    p = Vy.copy()
+    if has_next:
+        m = J.shape[0]
+        for a in range(nx):
+            acc = 0.0
+            accp = 0.0
+            for j in range(m):
+                acc += J[j, a] * Vx0[j]
+                accp += J[j, a] * px0[j]
+            Vy[a] += acc
+            p[a] += accp
+        for a in range(nx):
+            for b in range(nx):
+                acc = 0.0
+                for j in range(m):
+                    t = 0.0
+                    for q in range(m):
+                        t += Vxx0[j, q] * J[q, b]
+                    acc += J[j, a] * t
+                if use_H:
+                    for j in range(m):
+                        acc += Vx0[j] * H[j, a, b]
+                Vyy[a, b] += acc
+    return Vy, Vyy, p, lh

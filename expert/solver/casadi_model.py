@@ -153,6 +153,12 @@ class CasadiActionModel(ActionModel):
             [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]]))],
         )
         self._plan1, self._plan2 = _gather_plan(self._layout), _gather_plan(self._layout2)
+        offs, o = {}, 0
+        for key, shape in self._layout2:
+            offs[key] = o
+            o += int(np.prod(shape)) if shape else 1
+        base = (offs["fz"], offs["lz"], offs["lzz"], offs["gz"], offs["hz"])
+        self._offsets1, self._offsets2 = base + (-1,), base + (offs["fzz"],)
         self._eval = ca.Function(f"{name}_ev", [x, u, dt], [dense(ca.vertcat(f, lc, g, h))])
 
         # terminal: one packed dense vector [lf, lf_y, H_yy, te, te_y]
@@ -222,6 +228,14 @@ class CasadiActionModel(ActionModel):
             hz=d["hz"],
             fzz=d.get("fzz"),
         )
+
+    def calc_diff_raw(self, X, U, dt, w_eq, w_ineq, second_order):
+        """Fast path for the solver: the packed per-knot output (N, total) -- a view of casadi's buffer,
+        valid until the next call -- and the column offsets ``(fz, lz, lzz, gz, hz, fzz or -1)``."""
+        n = U.shape[0]
+        tensor = second_order and not self.dynamics_affine
+        (out,) = self._mapped("d2" if tensor else "d1", n)(X[:n], U, dt, w_eq, w_ineq)
+        return out.reshape(n, -1), (self._offsets2 if tensor else self._offsets1)
 
     def terminal_diff(self, xN, dt, w_te):
         nx, nte = self.nx, self.nte

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .backward import al_stage_terms, backward_phase, eliminate_duration
+from .backward import al_stage_terms, assemble_stage, backward_phase, eliminate_duration, phase_end_value
 from .forward import Gains, Multipliers, Trajectory, complementarity, merit, rollout, violations
 from .problem import Problem
 from .result import IterationRecord, SolverResult, SolverStatus
@@ -89,6 +89,11 @@ class SolverOptions:
             raise ValueError("SolverOptions.mu_factor: must be in (0, 1)")
         if self.max_iterations < 0:
             raise ValueError("SolverOptions.max_iterations: must be >= 0")
+
+
+_V0 = np.zeros(0)
+_EYE0 = np.zeros((0, 0))
+_H0 = np.zeros((0, 0, 0))
 
 
 @dataclass
@@ -209,54 +214,82 @@ class FTCDDP:
             w_eq = mult.eq[i] + traj.g[i] / mu
             if not second:  # Gauss-Newton: no constraint curvature either
                 w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
-            d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
-            hz = d.hz
-            if self._nb_al(ph):
-                hz = np.concatenate(
-                    [hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1
-                )
-            Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(
-                d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz, mult.eq[i], mult.ineq[i], mu
-            )
-            # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
             s = 1.0 / N
-            fz = d.fz
-            fz[:, :, nx] *= s
-            Lz[:, nx] *= s
-            Lzz[:, nx, :] *= s
-            Lzz[:, :, nx] *= s
-            use_fzz = second and d.fzz is not None
-            if use_fzz:
-                fzz = d.fzz
-                fzz[:, :, nx, :] *= s
-                fzz[:, :, :, nx] *= s
-            else:
-                fzz = np.zeros((1, 1, 1, 1))
+            nb_al = self._nb_al(ph)
+            if hasattr(m, "calc_diff_raw"):  # compiled path: AL terms and dt -> T scaling in one pass
+                raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
+                hz_extra = ph.bound_jacobian() if nb_al else np.zeros((0, nx + 1 + m.nu))
+                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i] = assemble_stage(
+                    raw,
+                    *off[:5],
+                    max(off[5], 0),
+                    nx,
+                    m.nu,
+                    m.ng,
+                    nh,
+                    traj.g[i],
+                    traj.h[i],
+                    hz_extra,
+                    mult.eq[i],
+                    mult.ineq[i],
+                    mu,
+                    s,
+                    off[5] >= 0,
+                )
+                use_fzz = second and off[5] >= 0
+            else:  # any ActionModel: the same terms in numpy
+                d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
+                hz = d.hz
+                if nb_al:
+                    hz = np.concatenate(
+                        [hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1
+                    )
+                Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(
+                    d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz, mult.eq[i], mult.ineq[i], mu
+                )
+                # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
+                fz = d.fz
+                fz[:, :, nx] *= s
+                Lz[:, nx] *= s
+                Lzz[:, nx, :] *= s
+                Lzz[:, :, nx] *= s
+                use_fzz = second and d.fzz is not None
+                if use_fzz:
+                    fzz = d.fzz
+                    fzz[:, :, nx, :] *= s
+                    fzz[:, :, :, nx] *= s
+                else:
+                    fzz = np.zeros((1, 1, 1, 1))
             # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
-            lh_te[i] = mult.te[i] + traj.te[i] / mu
-            td = m.terminal_diff(traj.X[i][-1], dt, lh_te[i] if second else np.zeros_like(lh_te[i]))
-            Vy = td.lfy.copy()
-            Vyy = td.lfyy.copy()
-            if m.nte:
-                Vy += td.tey.T @ lh_te[i]
-                Vyy += td.tey.T @ td.tey / mu
-            Vy[nx] *= s
-            Vyy[nx, :] *= s
-            Vyy[:, nx] *= s
-            p = Vy.copy()
-            if i < n - 1:
+            lam_te_w = mult.te[i] + traj.te[i] / mu
+            td = m.terminal_diff(traj.X[i][-1], dt, lam_te_w if second else np.zeros_like(lam_te_w))
+            has_next = i < n - 1
+            J = H = _EYE0
+            use_H = False
+            if has_next:
                 r = problem.resets[i]
                 if r is None:
-                    Vy[:nx] += Vx0
-                    Vyy[:nx, :nx] += Vxx0
-                    p[:nx] += px0
+                    J = np.eye(nx)
                 else:
-                    _, J, H = r.diff(traj.X[i][-1], second)
-                    Vy[:nx] += J.T @ Vx0
-                    Vyy[:nx, :nx] += J.T @ Vxx0 @ J
+                    _, J, Hr = r.diff(traj.X[i][-1], second)
                     if second:
-                        Vyy[:nx, :nx] += np.einsum("j,jab->ab", Vx0, H)
-                    p[:nx] += J.T @ px0
+                        H, use_H = Hr, True
+            Vy, Vyy, p, lh_te[i] = phase_end_value(
+                td.lfy,
+                td.lfyy,
+                td.te,
+                td.tey,
+                mult.te[i],
+                mu,
+                s,
+                has_next,
+                J,
+                H if use_H else _H0,
+                use_H,
+                Vx0 if has_next else _V0,
+                Vxx0 if has_next else _EYE0,
+                px0 if has_next else _V0,
+            )
             k = np.zeros((N, m.nu))
             K = np.zeros((N, m.nu, ny))
             has_box = ph.nb > 0 and self.options.control_bounds == "box"
