@@ -169,7 +169,8 @@ class CasadiActionModel(ActionModel):
         self._tderiv = _Fast(
             ca.Function(f"{name}_td", [x, dt, wte], [dense(ca.vertcat(*[ca.vec(e) for e in tparts]))])
         )
-        self._tval = _Fast(ca.Function(f"{name}_tv", [x, dt], [dense(ca.vertcat(lf, te))]))
+        self._tval_f = ca.Function(f"{name}_tv", [x, dt], [dense(ca.vertcat(lf, te))])
+        self._tval = _Fast(self._tval_f)
 
         # closed-loop step for the rollout: u = clip(ubar + alpha k + K [x - xbar; dT], u_lb, u_ub)
         ny = nx + 1
@@ -203,7 +204,13 @@ class CasadiActionModel(ActionModel):
                         f"{base.name()}_jit", base.sx_in(), base.call(base.sx_in()), JIT_OPTIONS
                     )
                 base = self._jit_base[kind]
-            f = base.mapaccum(f"{self.name}_roll{n}", n) if kind == "roll" else base.map(n)
+            if kind == "roll":  # closed-loop rollout and the terminal values of its last state in one call
+                acc = base.mapaccum(f"{self.name}_acc{n}", n)
+                ins = acc.mx_in()
+                outs = acc.call(ins)
+                f = ca.Function(f"{self.name}_roll{n}", ins, [*outs, self._tval_f(outs[0][:, -1], ins[7][0])])
+            else:
+                f = base.map(n)
             if self.expand and not self.jit:
                 f = f.expand()
             fun = self._maps[key] = _Fast(f)
@@ -252,11 +259,10 @@ class CasadiActionModel(ActionModel):
         n = Ubar.shape[0]
         fun = self._mapped("roll", n)
         Kf = np.transpose(K, (0, 2, 1))  # per knot: column-major vec of the (nu, ny) gain
-        Xn, Uo, lo, go, ho = fun(x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
+        Xn, Uo, lo, go, ho, lf_te = fun(x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
         X = np.empty((n + 1, self.nx))
         X[0] = x0
         X[1:] = Xn.reshape(n, self.nx)
-        lf_te = self._tval(X[-1], dt)[0]
         return Rollout(
             X=X,
             U=Uo.reshape(n, self.nu).copy(),

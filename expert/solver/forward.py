@@ -8,6 +8,7 @@ controls *and* of the durations: ``T_i <- clip(T_i + alpha kT_i + KTx_i dx_0^i, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,7 +72,7 @@ def rollout(
         if i > 0:
             r = problem.resets[i - 1]
             x0 = X[-1][-1] if r is None else r(X[-1][-1])
-            if not np.all(np.isfinite(x0)):
+            if not math.isfinite(float(x0.sum())):
                 return None
         dx0 = x0 - Xbar[i][0]
         if ph.free:
@@ -80,15 +81,19 @@ def rollout(
         ro = ph.model.rollout(
             x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i], T[i] / ph.n_knots, lb, ub
         )
-        if not (np.all(np.isfinite(ro.X)) and np.all(np.isfinite(ro.U))):
+        if not math.isfinite(float(ro.X.sum()) + float(ro.U.sum())):  # NaN/inf propagate into the sums
             return None
         X.append(ro.X)
         U.append(ro.U)
         ls.append(ro.l)
         gs.append(ro.g)
-        br = ph.bound_residual(ro.U) if ph.nb else np.zeros((ph.n_knots, 0))
-        bv.append(max(float(np.max(br)), 0.0) if br.size else 0.0)
-        hs.append(np.concatenate([ro.h, br], axis=1) if (ph.nb and not box) else ro.h)
+        if ph.nb and not box:
+            br = ph.bound_residual(ro.U)
+            bv.append(max(float(br.max()), 0.0))
+            hs.append(np.concatenate([ro.h, br], axis=1))
+        else:  # with box handling the rollout clipped the controls: the bounds hold exactly
+            bv.append(0.0)
+            hs.append(ro.h)
         lfs.append(ro.lf)
         tes.append(ro.te)
     return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv)
