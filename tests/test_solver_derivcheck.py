@@ -77,3 +77,22 @@ def test_checker_detects_wrong_derivatives():
 
     err = check_action_model(Broken(), np.array([0.3, -0.2]), np.array([0.5]), 0.05)
     assert err["fz"] > 1e-4
+
+
+def test_jit_kernels_match_vm():
+    """casadi jit (C compiler) evaluates the same derivatives as the VM."""
+    import expert.solver.examples as ex
+
+    vm = ex.impact_problem((8, 8)).phases[1].model
+    ex.JIT = True
+    try:
+        jm = ex.impact_problem((8, 8)).phases[1].model
+    finally:
+        ex.JIT = False
+    assert jm.jit and not vm.jit
+    rng = np.random.default_rng(2)
+    X, U = rng.normal(size=(9, 3)), rng.normal(size=(8, 1))
+    w_eq, w_in = np.zeros((8, 0)), rng.random((8, 1))
+    a, b = vm.calc_diff(X, U, 0.05, w_eq, w_in, True), jm.calc_diff(X, U, 0.05, w_eq, w_in, True)
+    for key in ("f", "fz", "l", "lz", "lzz", "h", "hz", "fzz"):
+        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12)

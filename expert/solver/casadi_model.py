@@ -63,8 +63,9 @@ class CasadiActionModel(ActionModel):
     ``x_next``, ``running_cost`` (per knot, multiply by ``dt`` yourself for an integral),
     ``terminal_cost(x, dt)``, ``eq`` (``g = 0``), ``ineq`` (``h <= 0``), ``terminal_eq(x, dt) = 0``.
     ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction);
-    ``jit=True`` compiles the per-knot derivative / rollout functions to C with the system compiler
-    (casadi ``jit``, ``-O3 -march=native``) on first use: 2-4x faster evaluation for ~0.3 s per function.
+    ``jit=True`` compiles the per-knot derivative functions to C with the system compiler (casadi
+    ``jit``, ``-O3 -march=native``) on first use: ~2-3x faster derivative evaluation for ~0.3-1 s of
+    compilation per function (the rollout stays on casadi's VM, which measured faster for it).
     """
 
     def __init__(
@@ -198,7 +199,8 @@ class CasadiActionModel(ActionModel):
         fun = self._maps.get(key)
         if fun is None:
             base = {"d1": self._deriv1, "d2": self._deriv2, "ev": self._eval, "roll": self._step}[kind]
-            if self.jit:  # compiled on first use, then mapped (the map calls the compiled kernel per knot)
+            jit = self.jit and kind in ("d1", "d2")  # measured: a mapaccum over a jitted step is slower
+            if jit:  # compiled on first use, then mapped (the map calls the compiled kernel per knot)
                 if kind not in self._jit_base:
                     self._jit_base[kind] = ca.Function(
                         f"{base.name()}_jit", base.sx_in(), base.call(base.sx_in()), JIT_OPTIONS
@@ -211,7 +213,7 @@ class CasadiActionModel(ActionModel):
                 f = ca.Function(f"{self.name}_roll{n}", ins, [*outs, self._tval_f(outs[0][:, -1], ins[7][0])])
             else:
                 f = base.map(n)
-            if self.expand and not self.jit:
+            if self.expand and not jit:
                 f = f.expand()
             fun = self._maps[key] = _Fast(f)
         return fun
