@@ -4,13 +4,14 @@ Same problem object for both (IPOPT gets a multiple-shooting transcription with 
 dynamics, costs, constraints, bounds, reset maps and free durations), same initial guess (the DDP's
 initial rollout) and the same tolerances: feasibility 1e-6, stationarity 1e-6 (IPOPT: ``tol`` and
 ``constr_viol_tol``).  Times are the best of ``--repeat`` alternating solves after one warm-up solve
-(casadi function construction, jit and numba compilation are excluded from both).  Also times a warm-started
-re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the first phase is
+(casadi function construction, jit and numba compilation are excluded from both).  Also times a
+warm-started re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the first phase is
 free, i.e. ends at an event, else ``mode="knots"``), for FT-CDDP and for IPOPT from the shifted guess.
 
-Both solvers evaluate the model with casadi's VM by default (``--jit`` compiles the DDP's kernels;
-measured here it does not change the totals beyond the noise of this shared machine).
-Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 7] [--knots 300] [--jit]``
+FT-CDDP's derivative kernels are casadi-jit compiled (C, -O3) by default, its rollout runs on casadi's
+VM, its backward pass in numba; ``--no-jit`` puts the derivatives on the VM too.  IPOPT's NLP functions
+run on casadi's VM (jit-compiling them took 21 s per problem and saved 13% on ``impact_3phase``).
+Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 7] [--knots 300] [--no-jit]``
 Prints a table and, last, one JSON line ``{"benchmark": "ddp_vs_ipopt", ...}``.
 """
 
@@ -64,11 +65,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--knots", type=int, default=300)
-    ap.add_argument(
-        "--jit", action="store_true", help="jit-compile the DDP's model kernels (IPOPT stays on the VM)"
-    )
+    ap.add_argument("--no-jit", action="store_true", help="DDP derivative kernels on casadi's VM, not jit")
     args = ap.parse_args()
-    ex.JIT = args.jit
+    ex.JIT = not args.no_jit
     opts = SolverOptions(max_iterations=500, tol_cost=1e-9, tol_feasibility=TOL, tol_stationarity=TOL)
     solver = FTCDDP(opts)
     rows = []
