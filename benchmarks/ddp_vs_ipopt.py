@@ -5,8 +5,9 @@ dynamics, costs, constraints, bounds, reset maps and free durations), same initi
 initial rollout) and the same tolerances: feasibility 1e-6, stationarity 1e-6 (IPOPT: ``tol`` and
 ``constr_viol_tol``).  Times are the best of ``--repeat`` alternating solves after one warm-up solve
 (casadi function construction, jit and numba compilation are excluded from both).  Also times a
-warm-started re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the first phase is
-free, i.e. ends at an event, else ``mode="knots"``), for FT-CDDP and for IPOPT from the shifted guess.
+warm-started re-solve after a one-knot shift (receding horizon: ``shifted(1, mode="time")`` when the
+first phase is free, i.e. ends at an event, else ``mode="knots"``), for FT-CDDP and for IPOPT from the
+shifted guess.
 
 FT-CDDP's derivative kernels are casadi-jit compiled (C, -O3) by default, its rollout runs on casadi's
 VM, its backward pass in numba; ``--no-jit`` puts the derivatives on the VM too.  IPOPT's NLP functions
