@@ -138,3 +138,15 @@ def test_warm_start_after_shift_is_fast_and_consistent():
     # a warm start from the solution of the same problem needs (almost) nothing
     again = solver.solve(pr, init=res)
     assert again.converged and again.iterations <= 2
+
+
+def test_resets_list_forms():
+    m2, m3 = _model(2), _model(3)
+    x = ca.SX.sym("x", 2)
+    up = ResetMap(x=x, x_plus=ca.vertcat(x, 0.0), name="up")
+    phases = [Phase(m2, 5, 1.0), Phase(m2, 5, 1.0), Phase(m3, 5, 1.0)]
+    a = Problem(np.zeros(2), phases, [None, up])
+    b = Problem(np.zeros(2), phases, [None, up, None])  # trailing None: nothing follows the last phase
+    assert a.resets == b.resets == [None, up]
+    with pytest.raises(ValueError, match="resets"):
+        Problem(np.zeros(2), phases, [up, None, None])  # would put the 2 -> 3 map between two nx=2 phases

@@ -304,8 +304,10 @@ class Phase:
 class Problem:
     """Multi-phase problem (Eq. 9): initial state, phases and the reset maps between them.
 
-    ``resets`` has ``len(phases) - 1`` entries (``None`` = continuous state); a list of ``len(phases)``
-    entries whose last is ``None`` is accepted too.
+    ``resets[i]`` maps the end of phase ``i`` to the start of phase ``i+1`` (``nx_i -> nx_{i+1}``;
+    ``None`` = continuous state), so it has ``len(phases) - 1`` entries; a list of ``len(phases)``
+    entries whose last is ``None`` (nothing follows the last phase) is accepted too, e.g.
+    ``resets=[None, impact, None]`` for three phases puts the impact between phases 2 and 3.
     """
 
     def __init__(self, x0, phases: Sequence[Phase], resets: Sequence[ResetMap | None] | None = None) -> None:
