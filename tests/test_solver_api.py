@@ -6,6 +6,7 @@ import pytest
 
 from expert.solver import (
     FTCDDP,
+    ActionModel,
     CasadiActionModel,
     Phase,
     Problem,
@@ -150,3 +151,41 @@ def test_resets_list_forms():
     assert a.resets == b.resets == [None, up]
     with pytest.raises(ValueError, match="resets"):
         Problem(np.zeros(2), phases, [up, None, None])  # would put the 2 -> 3 map between two nx=2 phases
+
+
+class _GenericModel(ActionModel):
+    """A non-casadi ActionModel (delegating to a casadi one): exercises the solver's generic numpy path."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name, self.nx, self.nu = inner.name, inner.nx, inner.nu
+        self.ng, self.nh, self.nte = inner.ng, inner.nh, inner.nte
+
+    def calc_diff(self, *a):
+        return self.inner.calc_diff(*a)
+
+    def terminal_diff(self, *a):
+        return self.inner.terminal_diff(*a)
+
+    def rollout(self, *a):
+        return self.inner.rollout(*a)
+
+    def evaluate(self, *a):
+        return self.inner.evaluate(*a)
+
+
+@pytest.mark.parametrize("bounds", ["box", "al"])
+def test_generic_action_model_path_matches_casadi_path(bounds):
+    pr = impact_problem((20, 20))
+    wrapped = [
+        Phase(_GenericModel(p.model), p.n_knots, p.duration, p.t_min, p.t_max, p.u_lb, p.u_ub)
+        for p in pr.phases
+    ]
+    pg = Problem(pr.x0, wrapped, pr.resets)
+    assert not hasattr(pg.phases[0].model, "calc_diff_raw")
+    opts = SolverOptions(control_bounds=bounds, max_iterations=300)
+    a, b = FTCDDP(opts).solve(pr), FTCDDP(opts).solve(pg)
+    assert a.converged and b.converged
+    assert a.iterations == b.iterations
+    assert abs(a.cost - b.cost) <= 1e-9 * abs(a.cost)
+    np.testing.assert_allclose(a.durations, b.durations, atol=1e-9)
