@@ -171,7 +171,6 @@ class CasadiActionModel(ActionModel):
             ca.Function(f"{name}_td", [x, dt, wte], [dense(ca.vertcat(*[ca.vec(e) for e in tparts]))])
         )
         self._tval_f = ca.Function(f"{name}_tv", [x, dt], [dense(ca.vertcat(lf, te))])
-        self._tval = _Fast(self._tval_f)
 
         # closed-loop step for the rollout: u = clip(ubar + alpha k + K [x - xbar; dT], u_lb, u_ub)
         ny = nx + 1
@@ -286,7 +285,3 @@ class CasadiActionModel(ActionModel):
             out[:, nx + 1 : nx + 1 + ng].copy(),
             out[:, nx + 1 + ng :].copy(),
         )
-
-
-def lf_y_vec(v) -> np.ndarray:
-    return np.asarray(v, dtype=float).reshape(-1)

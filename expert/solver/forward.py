@@ -56,7 +56,6 @@ class Multipliers:
 
 def rollout(
     problem: Problem,
-    ref: Trajectory | None,
     Xbar: list[np.ndarray],
     Ubar: list[np.ndarray],
     Tbar: np.ndarray,

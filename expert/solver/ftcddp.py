@@ -187,7 +187,7 @@ class FTCDDP:
             kT=np.zeros(len(phases)),
             KTx=[np.zeros(p.nx) for p in phases],
         )
-        traj = rollout(problem, None, Xbar, U, T, gains, 0.0, self.options.control_bounds == "box")
+        traj = rollout(problem, Xbar, U, T, gains, 0.0, self.options.control_bounds == "box")
         if traj is None:
             raise ValueError("init: the initial rollout is not finite (NaN/inf states)")
         return traj, mult, mu
@@ -450,7 +450,7 @@ class FTCDDP:
             accepted = None
             inner_its += 1
             while alpha >= o.ls_min_step:
-                cand = rollout(problem, traj, traj.X, traj.U, traj.T, bw.gains, alpha, box)
+                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box)
                 if cand is not None:
                     phi_c = merit(cand, mult, mu)
                     expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
