@@ -19,13 +19,17 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True, fastmath=False)
-def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
+# reassociation/contraction let LLVM vectorise the small dense loops (~2x measured); NaN/inf semantics
+# are kept (no "nnan"/"ninf"), so the positive-definiteness tests still catch NaN.
+@nb.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box):
     """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
 
     ``fz`` (N, nx, nz) dynamics Jacobian w.r.t. ``z = (x, T, u)``; ``Lz``, ``Lzz`` gradient and Hessian
     of the stage AL merit (Eq. 11); ``fzz`` the dynamics tensor when ``exact`` (full DDP).  ``Vy_in``,
     ``Vyy_in`` the value at the phase end, ``p_in`` the adjoint (exact gradient) at the phase end.
+    ``lo``, ``hi`` (N, nu): box of the control step ``u_lb - ubar <= k <= u_ub - ubar`` (if ``has_box``);
+    the reported control gradient is projected on that box (zero where a bound is active).
     Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max)``.
     """
     N, nx, nz = fz.shape
@@ -44,6 +48,11 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
     Quu = np.zeros((nu, nu))
     Quy = np.zeros((nu, ny))
     Lc = np.zeros((nu, nu))
+    free = np.zeros(nu, dtype=np.bool_)
+    idx = np.zeros(nu, dtype=np.int64)
+    tmp = np.zeros(nu)
+    dk = np.zeros(nu)
+    kn = np.zeros(nu)
     pn = np.zeros(ny)
     dV1 = 0.0
     dV2 = 0.0
@@ -70,6 +79,8 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
                 s += B[i, b] * Vy[i]
                 t += B[i, b] * p[i]
             Qu[b] = s
+            if has_box and ((hi[n, b] <= 1e-12 and t < 0.0) or (lo[n, b] >= -1e-12 and t > 0.0)):
+                t = 0.0  # projected gradient: bound active
             if abs(t) > gmax:
                 gmax = abs(t)
         for a in range(ny):
@@ -115,31 +126,51 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
                             Quu[b, c] += w * fzz[n, i, ny + b, ny + c]
                         for c in range(ny):
                             Quy[b, c] += w * fzz[n, i, ny + b, c]
-        # Cholesky of Quu + reg I
-        for b in range(nu):
-            for c in range(b + 1):
-                s = Quu[b, c] + (reg if b == c else 0.0)
-                for m in range(c):
-                    s -= Lc[b, m] * Lc[c, m]
-                if b == c:
-                    if not (s > 1e-14):
-                        return n, Vy, Vyy, p, dV1, dV2, gmax
-                    Lc[b, b] = np.sqrt(s)
-                else:
-                    Lc[b, c] = s / Lc[c, c]
-        # k = -Quu^-1 Qu, K = -Quu^-1 Quy (column by column)
-        for col in range(ny + 1):
-            # forward substitution
+        # Eq. (14-15) for the controls: box-constrained QP in k (projected Newton), gains on the free set
+        if nu == 1:  # scalar fast path (same result as _box_qp)
+            q = Quu[0, 0] + reg
+            if not (q > 1e-14):
+                return n, Vy, Vyy, p, dV1, dV2, gmax
+            kk = -Qu[0] / q
+            clamped = False
+            if has_box:
+                if kk <= lo[n, 0]:
+                    kk, clamped = lo[n, 0], True
+                elif kk >= hi[n, 0]:
+                    kk, clamped = hi[n, 0], True
+            k[n, 0] = kk
+            for c in range(ny):
+                K[n, 0, c] = 0.0 if clamped else -Quy[0, c] / q
+        elif not has_box:  # unconstrained controls: Cholesky of Quu + reg I, solves inline
             for b in range(nu):
-                s = -(Qu[b] if col == ny else Quy[b, col])
-                for m in range(b):
-                    s -= Lc[b, m] * _tmp_get(k, K, n, m, col, ny)
-                _tmp_set(k, K, n, b, col, ny, s / Lc[b, b])
-            for b in range(nu - 1, -1, -1):
-                s = _tmp_get(k, K, n, b, col, ny)
-                for m in range(b + 1, nu):
-                    s -= Lc[m, b] * _tmp_get(k, K, n, m, col, ny)
-                _tmp_set(k, K, n, b, col, ny, s / Lc[b, b])
+                for c in range(b + 1):
+                    s = Quu[b, c] + (reg if b == c else 0.0)
+                    for m in range(c):
+                        s -= Lc[b, m] * Lc[c, m]
+                    if b == c:
+                        if not (s > 1e-14):
+                            return n, Vy, Vyy, p, dV1, dV2, gmax
+                        Lc[b, b] = np.sqrt(s)
+                    else:
+                        Lc[b, c] = s / Lc[c, c]
+            for col in range(ny + 1):
+                for b in range(nu):
+                    s = -(Qu[b] if col == ny else Quy[b, col])
+                    for m in range(b):
+                        s -= Lc[b, m] * tmp[m]
+                    tmp[b] = s / Lc[b, b]
+                for b in range(nu - 1, -1, -1):
+                    s = tmp[b]
+                    for m in range(b + 1, nu):
+                        s -= Lc[m, b] * tmp[m]
+                    tmp[b] = s / Lc[b, b]
+                for b in range(nu):
+                    if col == ny:
+                        k[n, b] = tmp[b]
+                    else:
+                        K[n, b, col] = tmp[b]
+        elif not _box_qp(Quu, Qu, Quy, reg, lo[n], hi[n], has_box, k[n], K[n], Lc, free, idx, tmp, dk, kn):
+            return n, Vy, Vyy, p, dV1, dV2, gmax
         # value update (uses the unregularised Quu)
         for a in range(ny):
             s = Qy[a]
@@ -168,23 +199,135 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K):
     return -1, Vy, Vyy, p, dV1, dV2, gmax
 
 
-@nb.njit(inline="always")
-def _tmp_get(k, K, n, b, col, ny):
-    if col == ny:
-        return k[n, b]
-    return K[n, b, col]
+@nb.njit(cache=True, error_model="numpy")
+def _chol_free(H, reg, free, idx, L):
+    """Cholesky of ``H[free, free] + reg I`` into ``L`` (compact indices ``idx``); -1 if not PD."""
+    nu = H.shape[0]
+    nf = 0
+    for b in range(nu):
+        if free[b]:
+            idx[nf] = b
+            nf += 1
+    for a in range(nf):
+        for c in range(a + 1):
+            s = H[idx[a], idx[c]] + (reg if a == c else 0.0)
+            for m in range(c):
+                s -= L[a, m] * L[c, m]
+            if a == c:
+                if not (s > 1e-14):
+                    return -1
+                L[a, a] = np.sqrt(s)
+            else:
+                L[a, c] = s / L[c, c]
+    return nf
 
 
-@nb.njit(inline="always")
-def _tmp_set(k, K, n, b, col, ny, v):
-    if col == ny:
-        k[n, b] = v
-    else:
-        K[n, b, col] = v
+@nb.njit(cache=True, error_model="numpy")
+def _chol_solve(L, nf, rhs, out):
+    """``out = (L L^T)^-1 rhs`` on the first ``nf`` (compact) entries."""
+    for a in range(nf):
+        s = rhs[a]
+        for m in range(a):
+            s -= L[a, m] * out[m]
+        out[a] = s / L[a, a]
+    for a in range(nf - 1, -1, -1):
+        s = out[a]
+        for m in range(a + 1, nf):
+            s -= L[m, a] * out[m]
+        out[a] = s / L[a, a]
 
 
-def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool,
-                       reg: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, float]:
+@nb.njit(cache=True, error_model="numpy")
+def _qp_val(H, g, reg, k):
+    nu = k.shape[0]
+    v = 0.0
+    for b in range(nu):
+        hk = reg * k[b]
+        for c in range(nu):
+            hk += H[b, c] * k[c]
+        v += k[b] * (g[b] + 0.5 * hk)
+    return v
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _box_qp(H, g, Quy, reg, lo, hi, has_box, k, K, L, free, idx, tmp, dk, kn):
+    """min 1/2 k^T (H + reg I) k + g^T k  s.t. lo <= k <= hi (projected Newton, as in BoxDDP);
+    ``K = -H_ff^-1 Quy_f`` on the free set, zero rows on clamped controls.  False if not PD."""
+    nu = H.shape[0]
+    ny = Quy.shape[1]
+    for b in range(nu):
+        k[b] = 0.0
+        free[b] = True
+    if has_box:
+        for b in range(nu):
+            k[b] = min(max(0.0, lo[b]), hi[b])
+        for _it in range(50):
+            # free set from the projected gradient
+            for b in range(nu):
+                gr = g[b] + reg * k[b]
+                for c in range(nu):
+                    gr += H[b, c] * k[c]
+                tmp[b] = gr
+                free[b] = not ((k[b] <= lo[b] and gr > 0.0) or (k[b] >= hi[b] and gr < 0.0))
+            nf = _chol_free(H, reg, free, idx, L)
+            if nf < 0:
+                return False
+            if nf == 0:
+                break
+            gn = 0.0
+            for a in range(nf):
+                kn[a] = -tmp[idx[a]]
+                gn = max(gn, abs(tmp[idx[a]]))
+            if gn < 1e-13:
+                break
+            _chol_solve(L, nf, kn, dk)
+            f0 = _qp_val(H, g, reg, k)
+            step = 1.0
+            for _ls in range(30):
+                for b in range(nu):
+                    kn[b] = k[b]
+                for a in range(nf):
+                    b = idx[a]
+                    kn[b] = min(max(k[b] + step * dk[a], lo[b]), hi[b])
+                if _qp_val(H, g, reg, kn) <= f0 + 1e-12 * (1.0 + abs(f0)):
+                    break
+                step *= 0.5
+            change = 0.0
+            for b in range(nu):
+                change = max(change, abs(kn[b] - k[b]))
+                k[b] = kn[b]
+            if change < 1e-14:
+                break
+        # final free set for the gains
+        for b in range(nu):
+            gr = g[b] + reg * k[b]
+            for c in range(nu):
+                gr += H[b, c] * k[c]
+            free[b] = not ((k[b] <= lo[b] + 1e-14 and gr >= 0.0) or (k[b] >= hi[b] - 1e-14 and gr <= 0.0))
+    nf = _chol_free(H, reg, free, idx, L)
+    if nf < 0:
+        return False
+    if not has_box:
+        for a in range(nf):
+            tmp[a] = -g[idx[a]]
+        _chol_solve(L, nf, tmp, dk)
+        for a in range(nf):
+            k[idx[a]] = dk[a]
+    for col in range(ny):
+        for b in range(nu):
+            K[b, col] = 0.0
+        for a in range(nf):
+            tmp[a] = -Quy[idx[a], col]
+        _chol_solve(L, nf, tmp, dk)
+        for a in range(nf):
+            K[idx[a], col] = dk[a]
+    return True
+
+
+@nb.njit(cache=True, error_model="numpy")
+def eliminate_duration(
+    Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, t_max: float, free: bool, reg: float
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Eq. (17) at the first knot of a phase: ``dT = -V_tt^-1 (V_t + V_tx dx)``, clamped to the bounds.
 
     Returns ``(kT, KTx, Vx, Vxx, dV1, dV2)``: the duration law ``dT = alpha kT + KTx dx`` and the value of
@@ -195,7 +338,7 @@ def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, 
     Vx, Vt = Vy[:nx], Vy[nx]
     Vxx, Vtx, Vtt = Vyy[:nx, :nx], Vyy[nx, :nx], Vyy[nx, nx]
     if not free:
-        return 0.0, np.zeros(nx), Vx.copy(), Vxx.copy(), 0.0, 0.0
+        return 0.0, np.zeros(nx), Vx.copy(), np.ascontiguousarray(Vxx), 0.0, 0.0
     Vtt_r = Vtt + reg * max(1.0, abs(Vtt))
     if Vtt_r <= 1e-12 * (1.0 + abs(Vt)):
         # no curvature: gradient step limited to a tenth of the admissible interval
@@ -213,8 +356,17 @@ def eliminate_duration(Vy: np.ndarray, Vyy: np.ndarray, T: float, t_min: float, 
     return kT, KTx, Vx0, 0.5 * (Vxx0 + Vxx0.T), Vt * kT, 0.5 * Vtt * kT * kT
 
 
-def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarray, h: np.ndarray,
-                   hz: np.ndarray, lam_eq: np.ndarray, lam_in: np.ndarray, mu: float):
+def al_stage_terms(
+    lz: np.ndarray,
+    lzz: np.ndarray,
+    g: np.ndarray,
+    gz: np.ndarray,
+    h: np.ndarray,
+    hz: np.ndarray,
+    lam_eq: np.ndarray,
+    lam_in: np.ndarray,
+    mu: float,
+):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
     ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +
@@ -236,3 +388,119 @@ def al_stage_terms(lz: np.ndarray, lzz: np.ndarray, g: np.ndarray, gz: np.ndarra
         hza = hz * act[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
     return Lz, Lzz, lh_eq, lh_in
+
+
+_FM = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@nb.njit(cache=True, error_model="numpy", fastmath=_FM)
+def assemble_stage(
+    raw, o_fz, o_lz, o_lzz, o_gz, o_hz, o_fzz, nx, nu, ng, nh, g, h, hz_extra, lam_eq, lam_in, mu, s, with_fzz
+):
+    """Compiled :func:`al_stage_terms` + the ``dt -> T`` change of variables, read straight from the packed
+    per-knot casadi output ``raw`` (N, total) of column-major blocks at the given offsets.
+
+    Rows ``nh..`` of ``h`` (AL control bounds) use the constant Jacobian ``hz_extra``.  Returns ``fz``,
+    ``Lz``, ``Lzz``, ``fzz`` (w.r.t. ``z = (x, T, u)``) and the multiplier estimates ``lam_hat``.
+    """
+    N = raw.shape[0]
+    nz = nx + 1 + nu
+    nh_all = h.shape[1]
+    fz = np.empty((N, nx, nz))
+    Lz = np.empty((N, nz))
+    Lzz = np.empty((N, nz, nz))
+    fzz = np.zeros((N if with_fzz else 1, nx, nz, nz))
+    lh_eq = np.empty((N, ng))
+    lh_in = np.empty((N, nh_all))
+    sc = np.ones(nz)
+    sc[nx] = s
+    row = np.empty(nz)
+    for n in range(N):
+        for i in range(nx):
+            for j in range(nz):
+                fz[n, i, j] = raw[n, o_fz + i + nx * j] * sc[j]
+        for a in range(nz):
+            Lz[n, a] = raw[n, o_lz + a]
+            for b in range(nz):
+                Lzz[n, a, b] = raw[n, o_lzz + a + nz * b]
+        for c in range(ng):
+            lh = lam_eq[n, c] + g[n, c] / mu
+            lh_eq[n, c] = lh
+            for j in range(nz):
+                row[j] = raw[n, o_gz + c + ng * j]
+                Lz[n, j] += lh * row[j]
+            for a in range(nz):
+                ra = row[a] / mu
+                for b in range(nz):
+                    Lzz[n, a, b] += ra * row[b]
+        for c in range(nh_all):
+            v = lam_in[n, c] + h[n, c] / mu
+            if v > 0.0:
+                lh_in[n, c] = v
+                for j in range(nz):
+                    row[j] = raw[n, o_hz + c + nh * j] if c < nh else hz_extra[c - nh, j]
+                    Lz[n, j] += v * row[j]
+                for a in range(nz):
+                    ra = row[a] / mu
+                    for b in range(nz):
+                        Lzz[n, a, b] += ra * row[b]
+            else:
+                lh_in[n, c] = 0.0
+        for a in range(nz):
+            Lz[n, a] *= sc[a]
+            for b in range(nz):
+                Lzz[n, a, b] *= sc[a] * sc[b]
+        if with_fzz:
+            for i in range(nx):
+                for j in range(nz):
+                    for m in range(nz):
+                        fzz[n, i, j, m] = raw[n, o_fzz + i + nx * j + nx * nz * m] * sc[j] * sc[m]
+    return fz, Lz, Lzz, fzz, lh_eq, lh_in
+
+
+@nb.njit(cache=True, error_model="numpy")
+def phase_end_value(lfy, lfyy, te, tey, lam_te, mu, s, has_next, J, H, use_H, Vx0, Vxx0, px0):
+    """Value and adjoint at the terminal knot of a phase, on ``y = (x, T)``: terminal cost, the
+    terminal-equality AL term, and the next phase's start value pulled back through the reset map
+    (``J``, ``H`` its Jacobian / Hessian; identity map when ``J`` is the identity)."""
+    ny = lfy.shape[0]
+    nx = ny - 1
+    nte = te.shape[0]
+    lh = np.empty(nte)
+    Vy = lfy.copy()
+    Vyy = lfyy.copy()
+    for c in range(nte):
+        lh[c] = lam_te[c] + te[c] / mu
+        for a in range(ny):
+            Vy[a] += tey[c, a] * lh[c]
+            for b in range(ny):
+                Vyy[a, b] += tey[c, a] * tey[c, b] / mu
+    Vy[nx] *= s
+    for a in range(ny):
+        Vyy[nx, a] *= s
+    for a in range(ny):
+        Vyy[a, nx] *= s
+    p = Vy.copy()
+    if has_next:
+        m = J.shape[0]
+        for a in range(nx):
+            acc = 0.0
+            accp = 0.0
+            for j in range(m):
+                acc += J[j, a] * Vx0[j]
+                accp += J[j, a] * px0[j]
+            Vy[a] += acc
+            p[a] += accp
+        for a in range(nx):
+            for b in range(nx):
+                acc = 0.0
+                for j in range(m):
+                    t = 0.0
+                    for q in range(m):
+                        t += Vxx0[j, q] * J[q, b]
+                    acc += J[j, a] * t
+                if use_H:
+                    for j in range(m):
+                        acc += Vx0[j] * H[j, a, b]
+                Vyy[a, b] += acc
+    return Vy, Vyy, p, lh

@@ -9,6 +9,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ._fast import Fast as _Fast
 from .problem import ActionModel, Rollout, StageDerivatives, TerminalDerivatives
 
 
@@ -18,26 +19,41 @@ def _as_col(expr, what: str, name: str):
     if isinstance(expr, (int, float)):
         expr = ca.SX(expr)
     if not isinstance(expr, ca.SX):
-        raise ValueError(f"CasadiActionModel '{name}'.{what}: expected a casadi SX expression, "
-                         f"got {type(expr).__name__}")
+        raise ValueError(
+            f"CasadiActionModel '{name}'.{what}: expected a casadi SX expression, got {type(expr).__name__}"
+        )
     return ca.vec(expr)
 
 
-def _unpack(arr: np.ndarray, layout: list[tuple[str, tuple[int, ...]]]) -> dict[str, np.ndarray]:
-    """Split a (total, N) column-stacked casadi output into per-knot numpy arrays (N, *shape)."""
-    out: dict[str, np.ndarray] = {}
-    off = 0
-    n = arr.shape[1]
+def _gather_plan(layout: list[tuple[str, tuple[int, ...]]]):
+    """Column permutation turning packed column-major ``vec`` blocks into C-ordered blocks, and slices."""
+    perm, slices, off, pos = [], {}, 0, 0
     for name, shape in layout:
         size = int(np.prod(shape)) if shape else 1
-        block = arr[off:off + size, :]
         if shape:
-            # casadi vec() is column-major: reshape (size, N) -> (*shape, N) in Fortran order, move N first
-            out[name] = np.ascontiguousarray(np.moveaxis(block.reshape(*shape, n, order="F"), -1, 0))
+            idx = np.arange(size).reshape(shape[::-1]).transpose(*range(len(shape) - 1, -1, -1)).ravel()
         else:
-            out[name] = block[0].copy()
+            idx = np.arange(1)
+        perm.append(idx + off)
+        slices[name] = (pos, size, shape)
         off += size
+        pos += size
+    return np.concatenate(perm), slices
+
+
+def _unpack(arr: np.ndarray, plan) -> dict[str, np.ndarray]:
+    """Per-knot (N, total) packed array -> dict of (N, *shape) arrays (views of one gathered copy)."""
+    perm, slices = plan
+    n = arr.shape[0]
+    G = arr[:, perm]  # one gather = one copy (the casadi buffer is reused by the next call)
+    out = {}
+    for name, (pos, size, shape) in slices.items():
+        block = G[:, pos : pos + size]
+        out[name] = block.reshape(n, *shape) if shape else block[:, 0]
     return out
+
+
+JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O3", "-march=native"]}}
 
 
 class CasadiActionModel(ActionModel):
@@ -46,11 +62,27 @@ class CasadiActionModel(ActionModel):
     Parameters are symbols ``x`` (nx), ``u`` (nu), ``dt`` (scalar) and expressions of them:
     ``x_next``, ``running_cost`` (per knot, multiply by ``dt`` yourself for an integral),
     ``terminal_cost(x, dt)``, ``eq`` (``g = 0``), ``ineq`` (``h <= 0``), ``terminal_eq(x, dt) = 0``.
-    ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction).
+    ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction);
+    ``jit=True`` compiles the per-knot derivative functions to C with the system compiler (casadi
+    ``jit``, ``-O3 -march=native``) on first use: ~2-3x faster derivative evaluation for ~0.3-1 s of
+    compilation per function (the rollout stays on casadi's VM, which measured faster for it).
     """
 
-    def __init__(self, x, u, dt, x_next, running_cost, terminal_cost=None, eq=None, ineq=None,
-                 terminal_eq=None, name: str = "model", expand: bool = True) -> None:
+    def __init__(
+        self,
+        x,
+        u,
+        dt,
+        x_next,
+        running_cost,
+        terminal_cost=None,
+        eq=None,
+        ineq=None,
+        terminal_eq=None,
+        name: str = "model",
+        expand: bool = True,
+        jit: bool = False,
+    ) -> None:
         self.name = name
         for sym, what in ((x, "x"), (u, "u"), (dt, "dt")):
             if not isinstance(sym, ca.SX) or not sym.is_valid_input():
@@ -62,9 +94,11 @@ class CasadiActionModel(ActionModel):
         f = _as_col(x_next, "x_next", name)
         if f.numel() != self.nx:
             raise ValueError(f"CasadiActionModel '{name}'.x_next: has {f.numel()} entries, x has {self.nx}")
-        l = _as_col(running_cost, "running_cost", name)
-        if l.numel() != 1:
-            raise ValueError(f"CasadiActionModel '{name}'.running_cost: must be scalar, got {l.numel()} entries")
+        lc = _as_col(running_cost, "running_cost", name)
+        if lc.numel() != 1:
+            raise ValueError(
+                f"CasadiActionModel '{name}'.running_cost: must be scalar, got {lc.numel()} entries"
+            )
         lf = _as_col(0.0 if terminal_cost is None else terminal_cost, "terminal_cost", name)
         if lf.numel() != 1:
             raise ValueError(f"CasadiActionModel '{name}'.terminal_cost: must be scalar")
@@ -76,11 +110,11 @@ class CasadiActionModel(ActionModel):
                 raise ValueError(f"CasadiActionModel '{name}'.{what}: must not depend on u")
         self.ng, self.nh, self.nte = int(g.numel()), int(h.numel()), int(te.numel())
         self.expand = expand
-        self.sym = dict(x=x, u=u, dt=dt, f=f, l=l, lf=lf, g=g, h=h, te=te)
+        self.sym = dict(x=x, u=u, dt=dt, f=f, l=lc, lf=lf, g=g, h=h, te=te)
 
         # plain functions (used by the IPOPT transcription and the derivative checker)
         self.f_dyn = ca.Function(f"{name}_f", [x, u, dt], [f])
-        self.f_cost = ca.Function(f"{name}_l", [x, u, dt], [l])
+        self.f_cost = ca.Function(f"{name}_l", [x, u, dt], [lc])
         self.f_eq = ca.Function(f"{name}_g", [x, u, dt], [g])
         self.f_ineq = ca.Function(f"{name}_h", [x, u, dt], [h])
         self.f_term = ca.Function(f"{name}_lf", [x, dt], [lf])
@@ -91,83 +125,163 @@ class CasadiActionModel(ActionModel):
         nz = nx + 1 + nu
         wg, wh = ca.SX.sym("wg", self.ng), ca.SX.sym("wh", self.nh)
         fz = ca.jacobian(f, z)
-        lag = l + (ca.dot(wg, g) if self.ng else 0) + (ca.dot(wh, h) if self.nh else 0)
+        lag = lc + (ca.dot(wg, g) if self.ng else 0) + (ca.dot(wh, h) if self.nh else 0)
         lzz = ca.hessian(lag, z)[0]
-        exprs = [f, fz, l, ca.gradient(l, z), lzz, g, ca.jacobian(g, z), h, ca.jacobian(h, z)]
-        self._layout = [("f", (nx,)), ("fz", (nx, nz)), ("l", ()), ("lz", (nz,)), ("lzz", (nz, nz)),
-                        ("g", (self.ng,)), ("gz", (self.ng, nz)), ("h", (self.nh,)), ("hz", (self.nh, nz))]
-        self._deriv1 = ca.Function(f"{name}_d1", [x, u, dt, wg, wh], [ca.vertcat(*[ca.vec(e) for e in exprs])])
+        exprs = [f, fz, lc, ca.gradient(lc, z), lzz, g, ca.jacobian(g, z), h, ca.jacobian(h, z)]
+        self._layout = [
+            ("f", (nx,)),
+            ("fz", (nx, nz)),
+            ("l", ()),
+            ("lz", (nz,)),
+            ("lzz", (nz, nz)),
+            ("g", (self.ng,)),
+            ("gz", (self.ng, nz)),
+            ("h", (self.nh,)),
+            ("hz", (self.nh, nz)),
+        ]
+        dense = ca.densify
+        self._deriv1 = ca.Function(
+            f"{name}_d1", [x, u, dt, wg, wh], [dense(ca.vertcat(*[ca.vec(e) for e in exprs]))]
+        )
         fzz = ca.jacobian(ca.vec(fz), z)  # (nx*nz, nz): [i + nx*j, m] = d2 f_i / dz_j dz_m
+        # structurally affine dynamics (in x, dt, u jointly): the second-order dynamics term is exactly
+        # zero, so "second order" derivatives skip the (zero) tensor -- exact, only cheaper
+        self.dynamics_affine = fzz.nnz() == 0
         self._layout2 = self._layout + [("fzz", (nx, nz, nz))]
-        self._deriv2 = ca.Function(f"{name}_d2", [x, u, dt, wg, wh],
-                                   [ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]])])
-        self._eval = ca.Function(f"{name}_ev", [x, u, dt], [ca.vertcat(f, l, g, h)])
+        self._deriv2 = ca.Function(
+            f"{name}_d2",
+            [x, u, dt, wg, wh],
+            [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]]))],
+        )
+        self._plan1, self._plan2 = _gather_plan(self._layout), _gather_plan(self._layout2)
+        offs, o = {}, 0
+        for key, shape in self._layout2:
+            offs[key] = o
+            o += int(np.prod(shape)) if shape else 1
+        base = (offs["fz"], offs["lz"], offs["lzz"], offs["gz"], offs["hz"])
+        self._offsets1, self._offsets2 = base + (-1,), base + (offs["fzz"],)
+        self._eval = ca.Function(f"{name}_ev", [x, u, dt], [dense(ca.vertcat(f, lc, g, h))])
 
-        # terminal
+        # terminal: one packed dense vector [lf, lf_y, H_yy, te, te_y]
         y = ca.vertcat(x, dt)
         wte = ca.SX.sym("wte", self.nte)
         tlag = lf + (ca.dot(wte, te) if self.nte else 0)
-        self._tderiv = ca.Function(f"{name}_td", [x, dt, wte],
-                                   [lf, ca.gradient(lf, y), ca.hessian(tlag, y)[0], te, ca.jacobian(te, y)])
-        self._tval = ca.Function(f"{name}_tv", [x, dt], [lf, te])
+        tparts = [lf, ca.gradient(lf, y), ca.hessian(tlag, y)[0], te, ca.jacobian(te, y)]
+        self._tderiv = _Fast(
+            ca.Function(f"{name}_td", [x, dt, wte], [dense(ca.vertcat(*[ca.vec(e) for e in tparts]))])
+        )
+        self._tval_f = ca.Function(f"{name}_tv", [x, dt], [dense(ca.vertcat(lf, te))])
 
-        # closed-loop step for the rollout: u = ubar + alpha k + K [x - xbar; dT]
+        # closed-loop step for the rollout: u = clip(ubar + alpha k + K [x - xbar; dT], u_lb, u_ub)
         ny = nx + 1
         xbar, ubar, kff = ca.SX.sym("xbar", nx), ca.SX.sym("ubar", nu), ca.SX.sym("k", nu)
         Kf, alpha, dT = ca.SX.sym("K", nu * ny), ca.SX.sym("alpha"), ca.SX.sym("dT")
         xk = ca.SX.sym("xk", nx)
-        uk = ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT)
-        sub = ca.Function("s", [x, u, dt], [f, l, g, h])
+        ulb, uub = ca.SX.sym("ulb", nu), ca.SX.sym("uub", nu)
+        uk = ca.fmin(
+            ca.fmax(ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT), ulb), uub
+        )
+        sub = ca.Function("s", [x, u, dt], [f, lc, g, h])
         fn, ln, gn, hn = sub(xk, uk, dt)
-        self._step = ca.Function(f"{name}_step", [xk, xbar, ubar, kff, Kf, alpha, dT, dt], [fn, uk, ln, gn, hn])
-        self._maps: dict[tuple[str, int], ca.Function] = {}
+        self._step = ca.Function(
+            f"{name}_step",
+            [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
+            [dense(fn), dense(uk), dense(ln), dense(gn), dense(hn)],
+        )
+        self.jit = jit
+        self._maps: dict[tuple[str, int], _Fast] = {}
+        self._jit_base: dict[str, ca.Function] = {}
 
     # ------------------------------------------------------------------ mapped functions
-    def _mapped(self, kind: str, n: int) -> ca.Function:
+    def _mapped(self, kind: str, n: int) -> _Fast:
         key = (kind, n)
         fun = self._maps.get(key)
         if fun is None:
-            base = {"d1": self._deriv1, "d2": self._deriv2, "ev": self._eval}.get(kind)
-            fun = self._step.mapaccum(f"{self.name}_roll{n}", n) if kind == "roll" else base.map(n)
-            if self.expand:
-                fun = fun.expand()
-            self._maps[key] = fun
+            base = {"d1": self._deriv1, "d2": self._deriv2, "ev": self._eval, "roll": self._step}[kind]
+            jit = self.jit and kind in ("d1", "d2")  # measured: a mapaccum over a jitted step is slower
+            if jit:  # compiled on first use, then mapped (the map calls the compiled kernel per knot)
+                if kind not in self._jit_base:
+                    self._jit_base[kind] = ca.Function(
+                        f"{base.name()}_jit", base.sx_in(), base.call(base.sx_in()), JIT_OPTIONS
+                    )
+                base = self._jit_base[kind]
+            if kind == "roll":  # closed-loop rollout and the terminal values of its last state in one call
+                acc = base.mapaccum(f"{self.name}_acc{n}", n)
+                ins = acc.mx_in()
+                outs = acc.call(ins)
+                f = ca.Function(f"{self.name}_roll{n}", ins, [*outs, self._tval_f(outs[0][:, -1], ins[7][0])])
+            else:
+                f = base.map(n)
+            if self.expand and not jit:
+                f = f.expand()
+            fun = self._maps[key] = _Fast(f)
         return fun
 
     # ------------------------------------------------------------------ ActionModel interface
     def calc_diff(self, X, U, dt, w_eq, w_ineq, second_order):
         n = U.shape[0]
-        fun = self._mapped("d2" if second_order else "d1", n)
-        wg = w_eq.T if self.ng else np.zeros((0, n))
-        wh = w_ineq.T if self.nh else np.zeros((0, n))
-        out = fun(X[:n].T, U.T, dt, wg, wh).full()
-        d = _unpack(out, self._layout2 if second_order else self._layout)
-        return StageDerivatives(f=d["f"], fz=d["fz"], l=d["l"], lz=d["lz"], lzz=d["lzz"], g=d["g"], gz=d["gz"],
-                                h=d["h"], hz=d["hz"], fzz=d.get("fzz"))
+        tensor = second_order and not self.dynamics_affine
+        fun = self._mapped("d2" if tensor else "d1", n)
+        (out,) = fun(X[:n], U, dt, w_eq, w_ineq)
+        d = _unpack(out.reshape(n, -1), self._plan2 if tensor else self._plan1)
+        return StageDerivatives(
+            f=d["f"],
+            fz=d["fz"],
+            l=d["l"],
+            lz=d["lz"],
+            lzz=d["lzz"],
+            g=d["g"],
+            gz=d["gz"],
+            h=d["h"],
+            hz=d["hz"],
+            fzz=d.get("fzz"),
+        )
+
+    def calc_diff_raw(self, X, U, dt, w_eq, w_ineq, second_order):
+        """Fast path for the solver: the packed per-knot output (N, total) -- a view of casadi's buffer,
+        valid until the next call -- and the column offsets ``(fz, lz, lzz, gz, hz, fzz or -1)``."""
+        n = U.shape[0]
+        tensor = second_order and not self.dynamics_affine
+        (out,) = self._mapped("d2" if tensor else "d1", n)(X[:n], U, dt, w_eq, w_ineq)
+        return out.reshape(n, -1), (self._offsets2 if tensor else self._offsets1)
 
     def terminal_diff(self, xN, dt, w_te):
-        lf, lfy, H, te, tey = self._tderiv(xN, dt, w_te if self.nte else np.zeros(0))
-        return TerminalDerivatives(lf=float(lf), lfy=lf_y_vec(lfy), lfyy=np.asarray(H),
-                                   te=np.asarray(te).reshape(-1), tey=np.asarray(tey).reshape(self.nte, self.nx + 1))
+        nx, nte = self.nx, self.nte
+        ny = nx + 1
+        (v,) = self._tderiv(xN, dt, w_te)
+        o = 1 + ny
+        H = v[o : o + ny * ny].reshape(ny, ny).T.copy()
+        o += ny * ny
+        te = v[o : o + nte].copy()
+        tey = v[o + nte : o + nte + nte * ny].reshape(ny, nte).T.copy()
+        return TerminalDerivatives(lf=float(v[0]), lfy=v[1 : 1 + ny].copy(), lfyy=H, te=te, tey=tey)
 
-    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt):
+    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub):
         n = Ubar.shape[0]
         fun = self._mapped("roll", n)
-        Kf = np.transpose(K, (0, 2, 1)).reshape(n, -1)  # column-major vec of each (nu, ny) gain
-        Xn, Uo, lo, go, ho = fun(x0, Xbar[:n].T, Ubar.T, k.T, Kf.T, alpha, dT, dt)
+        Kf = np.transpose(K, (0, 2, 1))  # per knot: column-major vec of the (nu, ny) gain
+        Xn, Uo, lo, go, ho, lf_te = fun(x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
         X = np.empty((n + 1, self.nx))
         X[0] = x0
-        X[1:] = Xn.full().T
-        lf, te = self._tval(X[-1], dt)
-        return Rollout(X=X, U=Uo.full().T, l=lo.full().reshape(-1), g=go.full().T.reshape(n, self.ng),
-                       h=ho.full().T.reshape(n, self.nh), lf=float(lf), te=np.asarray(te).reshape(-1))
+        X[1:] = Xn.reshape(n, self.nx)
+        return Rollout(
+            X=X,
+            U=Uo.reshape(n, self.nu).copy(),
+            l=lo.copy(),
+            g=go.reshape(n, self.ng).copy(),
+            h=ho.reshape(n, self.nh).copy(),
+            lf=float(lf_te[0]),
+            te=lf_te[1:].copy(),
+        )
 
     def evaluate(self, X, U, dt):
         n = U.shape[0]
-        out = self._mapped("ev", n)(X[:n].T, U.T, dt).full()
+        (out,) = self._mapped("ev", n)(X[:n], U, dt)
+        out = out.reshape(n, -1)
         nx, ng = self.nx, self.ng
-        return (out[:nx].T, out[nx], out[nx + 1:nx + 1 + ng].T, out[nx + 1 + ng:].T)
-
-
-def lf_y_vec(v) -> np.ndarray:
-    return np.asarray(v, dtype=float).reshape(-1)
+        return (
+            out[:, :nx].copy(),
+            out[:, nx].copy(),
+            out[:, nx + 1 : nx + 1 + ng].copy(),
+            out[:, nx + 1 + ng :].copy(),
+        )

@@ -1,5 +1,6 @@
 """Forward pass of FT-CDDP: nonlinear multi-phase rollout with the feedback law and the AL merit.
 
+Controls are clipped to the phase's bounds in the rollout (box handling, see the backward pass).
 The rollout of Algorithm 1 with the line-search step ``alpha`` applied to the feedforward of the
 controls *and* of the durations: ``T_i <- clip(T_i + alpha kT_i + KTx_i dx_0^i, t_min, t_max)``, then
 ``u_k = ubar_k + alpha k_k + K_k [x_k - xbar_k; T_i - Tbar_i]`` with ``dt_i = T_i / N_i``.
@@ -7,6 +8,7 @@ controls *and* of the durations: ``T_i <- clip(T_i + alpha kT_i + KTx_i dx_0^i, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,11 +23,12 @@ class Trajectory:
     X: list[np.ndarray]
     U: list[np.ndarray]
     T: np.ndarray
-    l: list[np.ndarray]
+    l: list[np.ndarray]  # noqa: E741  running costs
     g: list[np.ndarray]
-    h: list[np.ndarray]  # model inequalities then control bounds, (N, nh + nb)
+    h: list[np.ndarray]  # model inequalities (then control bounds if they are AL constraints)
     lf: np.ndarray
     te: list[np.ndarray]
+    bviol: list[float]  # control-bound violation per phase (0 with box handling: the rollout clips)
 
     def cost(self) -> float:
         return float(sum(float(np.sum(li)) for li in self.l) + float(np.sum(self.lf)))
@@ -46,45 +49,62 @@ class Multipliers:
     te: list[np.ndarray]
 
     def copy(self) -> Multipliers:
-        return Multipliers([a.copy() for a in self.eq], [a.copy() for a in self.ineq], [a.copy() for a in self.te])
+        return Multipliers(
+            [a.copy() for a in self.eq], [a.copy() for a in self.ineq], [a.copy() for a in self.te]
+        )
 
 
-def rollout(problem: Problem, ref: Trajectory | None, Xbar: list[np.ndarray], Ubar: list[np.ndarray],
-            Tbar: np.ndarray, gains: Gains, alpha: float) -> Trajectory | None:
+def rollout(
+    problem: Problem,
+    Xbar: list[np.ndarray],
+    Ubar: list[np.ndarray],
+    Tbar: np.ndarray,
+    gains: Gains,
+    alpha: float,
+    box: bool = True,
+) -> Trajectory | None:
     """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers."""
-    X, U, ls, gs, hs, lfs, tes = [], [], [], [], [], [], []
+    X, U, ls, gs, hs, lfs, tes, bv = [], [], [], [], [], [], [], []
     T = Tbar.copy()
     x0 = problem.x0
     for i, ph in enumerate(problem.phases):
         if i > 0:
             r = problem.resets[i - 1]
             x0 = X[-1][-1] if r is None else r(X[-1][-1])
-            if not np.all(np.isfinite(x0)):
+            if not math.isfinite(float(x0.sum())):
                 return None
         dx0 = x0 - Xbar[i][0]
         if ph.free:
             T[i] = min(max(Tbar[i] + alpha * gains.kT[i] + float(gains.KTx[i] @ dx0), ph.t_min), ph.t_max)
-        ro = ph.model.rollout(x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i],
-                              T[i] / ph.n_knots)
-        if not (np.all(np.isfinite(ro.X)) and np.all(np.isfinite(ro.U))):
+        lb, ub = (ph.u_lb, ph.u_ub) if box else (np.full(ph.nu, -np.inf), np.full(ph.nu, np.inf))
+        ro = ph.model.rollout(
+            x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i], T[i] / ph.n_knots, lb, ub
+        )
+        if not math.isfinite(float(ro.X.sum()) + float(ro.U.sum())):  # NaN/inf propagate into the sums
             return None
         X.append(ro.X)
         U.append(ro.U)
         ls.append(ro.l)
         gs.append(ro.g)
-        hs.append(np.concatenate([ro.h, ph.bound_residual(ro.U)], axis=1) if ph.nb else ro.h)
+        if ph.nb and not box:
+            br = ph.bound_residual(ro.U)
+            bv.append(max(float(br.max()), 0.0))
+            hs.append(np.concatenate([ro.h, br], axis=1))
+        else:  # with box handling the rollout clipped the controls: the bounds hold exactly
+            bv.append(0.0)
+            hs.append(ro.h)
         lfs.append(ro.lf)
         tes.append(ro.te)
-    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes)
+    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv)
 
 
 def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
     """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser)."""
     m = traj.cost()
-    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te):
+    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te, strict=False):
         if g.size:
             m += 0.5 * mu * (float(np.sum((lam + g / mu) ** 2)) - float(np.sum(lam**2)))
-    for h, lam in zip(traj.h, mult.ineq):
+    for h, lam in zip(traj.h, mult.ineq, strict=False):
         if h.size:
             m += 0.5 * mu * (float(np.sum(np.maximum(lam + h / mu, 0.0) ** 2)) - float(np.sum(lam**2)))
     return m
@@ -93,11 +113,13 @@ def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
 def violations(traj: Trajectory) -> tuple[float, float]:
     """``(max |g|, max [h]_+)`` over path and terminal equalities, path inequalities and control bounds."""
     eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] or [0.0])
-    ineq = max([float(np.max(h)) for h in traj.h if h.size] or [0.0])
+    ineq = max([float(np.max(h)) for h in traj.h if h.size] + traj.bviol + [0.0])
     return eq, max(ineq, 0.0)
 
 
 def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
     """``max |min(-h, lam_hat)|``: zero iff ``h <= 0``, ``lam_hat >= 0`` and ``lam_hat h = 0``."""
-    vals = [float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in) if h.size]
+    vals = [
+        float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in, strict=False) if h.size
+    ]
     return max(vals or [0.0])

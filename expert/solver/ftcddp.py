@@ -8,14 +8,24 @@ Outer loop (Algorithm 1) around
      maps, so a later phase's duration is eliminated before the earlier phase is processed;
   3. forward pass: nonlinear rollout with the feedback law, backtracking line search on the
      augmented-Lagrangian merit (the step scales the duration change too);
-  4. outer AL updates (bound-constrained-Lagrangian style): once the merit is stationary to ``omega``
-     the multipliers take their first-order update ``lam <- [lam + c/mu]`` and, if the violation did not
-     fall by ``feas_decrease``, the penalty parameter ``mu`` is decreased (the penalty ``1/mu`` grows).
+  4. outer AL updates, bound-constrained-Lagrangian (BCL) schedule: once the merit is stationary to
+     ``omega`` the multipliers take their first-order update ``lam <- [lam + c/mu]`` if the violation is
+     below ``eta``; otherwise the AL parameter ``mu`` is decreased (the penalty ``1/mu`` grows).
 
 Second-order terms: ``hessian="exact"`` (default) is full DDP -- the dynamics tensor ``f_zz`` contracted
 with ``V_x'``, the reset-map Hessian with ``V_x`` of the next phase and the constraint curvature weighted
 by the multiplier estimates are all included.  ``hessian="gauss_newton"`` (iLQR) drops exactly those
-three terms, on request only.  Control bounds are inequality constraints of the AL (not a box-QP).
+three terms.  In exact mode an iteration whose second-order terms make some ``Q_uu`` indefinite is
+redone in its Gauss-Newton form before any regularisation is added; this is a choice of Newton model,
+not of derivatives (those are always exact), and ``history[i].second_order`` records it per iteration.
+
+Control bounds (``Phase.u_lb/u_ub``): ``control_bounds="box"`` (default) solves the control part of the
+knot QP as a box-QP by projected Newton (as Crocoddyl's BoxDDP), with zero feedback rows for clamped
+controls, and the rollout clips the controls, so bounds hold exactly at every iterate;
+``control_bounds="al"`` treats them as AL inequalities like ``h``.
+
+Path constraints ``g``, ``h`` and the bounds are enforced at the running knots ``0..N-1`` of every phase,
+``terminal_eq`` at knot ``N`` of its phase.
 
 Stopping: ``|J_n - J_{n-1}| < tol_cost`` AND ``max(max|g|, max[h]_+) <= tol_feasibility`` AND
 ``KKT <= tol_stationarity`` where KKT is the larger of the exact gradient of the Lagrangian w.r.t. all
@@ -30,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .backward import al_stage_terms, backward_phase, eliminate_duration
+from .backward import al_stage_terms, assemble_stage, backward_phase, eliminate_duration, phase_end_value
 from .forward import Gains, Multipliers, Trajectory, complementarity, merit, rollout, violations
 from .problem import Problem
 from .result import IterationRecord, SolverResult, SolverStatus
@@ -45,22 +55,31 @@ class SolverOptions:
     tol_feasibility: float = 1e-6
     tol_stationarity: float = 1e-6
     hessian: str = "exact"  # "exact" (full DDP) or "gauss_newton" (iLQR)
-    mu0: float = 1e-1  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
+    control_bounds: str = "box"  # "box": box-QP in the backward pass + clipping; "al": AL inequalities
+    mu0: float = 1e-2  # initial AL parameter mu of Eq. (11-13); penalty weight is 1/mu
     mu_factor: float = 0.1
     mu_min: float = 1e-9
-    omega0: float = 1e-2  # inner (AL-merit) stationarity needed before the first multiplier update
-    omega_factor: float = 0.1
-    feas_decrease: float = 0.25  # required violation decrease between multiplier updates
-    reg0: float = 1e-9
-    reg_min: float = 1e-12
+    # bound-constrained-Lagrangian schedule (Conn-Gould-Toint, as in ProxDDP): inner tolerance
+    # omega = omega0 mu, feasibility target eta = eta0 mu^alpha_eta, tightened by mu^beta_eta on success
+    omega0: float = 1.0
+    bcl_eta0: float = 1.0
+    bcl_alpha_eta: float = 0.1
+    bcl_beta_eta: float = 0.9
+    max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
+    reg0: float = 0.0
+    reg_min: float = 1e-10
     reg_max: float = 1e10
     reg_factor: float = 10.0
     ls_c1: float = 1e-4
     ls_factor: float = 0.5
     ls_min_step: float = 1e-4
+    ls_small_step: float = 0.1  # accepted steps below this raise the regularisation
+    reg_bump: float = 1e-6
     verbose: bool = False
 
     def __post_init__(self) -> None:
+        if self.control_bounds not in ("box", "al"):
+            raise ValueError(f"SolverOptions.control_bounds: 'box' or 'al', got {self.control_bounds!r}")
         if self.hessian not in ("exact", "gauss_newton"):
             raise ValueError(f"SolverOptions.hessian: 'exact' or 'gauss_newton', got {self.hessian!r}")
         for name in ("tol_cost", "tol_feasibility", "tol_stationarity", "mu0", "mu_min"):
@@ -70,6 +89,11 @@ class SolverOptions:
             raise ValueError("SolverOptions.mu_factor: must be in (0, 1)")
         if self.max_iterations < 0:
             raise ValueError("SolverOptions.max_iterations: must be >= 0")
+
+
+_V0 = np.zeros(0)
+_EYE0 = np.zeros((0, 0))
+_H0 = np.zeros((0, 0, 0))
 
 
 @dataclass
@@ -96,13 +120,18 @@ class FTCDDP:
     def __init__(self, options: SolverOptions | None = None) -> None:
         self.options = options or SolverOptions()
 
+    def _nb_al(self, phase) -> int:
+        return phase.nb if self.options.control_bounds == "al" else 0
+
     # ------------------------------------------------------------------ initial guess
     def _initial(self, problem: Problem, init):
         phases = problem.phases
         T = problem.durations()
-        mult = Multipliers([np.zeros((p.n_knots, p.model.ng)) for p in phases],
-                           [np.zeros((p.n_knots, p.model.nh + p.nb)) for p in phases],
-                           [np.zeros(p.model.nte) for p in phases])
+        mult = Multipliers(
+            [np.zeros((p.n_knots, p.model.ng)) for p in phases],
+            [np.zeros((p.n_knots, p.model.nh + self._nb_al(p))) for p in phases],
+            [np.zeros(p.model.nte) for p in phases],
+        )
         mu = self.options.mu0
         Xbar = [np.zeros((p.n_knots + 1, p.nx)) for p in phases]
         K = [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in phases]
@@ -112,22 +141,39 @@ class FTCDDP:
             if len(init.us) != len(phases):
                 raise ValueError(f"init.us: result has {len(init.us)} phases, problem has {len(phases)}")
             U = [_check_array(init.us[i], (p.n_knots, p.nu), f"init.us[{i}]") for i, p in enumerate(phases)]
-            Xbar = [_check_array(init.xs[i], (p.n_knots + 1, p.nx), f"init.xs[{i}]") for i, p in enumerate(phases)]
-            K = [_check_array(init.K[i], (p.n_knots, p.nu, p.nx + 1), f"init.K[{i}]") for i, p in enumerate(phases)]
-            T = np.array([min(max(float(d), p.t_min), p.t_max) if p.free else p.duration
-                          for d, p in zip(_check_array(init.durations, (len(phases),), "init.durations"), phases)])
-            for i, p in enumerate(phases):
-                mult.eq[i] = _check_array(init.eq_multipliers[i], mult.eq[i].shape, f"init.eq_multipliers[{i}]")
-                mult.ineq[i] = _check_array(init.ineq_multipliers[i], mult.ineq[i].shape,
-                                            f"init.ineq_multipliers[{i}]")
-                mult.te[i] = _check_array(init.terminal_multipliers[i], mult.te[i].shape,
-                                          f"init.terminal_multipliers[{i}]")
+            Xbar = [
+                _check_array(init.xs[i], (p.n_knots + 1, p.nx), f"init.xs[{i}]") for i, p in enumerate(phases)
+            ]
+            K = [
+                _check_array(init.K[i], (p.n_knots, p.nu, p.nx + 1), f"init.K[{i}]")
+                for i, p in enumerate(phases)
+            ]
+            T = np.array(
+                [
+                    min(max(float(d), p.t_min), p.t_max) if p.free else p.duration
+                    for d, p in zip(
+                        _check_array(init.durations, (len(phases),), "init.durations"), phases, strict=False
+                    )
+                ]
+            )
+            for i in range(len(phases)):
+                mult.eq[i] = _check_array(
+                    init.eq_multipliers[i], mult.eq[i].shape, f"init.eq_multipliers[{i}]"
+                )
+                mult.ineq[i] = _check_array(
+                    init.ineq_multipliers[i], mult.ineq[i].shape, f"init.ineq_multipliers[{i}]"
+                )
+                mult.te[i] = _check_array(
+                    init.terminal_multipliers[i], mult.te[i].shape, f"init.terminal_multipliers[{i}]"
+                )
             mu = max(float(init.penalty), self.options.mu_min)
         else:
             try:
                 Xg, Ug = init
             except (TypeError, ValueError):
-                raise ValueError("init: expected None, a SolverResult or a tuple (X, U) of per-phase lists") from None
+                raise ValueError(
+                    "init: expected None, a SolverResult or a tuple (X, U) of per-phase lists"
+                ) from None
             if len(Ug) != len(phases) or (Xg is not None and len(Xg) != len(phases)):
                 raise ValueError(f"init: expected per-phase lists of length {len(phases)}")
             U = [_check_array(Ug[i], (p.n_knots, p.nu), f"init U[{i}]") for i, p in enumerate(phases)]
@@ -135,17 +181,21 @@ class FTCDDP:
                 # single shooting: X is validated; the first rollout is open loop from x0
                 for i, p in enumerate(phases):
                     _check_array(Xg[i], (p.n_knots + 1, p.nx), f"init X[{i}]")
-        gains = Gains(k=[np.zeros((p.n_knots, p.nu)) for p in phases], K=K, kT=np.zeros(len(phases)),
-                      KTx=[np.zeros(p.nx) for p in phases])
-        traj = rollout(problem, None, Xbar, U, T, gains, 0.0)
+        gains = Gains(
+            k=[np.zeros((p.n_knots, p.nu)) for p in phases],
+            K=K,
+            kT=np.zeros(len(phases)),
+            KTx=[np.zeros(p.nx) for p in phases],
+        )
+        traj = rollout(problem, Xbar, U, T, gains, 0.0, self.options.control_bounds == "box")
         if traj is None:
             raise ValueError("init: the initial rollout is not finite (NaN/inf states)")
         return traj, mult, mu
 
     # ------------------------------------------------------------------ backward pass
-    def _backward(self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float,
-                  reg: float) -> _Backward | None:
-        second = self.options.hessian == "exact"
+    def _backward(
+        self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float, reg: float, second: bool
+    ) -> _Backward | None:
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -162,59 +212,113 @@ class FTCDDP:
             v_in = mult.ineq[i] + traj.h[i] / mu
             w_in = np.maximum(v_in[:, :nh], 0.0)
             w_eq = mult.eq[i] + traj.g[i] / mu
-            d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
-            hz = d.hz
-            if ph.nb:
-                hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
-            Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz,
-                                                         mult.eq[i], mult.ineq[i], mu)
-            # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
+            if not second:  # Gauss-Newton: no constraint curvature either
+                w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             s = 1.0 / N
-            fz = d.fz
-            fz[:, :, nx] *= s
-            Lz[:, nx] *= s
-            Lzz[:, nx, :] *= s
-            Lzz[:, :, nx] *= s
-            if second:
-                fzz = d.fzz
-                fzz[:, :, nx, :] *= s
-                fzz[:, :, :, nx] *= s
-            else:
-                fzz = np.zeros((1, 1, 1, 1))
+            nb_al = self._nb_al(ph)
+            if hasattr(m, "calc_diff_raw"):  # compiled path: AL terms and dt -> T scaling in one pass
+                raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
+                hz_extra = ph.bound_jacobian() if nb_al else np.zeros((0, nx + 1 + m.nu))
+                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i] = assemble_stage(
+                    raw,
+                    *off[:5],
+                    max(off[5], 0),
+                    nx,
+                    m.nu,
+                    m.ng,
+                    nh,
+                    traj.g[i],
+                    traj.h[i],
+                    hz_extra,
+                    mult.eq[i],
+                    mult.ineq[i],
+                    mu,
+                    s,
+                    off[5] >= 0,
+                )
+                use_fzz = second and off[5] >= 0
+            else:  # any ActionModel: the same terms in numpy
+                d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
+                hz = d.hz
+                if nb_al:
+                    hz = np.concatenate(
+                        [hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1
+                    )
+                Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(
+                    d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz, mult.eq[i], mult.ineq[i], mu
+                )
+                # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
+                fz = d.fz
+                fz[:, :, nx] *= s
+                Lz[:, nx] *= s
+                Lzz[:, nx, :] *= s
+                Lzz[:, :, nx] *= s
+                use_fzz = second and d.fzz is not None
+                if use_fzz:
+                    fzz = d.fzz
+                    fzz[:, :, nx, :] *= s
+                    fzz[:, :, :, nx] *= s
+                else:
+                    fzz = np.zeros((1, 1, 1, 1))
             # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
-            lh_te[i] = mult.te[i] + traj.te[i] / mu
-            td = m.terminal_diff(traj.X[i][-1], dt, lh_te[i])
-            Vy = td.lfy.copy()
-            Vyy = td.lfyy.copy()
-            if m.nte:
-                Vy += td.tey.T @ lh_te[i]
-                Vyy += td.tey.T @ td.tey / mu
-            Vy[nx] *= s
-            Vyy[nx, :] *= s
-            Vyy[:, nx] *= s
-            p = Vy.copy()
-            if i < n - 1:
+            lam_te_w = mult.te[i] + traj.te[i] / mu
+            td = m.terminal_diff(traj.X[i][-1], dt, lam_te_w if second else np.zeros_like(lam_te_w))
+            has_next = i < n - 1
+            J = H = _EYE0
+            use_H = False
+            if has_next:
                 r = problem.resets[i]
                 if r is None:
-                    Vy[:nx] += Vx0
-                    Vyy[:nx, :nx] += Vxx0
-                    p[:nx] += px0
+                    J = np.eye(nx)
                 else:
-                    _, J, H = r.diff(traj.X[i][-1], second)
-                    Vy[:nx] += J.T @ Vx0
-                    Vyy[:nx, :nx] += J.T @ Vxx0 @ J
+                    _, J, Hr = r.diff(traj.X[i][-1], second)
                     if second:
-                        Vyy[:nx, :nx] += np.einsum("j,jab->ab", Vx0, H)
-                    p[:nx] += J.T @ px0
+                        H, use_H = Hr, True
+            Vy, Vyy, p, lh_te[i] = phase_end_value(
+                td.lfy,
+                td.lfyy,
+                td.te,
+                td.tey,
+                mult.te[i],
+                mu,
+                s,
+                has_next,
+                J,
+                H if use_H else _H0,
+                use_H,
+                Vx0 if has_next else _V0,
+                Vxx0 if has_next else _EYE0,
+                px0 if has_next else _V0,
+            )
             k = np.zeros((N, m.nu))
             K = np.zeros((N, m.nu, ny))
-            fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(np.ascontiguousarray(fz), Lz, np.ascontiguousarray(Lzz),
-                                                             np.ascontiguousarray(fzz), second, Vy,
-                                                             np.ascontiguousarray(Vyy), p, reg, m.nu, k, K)
+            has_box = ph.nb > 0 and self.options.control_bounds == "box"
+            if has_box:
+                lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
+            else:
+                lo = hi = np.zeros((1, 1))
+            fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(
+                np.ascontiguousarray(fz),
+                Lz,
+                np.ascontiguousarray(Lzz),
+                np.ascontiguousarray(fzz),
+                use_fzz,
+                Vy,
+                np.ascontiguousarray(Vyy),
+                p,
+                reg,
+                m.nu,
+                k,
+                K,
+                lo,
+                hi,
+                has_box,
+            )
             if fail >= 0:
                 return None
-            kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max,
-                                                               ph.free, reg)
+            kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(
+                Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max, ph.free, reg
+            )
             px0 = p0[:nx]
             gmax = max(gmax, gm)
             if ph.free:
@@ -236,17 +340,21 @@ class FTCDDP:
         if o.hessian == "exact":
             for i, r in enumerate(problem.resets):
                 if r is not None and not r.has_hessian:
-                    raise ValueError(f"Problem.resets[{i}] ('{r.name}'): no hess given; exact DDP needs it "
-                                     "(or use SolverOptions(hessian='gauss_newton'))")
+                    raise ValueError(
+                        f"Problem.resets[{i}] ('{r.name}'): no hess given; exact DDP needs it "
+                        "(or use SolverOptions(hessian='gauss_newton'))"
+                    )
         t0 = time.perf_counter()
         traj, mult, mu = self._initial(problem, init)
-        constrained = any(p.model.ng or p.model.nh or p.nb or p.model.nte for p in problem.phases)
+        constrained = any(p.model.ng or p.model.nh or self._nb_al(p) or p.model.nte for p in problem.phases)
         reg = o.reg0
-        omega = o.omega0 if init is None or not isinstance(init, SolverResult) else o.tol_stationarity
+        eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
+        omega = o.omega0 * mu
         J_prev = np.inf
         phi = merit(traj, mult, mu)
-        feas_ref = np.inf
         stalled_updates = 0
+        inner_its = 0
+        box = o.control_bounds == "box"
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
         bw = None
@@ -255,11 +363,17 @@ class FTCDDP:
         kkt = np.inf
         while True:
             # backward pass with increasing regularisation until every Q_uu is positive definite
+            # (full DDP falls back to its Gauss-Newton part for this iteration when the second-order
+            # terms make some Q_uu indefinite; recorded in the history as second_order=False)
             bw = None
             while bw is None:
-                bw = self._backward(problem, traj, mult, mu, reg)
+                second = o.hessian == "exact"
+                bw = self._backward(problem, traj, mult, mu, reg, second)
+                if bw is None and second:
+                    second = False
+                    bw = self._backward(problem, traj, mult, mu, reg, second)
                 if bw is None:
-                    reg = max(reg * o.reg_factor, 1e-8)
+                    reg = max(reg * o.reg_factor, o.reg_bump)
                     if reg > o.reg_max:
                         break
             if bw is None:
@@ -270,34 +384,63 @@ class FTCDDP:
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
             J = traj.cost()
-            history.append(IterationRecord(it, J, phi, feas, kkt, alpha, 1.0 / mu, reg, traj.T.copy(),
-                                           time.perf_counter() - t0))
+            history.append(
+                IterationRecord(
+                    it,
+                    J,
+                    phi,
+                    feas,
+                    kkt,
+                    alpha,
+                    1.0 / mu,
+                    reg,
+                    second,
+                    traj.T.copy(),
+                    time.perf_counter() - t0,
+                )
+            )
             if o.verbose:
-                print(f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
-                      f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} T={np.array2string(traj.T, precision=5)}")
+                print(
+                    f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
+                    f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} 2nd={int(second)} "
+                    f"T={np.array2string(traj.T, precision=5)}"
+                )
             if not np.isfinite(J):
                 status, message = SolverStatus.DIVERGED, "cost is not finite"
                 break
             if abs(J - J_prev) < o.tol_cost and feas <= o.tol_feasibility and kkt <= o.tol_stationarity:
-                status, message = SolverStatus.CONVERGED, (
-                    f"|dJ|={abs(J - J_prev):.1e} < {o.tol_cost:g}, feasibility {feas:.1e}, KKT {kkt:.1e}")
+                status, message = (
+                    SolverStatus.CONVERGED,
+                    (f"|dJ|={abs(J - J_prev):.1e} < {o.tol_cost:g}, feasibility {feas:.1e}, KKT {kkt:.1e}"),
+                )
                 break
             if it >= o.max_iterations:
                 break
             # outer AL update once the merit is stationary enough (Algorithm 1 / Eq. 11-13 duals)
-            if constrained and bw.grad_max <= max(omega, o.tol_stationarity) and \
-                    (feas > o.tol_feasibility or comp > o.tol_stationarity):
-                if feas > o.feas_decrease * feas_ref and feas > o.tol_feasibility:
+            inner_done = bw.grad_max <= max(omega, o.tol_stationarity) or inner_its >= o.max_inner_iterations
+            if constrained and inner_done and (feas > o.tol_feasibility or comp > o.tol_stationarity):
+                inner_its = 0
+                if feas <= max(eta, o.tol_feasibility):
+                    # BCL: constraints good enough for this penalty -> first-order multiplier update
+                    mult = bw.lam_hat
+                    eta = max(eta * mu**o.bcl_beta_eta, o.tol_feasibility)
+                    omega = max(omega * mu, o.tol_stationarity)
+                else:
+                    # BCL: not feasible enough -> stronger penalty, looser targets
                     if mu <= o.mu_min:
                         stalled_updates += 1
                         if stalled_updates >= 5:
-                            status, message = SolverStatus.INFEASIBLE, (
-                                f"violation {feas:.2e} does not decrease at the largest penalty 1/mu={1 / mu:.1e}")
+                            status, message = (
+                                SolverStatus.INFEASIBLE,
+                                (
+                                    f"violation {feas:.2e} does not decrease at the largest penalty "
+                                    f"1/mu={1 / mu:.1e}"
+                                ),
+                            )
                             break
                     mu = max(mu * o.mu_factor, o.mu_min)
-                mult = bw.lam_hat
-                feas_ref = feas
-                omega = max(omega * o.omega_factor, o.tol_stationarity)
+                    eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
+                    omega = o.omega0 * mu
                 phi = merit(traj, mult, mu)
                 it += 1
                 alpha = 0.0
@@ -305,36 +448,60 @@ class FTCDDP:
             # forward pass: backtracking line search on the AL merit (step scales the durations too)
             alpha = 1.0
             accepted = None
+            inner_its += 1
             while alpha >= o.ls_min_step:
-                cand = rollout(problem, traj, traj.X, traj.U, traj.T, bw.gains, alpha)
+                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box)
                 if cand is not None:
                     phi_c = merit(cand, mult, mu)
                     expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
-                    if np.isfinite(phi_c) and (phi_c - phi <= o.ls_c1 * min(expected, 0.0)
-                                               or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
+                    if np.isfinite(phi_c) and (
+                        phi_c - phi <= o.ls_c1 * min(expected, 0.0)
+                        or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))
+                    ):
                         accepted = (cand, phi_c)
                         break
                 alpha *= o.ls_factor
             it += 1
             if accepted is None:
                 alpha = 0.0
-                reg = max(reg * o.reg_factor, 1e-8)
+                reg = max(reg * o.reg_factor, o.reg_bump)
                 if reg > o.reg_max:
                     status, message = SolverStatus.DIVERGED, "line search failed at maximal regularisation"
                     break
                 continue
             J_prev = J
             traj, phi = accepted
-            reg = max(reg / o.reg_factor, o.reg_min)
+            # Levenberg-Marquardt schedule: trust the quadratic model more after full steps, less after
+            # strongly damped ones (the AL's active set changed along the step)
+            if alpha >= 0.5:
+                reg = reg / o.reg_factor if reg / o.reg_factor >= o.reg_min else 0.0
+            elif alpha < o.ls_small_step:
+                reg = max(reg * o.reg_factor, o.reg_bump)
         eq_v, in_v = violations(traj)
         gains = bw.gains if bw is not None else None
         n = problem.n_phases
-        return SolverResult(
-            status=status, message=message, xs=traj.X, us=traj.U,
-            k=gains.k if gains else [np.zeros((p.n_knots, p.nu)) for p in problem.phases],
-            K=gains.K if gains else [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in problem.phases],
-            durations=traj.T.copy(),
-            eq_multipliers=bw.lam_hat.eq if bw else mult.eq, ineq_multipliers=bw.lam_hat.ineq if bw else mult.ineq,
-            terminal_multipliers=bw.lam_hat.te if bw else mult.te, cost=traj.cost(), max_eq_violation=eq_v,
-            max_ineq_violation=in_v, stationarity=float(kkt), iterations=it,
-            solve_time_s=time.perf_counter() - t0, penalty=mu, history=history) if n else None
+        return (
+            SolverResult(
+                status=status,
+                message=message,
+                xs=traj.X,
+                us=traj.U,
+                k=gains.k if gains else [np.zeros((p.n_knots, p.nu)) for p in problem.phases],
+                K=gains.K if gains else [np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in problem.phases],
+                duration_gains=gains.KTx if gains else [np.zeros(p.nx) for p in problem.phases],
+                durations=traj.T.copy(),
+                eq_multipliers=bw.lam_hat.eq if bw else mult.eq,
+                ineq_multipliers=bw.lam_hat.ineq if bw else mult.ineq,
+                terminal_multipliers=bw.lam_hat.te if bw else mult.te,
+                cost=traj.cost(),
+                max_eq_violation=eq_v,
+                max_ineq_violation=in_v,
+                stationarity=float(kkt),
+                iterations=it,
+                solve_time_s=time.perf_counter() - t0,
+                penalty=mu,
+                history=history,
+            )
+            if n
+            else None
+        )
