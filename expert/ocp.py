@@ -424,7 +424,11 @@ def to_solver_problem(ocp: TaskOCP, durations: list[float] | None = None):
                 u_ub=ph.u_ub,
             )
         )
-    resets = [None if r is None else ResetMap(x=r[0], x_plus=r[1], name=r[2]) for r in ocp.resets]
+    # ``ocp.resets[i]`` is the map *entering* phase i (resets[0] is None); the solver's ``resets[i]``
+    # maps the end of phase i to the start of phase i+1: shift by one.
+    if ocp.resets[0] is not None:
+        raise ValueError("TaskOCP.resets[0] must be None: nothing precedes the first phase")
+    resets = [None if r is None else ResetMap(x=r[0], x_plus=r[1], name=r[2]) for r in ocp.resets[1:]]
     return Problem(ocp.x0, phases=phases, resets=resets)
 
 
