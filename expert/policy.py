@@ -138,8 +138,8 @@ class ExpertPolicy:
                  closing_gain: float = 30.0, max_closing_spin: float = 20.0, max_upward_spin: float = 15.0,
                  max_tilt: float = 1.0, skim_height: float = 0.001, roll_height: float = 0.003,
                  slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
-                 strike_time_constant: float = 0.015,
-                 final_duration: tuple[float, float] = (0.12, 0.25)) -> None:
+                 strike_time_constant: float = 0.015, braking_decel: float = 400.0,
+                 final_duration: tuple[float, float] = (0.03, 0.25)) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -166,6 +166,7 @@ class ExpertPolicy:
         self.max_slide_speed = max_slide_speed
         self.strike_time_constant = strike_time_constant
         self.final_duration = final_duration
+        self.braking_decel = braking_decel
         self.strategy = u.task.strategy
         self.target_attitude = u.target_attitude
         obj = object_name
@@ -182,6 +183,12 @@ class ExpertPolicy:
         self._palm_thickness = body.palm.thickness
         self._palm_length = body.palm.length
         self._clearance = body.palm.clearance
+        # the velocity references the servos integrate are clamped to the actuators' ctrlrange (the palm
+        # spin to 12 rad/s although the action scale says 20): the dead-reckoned reference clamps too
+        m = u.model
+        ids = [m.actuator(f"{j}_pos").id for j in ("palm_x", "palm_z", "palm_rot")]
+        self._v_lo = np.maximum(m.actuator_ctrlrange[ids, 0], -self.scale)
+        self._v_hi = np.minimum(m.actuator_ctrlrange[ids, 1], self.scale)
         self.latencies_s: list[float] = []
         self._reset_state()
 
@@ -194,6 +201,20 @@ class ExpertPolicy:
         self._dx = 0.0
         self._start_offset = np.zeros(3)
         self._last_t = -1.0
+        self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what we commanded)
+        self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
+        self._ref_n = 0
+
+    def _reference(self, obs: np.ndarray) -> np.ndarray:
+        """The servo reference: the integral of our own (clamped) velocity commands, its offset from the
+        observed ``pose + servo error`` averaged over the episode, so observation noise does not jitter
+        the reference (0.5 mm of noise on a 1 mm skim puts the palm on the table)."""
+        obs_ref = np.asarray(obs[0:3], float) + np.asarray(obs[18:21], float)
+        if self._ref_dr is None:
+            self._ref_dr = obs_ref.copy()
+        self._ref_n += 1
+        self._ref_bias += (obs_ref - self._ref_dr - self._ref_bias) / self._ref_n
+        return self._ref_dr + self._ref_bias
 
     def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
         """New episode: shift the plan to the observed object, note the palm's start offset."""
@@ -209,9 +230,11 @@ class ExpertPolicy:
         if t < self._last_t - 1e-9:  # a new episode we were not told about (SB3 predict)
             self.reset(obs)
         self._last_t = t
+        self._ref = self._reference(obs)
         target = self._target(obs, t)
-        ref = np.asarray(obs[0:3], float) + np.asarray(obs[18:21], float)
-        v = (target - ref) / self.dt
+        v = np.clip((target - self._ref) / self.dt, self._v_lo, self._v_hi)
+        if self._ref_dr is not None:
+            self._ref_dr = self._ref_dr + v * self.dt
         a = np.clip(v / self.scale, -1.0, 1.0)
         if self.n_act == 4:
             a = np.append(a, 1.0 if self._mode == 2 else -1.0)
@@ -230,7 +253,7 @@ class ExpertPolicy:
         phi = wrap_angle(float(obs[8]) - float(obs[2]))
         if self._mode == 1 and abs(phi) < self.landing_tol:
             self._mode, self._t_land = 2, t
-            ref = np.asarray(obs[0:3], float) + obs[18:21]
+            ref = self._ref
             # the object's spin is the landing spin both bodies share (they were matched)
             self._land_state = (float(ref[2]), float(obs[11]))
             self._land_palm = (float(ref[0]), float(ref[1]), float(obs[3]))
@@ -271,10 +294,12 @@ class ExpertPolicy:
         """Rolling: palm spin = observed object spin + closing speed of the relative angle; palm x
         velocity relaxes from the impact velocity to the object's, minus a slide that brings the object's
         centroid ``slide_target`` onto the palm; the top leading edge is held still while tilting."""
-        ref = np.asarray(obs[0:3], float) + obs[18:21]
+        ref = self._ref
         w_o = float(obs[11])
         g_o_next = float(obs[8]) + w_o * self.dt
         w_r = min(w_o + self._closing_speed(phi), self.max_upward_spin)
+        # braking curve: spin down only as fast as the palm can still stop at the final attitude
+        w_r = max(w_r, -math.sqrt(2.0 * self.braking_decel * max(ref[2] - self.target_attitude, 0.0)))
         g_r = min(ref[2] + w_r * self.dt, self.max_tilt, g_o_next)
         tc = t_next - self._t_contact
         vx_f = float(obs[9]) - min(self.slide_gain * max(self.slide_target - float(obs[12]), 0.0),
