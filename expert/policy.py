@@ -139,7 +139,8 @@ class ExpertPolicy:
                  max_tilt: float = 1.0, skim_height: float = 0.001, roll_height: float = 0.003,
                  slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
                  strike_time_constant: float = 0.015, braking_decel: float = 400.0,
-                 final_duration: tuple[float, float] = (0.03, 0.25)) -> None:
+                 final_duration: tuple[float, float] = (0.03, 0.25), gap_gain: float = 10.0,
+                 gap_speed: float = 0.5) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -167,6 +168,10 @@ class ExpertPolicy:
         self.strike_time_constant = strike_time_constant
         self.final_duration = final_duration
         self.braking_decel = braking_decel
+        self.gap_gain = gap_gain
+        self.gap_speed = gap_speed
+        self._obj_len = float(u.nominal_params.object.length)
+        self._obj_th = float(u.nominal_params.object.thickness)
         self.strategy = u.task.strategy
         self.target_attitude = u.target_attitude
         obj = object_name
@@ -222,6 +227,8 @@ class ExpertPolicy:
         self._dx = float(obs[6]) - self.plan.object_x0
         self._start_offset = np.asarray(obs[0:3], float) - (self.plan.palm_start + [self._dx, 0.0, 0.0])
         self._last_t = float(obs[24]) * self.t_max
+        if info and "object_length" in info:  # privileged: the episode's true object size (env info)
+            self._obj_len, self._obj_th = float(info["object_length"]), float(info["object_thickness"])
 
     # ------------------------------------------------------------------ control
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
@@ -307,8 +314,30 @@ class ExpertPolicy:
         vx = vx_f + (self._v_impact - vx_f) * math.exp(-tc / self.strike_time_constant)
         th = self._palm_thickness
         x_r = ref[0] + vx * self.dt + th * (math.sin(g_r) - math.sin(ref[2]))
-        z_r = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
-        return np.array([x_r, z_r, g_r])
+        z_floor = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
+        z_r = z_floor
+        if self.gap_gain > 0.0 and obs[22] < 0.5:  # object off the table: close the gap to its lowest corner
+            x_r, z_r = self._close_gap(obs, x_r, z_r, g_r, th)
+        return np.array([x_r, max(z_r, z_floor), g_r])
+
+    def _close_gap(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float,
+                   th: float) -> tuple[float, float]:
+        """Move the palm target along its normal so that the gap between its top surface and the object's
+        lowest corner (predicted one step ahead, ballistic) shrinks at ``gap_gain`` · gap, at most
+        ``gap_speed``: a flying object is met rather than left to fall onto the palm."""
+        dt = self.dt
+        g_o = float(obs[8]) + float(obs[11]) * dt
+        cx = float(obs[6]) + float(obs[9]) * dt
+        cz = float(obs[7]) + float(obs[10]) * dt - 0.5 * 9.81 * dt * dt
+        co, so = math.cos(g_o), math.sin(g_o)
+        nx, nz = -math.sin(g_r), math.cos(g_r)
+        a, b = 0.5 * self._obj_len, 0.5 * self._obj_th
+        h = min((cx + sx * a * co - sy * b * so - x_r) * nx + (cz + sx * a * so + sy * b * co - z_r) * nz
+                for sx in (-1, 1) for sy in (-1, 1)) - th
+        h_now = float(obs[13]) - th - b * math.cos(float(obs[14])) - a * abs(math.sin(float(obs[14])))
+        h_des = max(h_now - min(self.gap_gain * max(h_now, 0.0), self.gap_speed) * dt, 0.0)
+        d = h - h_des
+        return x_r + nx * d, z_r + nz * d
 
     def _final_target(self, obs: np.ndarray, tau: float) -> np.ndarray:
         """Catch/grasp: a quintic from the observed landing state (γ_L, ω_L) to Table I's final attitude
