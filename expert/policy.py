@@ -13,24 +13,36 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
   closing speed of the relative angle φ = γ_o − γ_r: c = √(2 a (φ − φ₀)) below a knee (constant
   relative deceleration a = ``closing_decel``, so |φ̇| ≈ 1.4 rad/s where the env measures the landing
   spin, φ = 0.05), linear with gain ``closing_gain`` above it, capped; ω_r ≤ ``max_upward_spin``,
-  γ_r ≤ min(``max_tilt``, predicted γ_o). The palm's x velocity relaxes (time constant
-  ``strike_time_constant``) from the impact velocity to the object's, minus a slide speed
-  ``slide_gain`` · (``slide_target`` − centroid's palm-frame x) that brings the object onto the palm;
-  x is corrected by th·Δsin γ_r so the top leading edge does not push the object while tilting;
-  z keeps the rear and the leading edge off the table (``roll_height``);
+  γ_r ≤ min(``max_tilt``, predicted γ_o), and a braking curve ω_r ≥ −√(2 ``braking_decel`` (γ_r − γ_f))
+  so the palm can always stop at the final attitude with its rear off the table. The palm's x velocity
+  relaxes (time constant ``strike_time_constant``) from the impact velocity to the object's, minus a
+  slide speed ``slide_gain`` · (``slide_target`` − centroid's palm-frame x) that brings the object
+  onto the palm; x is corrected by th·Δsin γ_r so the top leading edge does not push the object while tilting;
+  z keeps the rear and the leading edge off the table (``roll_height``); while the object is off the
+  table the palm target also moves along the palm normal so that the gap to the object's lowest
+  corner (predicted one step ahead, ballistically) shrinks at ``gap_gain`` · gap (≤ ``gap_speed``):
+  a flying object is met instead of dropping onto the palm (and the env's angle-only landing is not
+  taken while the object floats centimetres above the palm);
 * catch/grasp (|φ| < ``landing_tol``) — a quintic from the observed landing state (γ_L = palm angle,
   ω_L = object spin, which the two share after a matched landing) to Table I's final attitude at rest
-  over T = 2 (γ_f − γ_L)/ω_L clipped to ``final_duration``; the palm's x velocity is brought to rest
-  over the same T. Strategy II closes the finger at landing.
+  over T = 2 (γ_f − γ_L)/ω_L (the constant-deceleration time, for which the quintic is monotone: no
+  overshoot of the rear into the table) clipped to ``final_duration``; the palm's x velocity is brought
+  to rest over the same T. Strategy II closes the finger at landing.
 
 Each control step the servo reference is moved exactly onto the target pose (``v = (p* − ref)/Δt``,
-``ref`` = palm pose + servo error, both observed). ``feedback=False`` gives the open-loop baseline:
-the plan replayed on its own clock from t = 0.
+clamped to the actuators' ctrlrange — the palm spin to 12 rad/s). ``ref`` is dead-reckoned: the
+integral of our own clamped commands plus the running mean of its offset from the observed ``pose +
+servo error`` (with 0.5 mm of observation noise, using the observation directly jitters a 1 mm skim
+into the table). ``feedback=False`` gives the open-loop baseline: the plan replayed on its own clock
+from t = 0 (through the same dead-reckoned reference).
 
-Measured (see README/the report): nominal CatchLow succeeds; the law is very sensitive to the
-strike's outcome and does not yet meet the issue's targets on the other ids or under randomisation.
+Measured (benchmarks/results/expert_policy.md): nominal CatchLow and CatchExp succeed (deterministic
+scenes; CatchExp is a narrow tuning point of ``gap_gain``); under ``randomization="default"`` a few
+episodes of CatchLow/CatchExp succeed; CatchHigh cannot (the strike spins the object at ≈ 16.7 rad/s,
+above the palm's 12 rad/s); the grasp ids land hard.
 
-Everything is computed from the observation (so SB3's ``predict(obs)`` works).
+Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
+and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
 """
 
 from __future__ import annotations

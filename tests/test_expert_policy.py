@@ -1,7 +1,9 @@
 """The expert policy in the MuJoCo envs: what it achieves today (nominal scene, seeded).
 
-Measured, not aspirational: the feedback law catches the nominal CatchLow episode softly; GraspLow
-is not caught yet (the object tips onto the table beside the palm), which the xfail records.
+Measured, not aspirational: the feedback law catches the nominal CatchLow and CatchExp episodes softly
+(the nominal scene is deterministic, so each is one episode; CatchExp is a narrow tuning point of the
+gap-closing gain); GraspLow is not grasped yet (hard landing), which the xfail records. Under
+``randomization="default"`` success is rare (see benchmarks/results/expert_policy.md): not tested here.
 """
 
 import gymnasium as gym
@@ -30,7 +32,17 @@ def test_open_loop_replay_does_not_catch_nominal_catch_low(catch_low):
     assert not res.success
 
 
-@pytest.mark.xfail(strict=True, reason="the feedback law does not catch GraspLow yet (fell_on_table)")
+def test_expert_catches_nominal_catch_exp_softly():
+    env = gym.make("dyngrasp/CatchExp-v0")
+    try:
+        res = run_episode(env, ExpertPolicy(env), seed=0)
+    finally:
+        env.close()
+    assert res.success, res
+    assert res.landing_spin is not None and res.landing_spin < 2.0
+
+
+@pytest.mark.xfail(strict=True, reason="the feedback law does not grasp GraspLow yet (hard_landing)")
 def test_expert_grasps_nominal_grasp_low():
     env = gym.make("dyngrasp/GraspLow-v0")
     try:
