@@ -13,24 +13,36 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
   closing speed of the relative angle φ = γ_o − γ_r: c = √(2 a (φ − φ₀)) below a knee (constant
   relative deceleration a = ``closing_decel``, so |φ̇| ≈ 1.4 rad/s where the env measures the landing
   spin, φ = 0.05), linear with gain ``closing_gain`` above it, capped; ω_r ≤ ``max_upward_spin``,
-  γ_r ≤ min(``max_tilt``, predicted γ_o). The palm's x velocity relaxes (time constant
-  ``strike_time_constant``) from the impact velocity to the object's, minus a slide speed
-  ``slide_gain`` · (``slide_target`` − centroid's palm-frame x) that brings the object onto the palm;
-  x is corrected by th·Δsin γ_r so the top leading edge does not push the object while tilting;
-  z keeps the rear and the leading edge off the table (``roll_height``);
+  γ_r ≤ min(``max_tilt``, predicted γ_o), and a braking curve ω_r ≥ −√(2 ``braking_decel`` (γ_r − γ_f))
+  so the palm can always stop at the final attitude with its rear off the table. The palm's x velocity
+  relaxes (time constant ``strike_time_constant``) from the impact velocity to the object's, minus a
+  slide speed ``slide_gain`` · (``slide_target`` − centroid's palm-frame x) that brings the object
+  onto the palm; x is corrected by th·Δsin γ_r so the top leading edge does not push the object while tilting;
+  z keeps the rear and the leading edge off the table (``roll_height``); while the object is off the
+  table the palm target also moves along the palm normal so that the gap to the object's lowest
+  corner (predicted one step ahead, ballistically) shrinks at ``gap_gain`` · gap (≤ ``gap_speed``):
+  a flying object is met instead of dropping onto the palm (and the env's angle-only landing is not
+  taken while the object floats centimetres above the palm);
 * catch/grasp (|φ| < ``landing_tol``) — a quintic from the observed landing state (γ_L = palm angle,
   ω_L = object spin, which the two share after a matched landing) to Table I's final attitude at rest
-  over T = 2 (γ_f − γ_L)/ω_L clipped to ``final_duration``; the palm's x velocity is brought to rest
-  over the same T. Strategy II closes the finger at landing.
+  over T = 2 (γ_f − γ_L)/ω_L (the constant-deceleration time, for which the quintic is monotone: no
+  overshoot of the rear into the table) clipped to ``final_duration``; the palm's x velocity is brought
+  to rest over the same T. Strategy II closes the finger at landing.
 
 Each control step the servo reference is moved exactly onto the target pose (``v = (p* − ref)/Δt``,
-``ref`` = palm pose + servo error, both observed). ``feedback=False`` gives the open-loop baseline:
-the plan replayed on its own clock from t = 0.
+clamped to the actuators' ctrlrange — the palm spin to 12 rad/s). ``ref`` is dead-reckoned: the
+integral of our own clamped commands plus the running mean of its offset from the observed ``pose +
+servo error`` (with 0.5 mm of observation noise, using the observation directly jitters a 1 mm skim
+into the table). ``feedback=False`` gives the open-loop baseline: the plan replayed on its own clock
+from t = 0 (through the same dead-reckoned reference).
 
-Measured (see README/the report): nominal CatchLow succeeds; the law is very sensitive to the
-strike's outcome and does not yet meet the issue's targets on the other ids or under randomisation.
+Measured (benchmarks/results/expert_policy.md): nominal CatchLow and CatchExp succeed (deterministic
+scenes; CatchExp is a narrow tuning point of ``gap_gain``); under ``randomization="default"`` a few
+episodes of CatchLow/CatchExp succeed; CatchHigh cannot (the strike spins the object at ≈ 16.7 rad/s,
+above the palm's 12 rad/s); the grasp ids land hard.
 
-Everything is computed from the observation (so SB3's ``predict(obs)`` works).
+Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
+and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
 """
 
 from __future__ import annotations
@@ -138,8 +150,9 @@ class ExpertPolicy:
                  closing_gain: float = 30.0, max_closing_spin: float = 20.0, max_upward_spin: float = 15.0,
                  max_tilt: float = 1.0, skim_height: float = 0.001, roll_height: float = 0.003,
                  slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
-                 strike_time_constant: float = 0.015,
-                 final_duration: tuple[float, float] = (0.12, 0.25)) -> None:
+                 strike_time_constant: float = 0.015, braking_decel: float = 400.0,
+                 final_duration: tuple[float, float] = (0.03, 0.25), gap_gain: float = 10.0,
+                 gap_speed: float = 0.5) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -166,6 +179,11 @@ class ExpertPolicy:
         self.max_slide_speed = max_slide_speed
         self.strike_time_constant = strike_time_constant
         self.final_duration = final_duration
+        self.braking_decel = braking_decel
+        self.gap_gain = gap_gain
+        self.gap_speed = gap_speed
+        self._obj_len = float(u.nominal_params.object.length)
+        self._obj_th = float(u.nominal_params.object.thickness)
         self.strategy = u.task.strategy
         self.target_attitude = u.target_attitude
         obj = object_name
@@ -182,6 +200,12 @@ class ExpertPolicy:
         self._palm_thickness = body.palm.thickness
         self._palm_length = body.palm.length
         self._clearance = body.palm.clearance
+        # the velocity references the servos integrate are clamped to the actuators' ctrlrange (the palm
+        # spin to 12 rad/s although the action scale says 20): the dead-reckoned reference clamps too
+        m = u.model
+        ids = [m.actuator(f"{j}_pos").id for j in ("palm_x", "palm_z", "palm_rot")]
+        self._v_lo = np.maximum(m.actuator_ctrlrange[ids, 0], -self.scale)
+        self._v_hi = np.minimum(m.actuator_ctrlrange[ids, 1], self.scale)
         self.latencies_s: list[float] = []
         self._reset_state()
 
@@ -194,6 +218,20 @@ class ExpertPolicy:
         self._dx = 0.0
         self._start_offset = np.zeros(3)
         self._last_t = -1.0
+        self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what we commanded)
+        self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
+        self._ref_n = 0
+
+    def _reference(self, obs: np.ndarray) -> np.ndarray:
+        """The servo reference: the integral of our own (clamped) velocity commands, its offset from the
+        observed ``pose + servo error`` averaged over the episode, so observation noise does not jitter
+        the reference (0.5 mm of noise on a 1 mm skim puts the palm on the table)."""
+        obs_ref = np.asarray(obs[0:3], float) + np.asarray(obs[18:21], float)
+        if self._ref_dr is None:
+            self._ref_dr = obs_ref.copy()
+        self._ref_n += 1
+        self._ref_bias += (obs_ref - self._ref_dr - self._ref_bias) / self._ref_n
+        return self._ref_dr + self._ref_bias
 
     def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
         """New episode: shift the plan to the observed object, note the palm's start offset."""
@@ -201,6 +239,8 @@ class ExpertPolicy:
         self._dx = float(obs[6]) - self.plan.object_x0
         self._start_offset = np.asarray(obs[0:3], float) - (self.plan.palm_start + [self._dx, 0.0, 0.0])
         self._last_t = float(obs[24]) * self.t_max
+        if info and "object_length" in info:  # privileged: the episode's true object size (env info)
+            self._obj_len, self._obj_th = float(info["object_length"]), float(info["object_thickness"])
 
     # ------------------------------------------------------------------ control
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
@@ -209,9 +249,11 @@ class ExpertPolicy:
         if t < self._last_t - 1e-9:  # a new episode we were not told about (SB3 predict)
             self.reset(obs)
         self._last_t = t
+        self._ref = self._reference(obs)
         target = self._target(obs, t)
-        ref = np.asarray(obs[0:3], float) + np.asarray(obs[18:21], float)
-        v = (target - ref) / self.dt
+        v = np.clip((target - self._ref) / self.dt, self._v_lo, self._v_hi)
+        if self._ref_dr is not None:
+            self._ref_dr = self._ref_dr + v * self.dt
         a = np.clip(v / self.scale, -1.0, 1.0)
         if self.n_act == 4:
             a = np.append(a, 1.0 if self._mode == 2 else -1.0)
@@ -230,7 +272,7 @@ class ExpertPolicy:
         phi = wrap_angle(float(obs[8]) - float(obs[2]))
         if self._mode == 1 and abs(phi) < self.landing_tol:
             self._mode, self._t_land = 2, t
-            ref = np.asarray(obs[0:3], float) + obs[18:21]
+            ref = self._ref
             # the object's spin is the landing spin both bodies share (they were matched)
             self._land_state = (float(ref[2]), float(obs[11]))
             self._land_palm = (float(ref[0]), float(ref[1]), float(obs[3]))
@@ -271,10 +313,12 @@ class ExpertPolicy:
         """Rolling: palm spin = observed object spin + closing speed of the relative angle; palm x
         velocity relaxes from the impact velocity to the object's, minus a slide that brings the object's
         centroid ``slide_target`` onto the palm; the top leading edge is held still while tilting."""
-        ref = np.asarray(obs[0:3], float) + obs[18:21]
+        ref = self._ref
         w_o = float(obs[11])
         g_o_next = float(obs[8]) + w_o * self.dt
         w_r = min(w_o + self._closing_speed(phi), self.max_upward_spin)
+        # braking curve: spin down only as fast as the palm can still stop at the final attitude
+        w_r = max(w_r, -math.sqrt(2.0 * self.braking_decel * max(ref[2] - self.target_attitude, 0.0)))
         g_r = min(ref[2] + w_r * self.dt, self.max_tilt, g_o_next)
         tc = t_next - self._t_contact
         vx_f = float(obs[9]) - min(self.slide_gain * max(self.slide_target - float(obs[12]), 0.0),
@@ -282,8 +326,30 @@ class ExpertPolicy:
         vx = vx_f + (self._v_impact - vx_f) * math.exp(-tc / self.strike_time_constant)
         th = self._palm_thickness
         x_r = ref[0] + vx * self.dt + th * (math.sin(g_r) - math.sin(ref[2]))
-        z_r = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
-        return np.array([x_r, z_r, g_r])
+        z_floor = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
+        z_r = z_floor
+        if self.gap_gain > 0.0 and obs[22] < 0.5:  # object off the table: close the gap to its lowest corner
+            x_r, z_r = self._close_gap(obs, x_r, z_r, g_r, th)
+        return np.array([x_r, max(z_r, z_floor), g_r])
+
+    def _close_gap(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float,
+                   th: float) -> tuple[float, float]:
+        """Move the palm target along its normal so that the gap between its top surface and the object's
+        lowest corner (predicted one step ahead, ballistic) shrinks at ``gap_gain`` · gap, at most
+        ``gap_speed``: a flying object is met rather than left to fall onto the palm."""
+        dt = self.dt
+        g_o = float(obs[8]) + float(obs[11]) * dt
+        cx = float(obs[6]) + float(obs[9]) * dt
+        cz = float(obs[7]) + float(obs[10]) * dt - 0.5 * 9.81 * dt * dt
+        co, so = math.cos(g_o), math.sin(g_o)
+        nx, nz = -math.sin(g_r), math.cos(g_r)
+        a, b = 0.5 * self._obj_len, 0.5 * self._obj_th
+        h = min((cx + sx * a * co - sy * b * so - x_r) * nx + (cz + sx * a * so + sy * b * co - z_r) * nz
+                for sx in (-1, 1) for sy in (-1, 1)) - th
+        h_now = float(obs[13]) - th - b * math.cos(float(obs[14])) - a * abs(math.sin(float(obs[14])))
+        h_des = max(h_now - min(self.gap_gain * max(h_now, 0.0), self.gap_speed) * dt, 0.0)
+        d = h - h_des
+        return x_r + nx * d, z_r + nz * d
 
     def _final_target(self, obs: np.ndarray, tau: float) -> np.ndarray:
         """Catch/grasp: a quintic from the observed landing state (γ_L, ω_L) to Table I's final attitude
