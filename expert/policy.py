@@ -30,16 +30,16 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
   to rest over the same T. Strategy II closes the finger at landing.
 
 Each control step the servo reference is moved exactly onto the target pose (``v = (p* − ref)/Δt``,
-clamped to the actuators' ctrlrange — the palm spin to 12 rad/s). ``ref`` is dead-reckoned: the
+clamped to the actuators' ctrlrange and the expert's spin limit ``MAX_SPIN``). ``ref`` is dead-reckoned: the
 integral of our own clamped commands plus the running mean of its offset from the observed ``pose +
 servo error`` (with 0.5 mm of observation noise, using the observation directly jitters a 1 mm skim
 into the table). ``feedback=False`` gives the open-loop baseline: the plan replayed on its own clock
 from t = 0 (through the same dead-reckoned reference).
 
-Measured (benchmarks/results/expert_policy.md): nominal CatchLow and CatchExp succeed (deterministic
-scenes; CatchExp is a narrow tuning point of ``gap_gain``); under ``randomization="default"`` a few
-episodes of CatchLow/CatchExp succeed; CatchHigh cannot (the strike spins the object at ≈ 16.7 rad/s,
-above the palm's 12 rad/s); the grasp ids land hard.
+Measured (benchmarks/results/expert_policy.md): nominal CatchLow, CatchExp and GraspLow succeed
+(deterministic scenes; CatchExp is a narrow tuning point of ``gap_gain``); under
+``randomization="default"`` only a few episodes succeed; CatchHigh and GraspHigh land hard (the strike
+spins the object at ≈ 16.7 rad/s).
 
 Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
 and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
@@ -58,6 +58,11 @@ import numpy as np
 from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
 
 _PLAN_CACHE: dict[tuple, Any] = {}
+
+MAX_SPIN = {"catch": 12.0, "grasp": 20.0}
+"""The expert's palm spin limit (rad/s) per strategy. Measured on the nominal episodes: with 12 the
+catch law lands CatchLow/CatchExp softly and GraspLow hard; with 20 (the env's limit) the reverse.
+A tuning point of a sensitive law, not a principle (see README)."""
 
 
 @dataclass(frozen=True)
@@ -152,7 +157,7 @@ class ExpertPolicy:
                  slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
                  strike_time_constant: float = 0.015, braking_decel: float = 400.0,
                  final_duration: tuple[float, float] = (0.03, 0.25), gap_gain: float = 10.0,
-                 gap_speed: float = 0.5) -> None:
+                 gap_speed: float = 0.5, max_spin: float | None = None) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -200,12 +205,17 @@ class ExpertPolicy:
         self._palm_thickness = body.palm.thickness
         self._palm_length = body.palm.length
         self._clearance = body.palm.clearance
-        # the velocity references the servos integrate are clamped to the actuators' ctrlrange (the palm
-        # spin to 12 rad/s although the action scale says 20): the dead-reckoned reference clamps too
+        # the velocity references the servos integrate are clamped to the actuators' ctrlrange (the env
+        # sets it to its action scale): the dead-reckoned reference clamps too. The expert's own palm
+        # spin limit ``max_spin`` (default: MAX_SPIN per strategy, tuned on the nominal episodes) may be
+        # lower than the env's.
         m = u.model
         ids = [m.actuator(f"{j}_pos").id for j in ("palm_x", "palm_z", "palm_rot")]
         self._v_lo = np.maximum(m.actuator_ctrlrange[ids, 0], -self.scale)
         self._v_hi = np.minimum(m.actuator_ctrlrange[ids, 1], self.scale)
+        self.max_spin = MAX_SPIN[self.strategy] if max_spin is None else float(max_spin)
+        self._v_lo[2] = max(self._v_lo[2], -self.max_spin)
+        self._v_hi[2] = min(self._v_hi[2], self.max_spin)
         self.latencies_s: list[float] = []
         self._reset_state()
 

@@ -159,3 +159,16 @@ def test_async_vector_env_steps():
         assert obs.shape == (2, 25) and rew.shape == (2,) and "phase" in infos
     finally:
         envs.close()
+
+
+def test_servo_ctrlrange_is_the_action_scale_so_nothing_is_clamped_silently():
+    env = gym.make("dyngrasp/CatchLow-v0", max_palm_spin=20.0, max_palm_speed=1.5).unwrapped
+    m = env.model
+    for k in ("pos", "vel"):
+        assert tuple(m.actuator_ctrlrange[m.actuator(f"palm_rot_{k}").id]) == (-20.0, 20.0)
+        assert tuple(m.actuator_ctrlrange[m.actuator(f"palm_x_{k}").id]) == (-1.5, 1.5)
+    env.reset(seed=0)
+    env.set_scene_state(palm_pose=(0.0, 0.05, 0.0), object_pose=(-0.5, 0.06, 1.5707963))
+    for _ in range(3):
+        env.step(np.array([0.0, 0.0, 1.0], np.float32))
+    assert env.palm_state()[1][2] == pytest.approx(20.0, rel=0.05)  # the full 20 rad/s, not 12

@@ -251,3 +251,22 @@ def test_strike_spin_is_kinematic_not_mass_dependent():
             s = min(s, env.unwrapped.object_state()[1][2])
         spins.append(s)
     assert spins[0] < -5.0 and spins[1] == pytest.approx(spins[0], rel=0.05)
+
+
+def test_landing_needs_the_object_on_the_palm_not_just_parallel_to_it():
+    """An object parallel to the palm but 3 cm above it has not landed until it comes down."""
+    env = gym.make("dyngrasp/CatchLow-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    obj = u.params.object
+    cz = 0.05 + u.params.palm.thickness + obj.thickness / 2 + 0.03
+    u.set_scene_state(palm_pose=(0.0, 0.05, 0.0), object_pose=(0.02 + obj.length / 2, cz, 0.0))
+    u._phase, u._first_contact_time = COLLIDE, float(u.data.time)  # as after a strike: landing watched
+    _, _, _, _, info = env.step(np.zeros(3, np.float32))
+    assert not info["landed"]  # parallel, 3 cm up: falling, not landed
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.zeros(3, np.float32))
+        if info["landed"]:
+            break
+    assert info["landed"] and info["landing_spin"] < 0.5
+    assert info["time"] > 0.07  # ≈ free fall of 3 cm (78 ms)

@@ -2,7 +2,8 @@
 
 Measured, not aspirational: the feedback law catches the nominal CatchLow and CatchExp episodes softly
 (the nominal scene is deterministic, so each is one episode; CatchExp is a narrow tuning point of the
-gap-closing gain); GraspLow is not grasped yet (hard landing), which the xfail records. Under
+gap-closing gain), and the nominal GraspLow episode is grasped (with the expert's palm spin limit at
+the env's 20 rad/s; see ``expert.policy.MAX_SPIN``). Under
 ``randomization="default"`` success is rare (see benchmarks/results/expert_policy.md): not tested here.
 """
 
@@ -42,7 +43,6 @@ def test_expert_catches_nominal_catch_exp_softly():
     assert res.landing_spin is not None and res.landing_spin < 2.0
 
 
-@pytest.mark.xfail(strict=True, reason="the feedback law does not grasp GraspLow yet (hard_landing)")
 def test_expert_grasps_nominal_grasp_low():
     env = gym.make("dyngrasp/GraspLow-v0")
     try:

@@ -71,10 +71,10 @@
          position servo (intvelocity) plus a velocity servo track it. ctrl of each pair is the same. -->
     <intvelocity name="palm_x_pos" joint="palm_x" kp="2e4" actrange="-1 1" ctrlrange="-2 2" forcerange="-400 400"/>
     <intvelocity name="palm_z_pos" joint="palm_z" kp="2e4" actrange="-0.05 0.6" ctrlrange="-2 2" forcerange="-400 400"/>
-    <intvelocity name="palm_rot_pos" joint="palm_rot" kp="300" actrange="-3.1416 3.1416" ctrlrange="-12 12" forcerange="-40 40"/>
+    <intvelocity name="palm_rot_pos" joint="palm_rot" kp="300" actrange="-3.1416 3.1416" ctrlrange="-20 20" forcerange="-40 40"/>
     <velocity name="palm_x_vel" joint="palm_x" kv="300" ctrlrange="-2 2" forcerange="-400 400"/>
     <velocity name="palm_z_vel" joint="palm_z" kv="300" ctrlrange="-2 2" forcerange="-400 400"/>
-    <velocity name="palm_rot_vel" joint="palm_rot" kv="6" ctrlrange="-12 12" forcerange="-40 40"/>
+    <velocity name="palm_rot_vel" joint="palm_rot" kv="6" ctrlrange="-20 20" forcerange="-40 40"/>
     <position name="finger" joint="finger" kp="4" kv="0.1" ctrlrange="-1.5 0.4" forcerange="-1.5 1.5"/>
   </actuator>
 

@@ -112,6 +112,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         lost_contact_time: float = 0.1,
         collide_duration: float = 0.02,
         landing_window: float = 0.03,
+        landing_gap: float = 0.005,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -163,6 +164,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self.lost_contact_time = float(lost_contact_time)
         self.collide_duration = float(collide_duration)
         self.landing_window = float(landing_window)
+        self.landing_gap = float(landing_gap)
         self.target_attitude = float(self.task.resolved_boundary()[3][0][2])  # Table I γ_r = γ_o at the end
         self.phase_names = self.task.phases
 
@@ -206,6 +208,10 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._ctrl_palm = np.array([m.actuator(f"{j}_{k}").id for k in ("pos", "vel") for j in PALM_JOINTS])
         self._sens = {s: int(m.sensor(s).adr[0]) for s in ("palm_object", "object_table", "palm_table")}
         self._ctrl = np.zeros(m.nu)
+        # the servos' ctrlrange is the action scale: MuJoCo would otherwise clamp commands silently
+        for k, j in (("pos", PALM_JOINTS), ("vel", PALM_JOINTS)):
+            for name, lim in zip(j, self.action_scale, strict=True):
+                m.actuator_ctrlrange[m.actuator(f"{name}_{k}").id] = (-lim, lim)
         n = len(self._ctrl_palm)
         self._ctrl_palm_slice = slice(0, n) if list(self._ctrl_palm) == list(range(n)) else None
         self._scale = self.action_scale.tolist()
@@ -238,13 +244,26 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
                 f = sqrt(sd[pt + 1] ** 2 + sd[pt + 2] ** 2 + sd[pt + 3] ** 2)
                 if f > table_peak:
                     table_peak = f
-            if watch_landing and abs((qpos[q_or] - qpos[q_pr] + math.pi) % two_pi - math.pi) < tol:
+            if (watch_landing and abs((qpos[q_or] - qpos[q_pr] + math.pi) % two_pi - math.pi) < tol
+                    and self._object_on_palm_face(qpos)):
                 self._landed = True
                 self._landing_time = float(d.time)
                 self._landing_spin = float(abs(qvel[self._vo[2]] - qvel[self._vp[2]]))
                 watch_landing = False
                 track = True
         self._peak_force, self._palm_table_peak = peak, table_peak
+
+    def _object_on_palm_face(self, qpos) -> bool:
+        """Is the object's centroid within ``landing_gap`` of lying on the palm's top face?
+
+        Together with a relative angle below ``landing_angle`` this is a landing; the angle alone
+        would also fire for an object still centimetres above the palm."""
+        qp, qo = self._qp, self._qo
+        c, s = math.cos(qpos[qp[2]]), math.sin(qpos[qp[2]])
+        dx, dz = qpos[qo[0]] - qpos[qp[0]], qpos[qo[1]] - qpos[qp[1]]
+        rel_z = -s * dx + c * dz
+        rest = self.params.palm.thickness + self.params.object.thickness / 2.0
+        return rel_z < rest + self.landing_gap
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset_model(self) -> np.ndarray:

@@ -47,7 +47,8 @@ class CatchEnv(DynGraspEnv):
     **Phases** (``info["phase"]``, names in ``env.unwrapped.phase_names``), detected from contacts
     and monotonic: 0 approach (no palm–object contact yet), 1 collide (``collide_duration`` = 20 ms
     from the first contact), 2 roll, 3 catch (the object has landed flat on the palm: its relative
-    angle fell below ``landing_angle`` = 0.05 rad, measured every 1 ms substep).
+    angle fell below ``landing_angle`` = 0.05 rad with its centroid within ``landing_gap`` = 5 mm of
+    lying on the palm's face, checked every 1 ms substep).
 
     **Catch quality** (``info``): ``landing_spin`` — |ω_o − ω_r| at the landing substep (−1 until
     landing, see ``landed``); ``peak_contact_force`` — the largest palm–object contact force (N)
