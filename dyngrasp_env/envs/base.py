@@ -208,6 +208,11 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._ctrl_palm = np.array([m.actuator(f"{j}_{k}").id for k in ("pos", "vel") for j in PALM_JOINTS])
         self._sens = {s: int(m.sensor(s).adr[0]) for s in ("palm_object", "object_table", "palm_table")}
         self._ctrl = np.zeros(m.nu)
+        self._sd_view = memoryview(self.data.sensordata)  # MjData's arrays never move
+        self._qpos_view = memoryview(self.data.qpos)
+        d = self.data
+        self._arrays = (d.qpos, d.qvel, d.sensordata, d.act)  # cached wrappers (hot path)
+        self._ctrl_array = d.ctrl
         # the servos' ctrlrange is the action scale: MuJoCo would otherwise clamp commands silently
         for k, j in (("pos", PALM_JOINTS), ("vel", PALM_JOINTS)):
             for name, lim in zip(j, self.action_scale, strict=True):
@@ -217,24 +222,28 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._scale = self.action_scale.tolist()
 
     def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
-        """Step substep by substep, reading the contact monitors after each (catch quality at 1 ms)."""
+        """Step substep by substep, reading the contact monitors after each (catch quality at 1 ms).
+
+        The hot loop reads MuJoCo's arrays through memoryviews (plain floats, no numpy scalars)."""
         m, d = self.model, self.data
-        d.ctrl[:] = ctrl
-        sd, qpos, qvel = d.sensordata, d.qpos, d.qvel
+        self._ctrl_array[:] = ctrl
+        sd, qpos = self._sd_view, self._qpos_view
         po, pt = self._sens["palm_object"], self._sens["palm_table"]
         track = self._phase >= ROLL
         watch_landing = self._phase >= COLLIDE and not self._landed
+        first_contact = self._first_contact_time is None
         q_or, q_pr = self._qo[2], self._qp[2]
         tol = self.landing_angle
-        two_pi = 2.0 * math.pi
+        pi, two_pi = math.pi, 2.0 * math.pi
         peak, table_peak = self._peak_force, self._palm_table_peak
         step = mujoco.mj_step
         sqrt = math.sqrt
         for _ in range(n_frames):
             step(m, d)
             if sd[po]:
-                if self._first_contact_time is None:
+                if first_contact:
                     self._first_contact_time = float(d.time)
+                    first_contact = False
                     watch_landing = True
                 if track:
                     f = sqrt(sd[po + 1] ** 2 + sd[po + 2] ** 2 + sd[po + 3] ** 2)
@@ -244,10 +253,11 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
                 f = sqrt(sd[pt + 1] ** 2 + sd[pt + 2] ** 2 + sd[pt + 3] ** 2)
                 if f > table_peak:
                     table_peak = f
-            if (watch_landing and abs((qpos[q_or] - qpos[q_pr] + math.pi) % two_pi - math.pi) < tol
-                    and self._object_on_palm_face(qpos)):
+            if watch_landing and abs((qpos[q_or] - qpos[q_pr] + pi) % two_pi - pi) < tol \
+                    and self._object_on_palm_face(qpos):
                 self._landed = True
                 self._landing_time = float(d.time)
+                qvel = d.qvel
                 self._landing_spin = float(abs(qvel[self._vo[2]] - qvel[self._vp[2]]))
                 watch_landing = False
                 track = True
@@ -337,7 +347,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._update_phase()
         terminated, failure = self._check_outcome()
         truncated = False
-        if not terminated and self.data.time >= self.max_episode_seconds - 1e-9:
+        if not terminated and self._snap["t"] >= self.max_episode_seconds - 1e-9:
             truncated, failure = True, FAILURES.index("timeout")
         self._failure = failure
         obs = self._get_obs()
@@ -362,7 +372,8 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
     def _measure(self) -> None:
         """Read the state once per control step into plain floats (palm, object, relative, contacts)."""
         d = self.data
-        q, v, sd, act = d.qpos.tolist(), d.qvel.tolist(), d.sensordata.tolist(), d.act.tolist()
+        qa, va, sa, aa = self._arrays
+        q, v, sd, act = qa.tolist(), va.tolist(), sa.tolist(), aa.tolist()
         qp, qo, vp, vo = self._qp, self._qo, self._vp, self._vo
         pr = [q[qp[0]], q[qp[1]], q[qp[2]]]
         vr = [v[vp[0]], v[vp[1]], v[vp[2]]]
@@ -381,7 +392,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             "servo_err": [act[i] - x for i, x in zip(self._act, pr, strict=True)],
             "c_po": sd[a] > 0.0, "f_po": f_po,
             "c_ot": sd[self._sens["object_table"]] > 0.0,
-            "sd": sd, "q": q, "v": v,
+            "sd": sd, "q": q, "v": v, "t": float(d.time),
         }
 
     def palm_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -402,7 +413,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         obs = np.array(
             sn["pr"] + sn["vr"] + sn["po"] + sn["vo"] + sn["rel_p"] + sn["rel_v"] + sn["servo_err"]
             + [float(sn["c_po"]), float(sn["c_ot"]), sn["f_po"] / weight,
-               self.data.time / self.max_episode_seconds]
+               sn["t"] / self.max_episode_seconds]
             + self._extra_obs()
         )
         cfg = self.randomization
@@ -437,7 +448,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             "relative_spin": sn["rel_v"][2],
             "contact_force": sn["f_po"],
             "peak_contact_force": self._peak_force,
-            "time": float(self.data.time),
+            "time": sn["t"],
             "action_clipped": bool(self._action_clipped),
             "object_mass": obj.mass,
             "object_length": obj.length,
@@ -465,7 +476,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
     def _update_phase(self) -> None:
         """Phase from contacts (monotonic): approach → collide (first palm–object contact, for
         ``collide_duration``) → roll → catch/grasp (the object lands flat on the palm)."""
-        t = self.data.time
+        t = self._snap["t"]
         if self._phase == APPROACH and self._first_contact_time is not None:
             self._phase = COLLIDE
         if self._phase == COLLIDE and t - self._first_contact_time >= self.collide_duration - 1e-9:
@@ -480,7 +491,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             return True, FAILURES.index("palm_hit_table")
         if self._landed and self._landing_spin > self.soft_landing_tol:
             # the outcome is decided; terminate after the window, so that the slam's force is seen
-            done = self.data.time - self._landing_time >= self.landing_window - 1e-9
+            done = self._snap["t"] - self._landing_time >= self.landing_window - 1e-9
             return done, FAILURES.index("hard_landing") if done else 0
         self._no_contact = 0.0 if sn["c_po"] else self._no_contact + self.dt
         tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
