@@ -147,8 +147,14 @@ def _run_demo(a: argparse.Namespace) -> int:
     plot_plan(res, str(out / "catch_low_plan.png"))
     print(f"  plan plots: {out / 'catch_low_plan.png'}")
     video = out / "catch_low_expert.mp4"
-    summary, results = evaluate("dyngrasp/CatchLow-v0", lambda env: make_policy("expert", env), 1,
-                                seed=a.seed, policy_name="expert", progress=False, video=video)
+    try:
+        summary, results = evaluate("dyngrasp/CatchLow-v0", lambda env: make_policy("expert", env), 1,
+                                    seed=a.seed, policy_name="expert", progress=False, video=video)
+    except Exception as exc:  # noqa: BLE001 - no OpenGL here: run the episode, say why there is no video
+        print(f"  no video: off-screen rendering failed ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl "
+              "and install libegl1 libgl1-mesa-dri", file=sys.stderr)
+        summary, results = evaluate("dyngrasp/CatchLow-v0", lambda env: make_policy("expert", env), 1,
+                                    seed=a.seed, policy_name="expert", progress=False)
     r = results[0]
     print(f"expert in dyngrasp/CatchLow-v0 (seed {a.seed}): "
           f"{'success' if r.success else 'failure: ' + r.failure} after {r.duration_s:.2f} s; "
