@@ -2,7 +2,9 @@
 
     python benchmarks/demo_throughput.py [--env dyngrasp/CatchLow-v0] [--episodes 40] [--policy expert]
 
-Datasets go to a temporary ``MINARI_DATASETS_PATH`` and are removed. Prints a table and one JSON line.
+Datasets go to a temporary ``MINARI_DATASETS_PATH`` and are removed. The expert's plan (≈ 2 s of IPOPT,
+once per process) is solved before timing, so both figures are episode throughput (workers are forked
+and inherit it). Prints a table and one JSON line.
 """
 
 from __future__ import annotations
@@ -22,6 +24,11 @@ def main() -> None:
     p.add_argument("--policy", default="expert")
     p.add_argument("--randomization", default="default")
     a = p.parse_args()
+    import gymnasium as gym
+
+    from expert.policies import make_policy
+
+    make_policy(a.policy, gym.make(a.env))  # warm the per-process plan cache (excluded from the timing)
     rows = []
     with tempfile.TemporaryDirectory() as root:
         os.environ["MINARI_DATASETS_PATH"] = root
