@@ -6,5 +6,9 @@ Modules: :mod:`.base_policy` (the interface and its registry), :mod:`.scripted` 
 behaviour cloning, DAgger), :mod:`.train`, :mod:`.evaluate`, :mod:`.compare` and :mod:`.cli`.
 """
 
-__all__ = ["__version__"]
+__all__ = ["ALGOS", "__version__"]
 __version__ = "0.1.0"
+
+ALGOS = ("sac", "td3", "ppo", "tqc")
+"""Selectable algorithms (``tqc`` needs ``sb3-contrib``). Here, not in :mod:`.algos`, so that the CLI
+can list them without importing torch."""

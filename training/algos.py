@@ -23,8 +23,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnv
 
+from training import ALGOS  # re-exported: training.algos.ALGOS
+
 CONFIG_DIR = Path(__file__).parent / "configs"
-ALGOS = ("sac", "td3", "ppo", "tqc")
 _META_KEYS = (
     "n_timesteps",
     "policy",

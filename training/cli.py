@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from training.algos import ALGOS
+from training import ALGOS
 from training.base_policy import BASE_POLICIES
 
 
