@@ -144,3 +144,28 @@ def test_seed_sets_are_disjoint_and_each_episode_is_reseeded() -> None:
     assert env.episode == 3 and env.last_seed == train_seed(3, 0, 2)
     _, info = gym.make(ENV, randomization="hard").reset(seed=train_seed(3, 0, 1))
     assert info["object_mass"] == masses[1]
+
+
+def test_untrained_residual_sac_on_the_expert_catches_exactly_as_the_expert() -> None:
+    """Zero-init with the real base policy: on the nominal CatchLow episode the expert succeeds, and the
+    untrained residual SAC applies the expert's actions bit for bit, so it succeeds too."""
+    from expert.policy import ExpertPolicy
+
+    venv = VecNormalize(make_vec_env(ENV, [lambda k: validation_seed(3 + k)], randomization="none",
+                                     residual={"scale": 0.3, "include_base_action": True}, base="expert"),
+                        norm_reward=False)
+    model = build_model("sac", venv, load_config("sac", ENV), residual=True, seed=0)
+    ref_env = gym.make(ENV)
+    ref_obs, ref_info = ref_env.reset(seed=validation_seed(3))
+    expert = ExpertPolicy(ref_env)
+    expert.reset(ref_obs, ref_info)
+    obs = venv.reset()
+    while True:
+        action, _ = model.predict(obs, deterministic=True)
+        ref_action = expert.act(ref_obs, ref_info)
+        obs, _, dones, infos = venv.step(action)
+        assert np.array_equal(infos[0]["applied_action"], ref_action)
+        ref_obs, _, te, tr, ref_info = ref_env.step(ref_action)
+        if dones[0]:
+            break
+    assert infos[0]["is_success"] and ref_info["is_success"]
