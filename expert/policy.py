@@ -157,8 +157,7 @@ class ExpertPolicy:
                  slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
                  strike_time_constant: float = 0.015, braking_decel: float = 400.0,
                  final_duration: tuple[float, float] = (0.03, 0.25), gap_gain: float = 10.0,
-                 gap_speed: float = 0.5, max_spin: float | None = None, support_press: float | None = None,
-                 support_speed: float = 0.5, strike_hold: float = 0.0) -> None:
+                 gap_speed: float = 0.5, max_spin: float | None = None) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -188,9 +187,6 @@ class ExpertPolicy:
         self.braking_decel = braking_decel
         self.gap_gain = gap_gain
         self.gap_speed = gap_speed
-        self.support_press = support_press
-        self.support_speed = support_speed
-        self.strike_hold = strike_hold
         self._obj_len = float(u.nominal_params.object.length)
         self._obj_th = float(u.nominal_params.object.thickness)
         self.strategy = u.task.strategy
@@ -295,9 +291,6 @@ class ExpertPolicy:
             t_lo, t_hi = self.final_duration
             T = 2 * (g_f - g_l) / w_l if w_l * (g_f - g_l) > 0 else t_hi
             self._final_duration = min(max(T, t_lo), t_hi)
-        if self._mode == 1 and t_next - self._t_contact <= self.strike_hold + 1e-9:
-            ref = self._ref  # finish the strike flat, at the impact velocity
-            return np.array([ref[0] + self._v_impact * self.dt, self.skim_height, 0.0])
         if self._mode == 0:
             t_imp = p.phase_end[0]
             blend = max(0.0, 1.0 - t_next / t_imp)
@@ -347,8 +340,6 @@ class ExpertPolicy:
         z_r = z_floor
         if self.gap_gain > 0.0 and obs[22] < 0.5:  # object off the table: close the gap to its lowest corner
             x_r, z_r = self._close_gap(obs, x_r, z_r, g_r, th)
-        elif self.support_press is not None and obs[22] > 0.5:  # leaning on the table: keep it supported
-            x_r, z_r = self._support(obs, x_r, z_r, g_r, th)
         return np.array([x_r, max(z_r, z_floor), g_r])
 
     def _close_gap(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float,
@@ -369,43 +360,6 @@ class ExpertPolicy:
         h_des = max(h_now - min(self.gap_gain * max(h_now, 0.0), self.gap_speed) * dt, 0.0)
         d = h - h_des
         return x_r + nx * d, z_r + nz * d
-
-    def _support_gap(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float, th: float) -> float | None:
-        """Gap (m) between a palm at ``(x_r, z_r, g_r)`` and the object (pose extrapolated one step): the
-        object's corners over the palm's top face against that face, and the palm's top edges under the
-        object's bottom face against that face; ``None`` when neither faces the other."""
-        dt = self.dt
-        g_o = float(obs[8]) + float(obs[11]) * dt
-        cx = float(obs[6]) + float(obs[9]) * dt
-        cz = float(obs[7]) + float(obs[10]) * dt
-        a, b = 0.5 * self._obj_len, 0.5 * self._obj_th
-        L = self._palm_length
-        cr, sr = math.cos(g_r), math.sin(g_r)
-        co, so = math.cos(g_o), math.sin(g_o)
-        gaps = []
-        for sx in (-1, 1):
-            for sy in (-1, 1):
-                wx = cx + sx * a * co - sy * b * so - x_r
-                wz = cz + sx * a * so + sy * b * co - z_r
-                px, pz = cr * wx + sr * wz, -sr * wx + cr * wz
-                if 0.0 <= px <= L:
-                    gaps.append(pz - th)
-        for ex in (0.0, L):
-            wx, wz = x_r + ex * cr - th * sr - cx, z_r + ex * sr + th * cr - cz
-            ox, oy = co * wx + so * wz, -so * wx + co * wz
-            if abs(ox) <= a:
-                gaps.append(-b - oy)
-        return min(gaps) if gaps else None
-
-    def _support(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float, th: float) -> tuple[float, float]:
-        """Object leaning on the table: move the palm target along its normal so that it touches the
-        object (gap ``−support_press``), at most ``support_speed``."""
-        h = self._support_gap(obs, x_r, z_r, g_r, th)
-        if h is None:
-            return x_r, z_r
-        lim = self.support_speed * self.dt
-        d = float(np.clip(h + self.support_press, -lim, lim))
-        return x_r - math.sin(g_r) * d, z_r + math.cos(g_r) * d
 
     def _final_target(self, obs: np.ndarray, tau: float) -> np.ndarray:
         """Catch/grasp: a quintic from the observed landing state (γ_L, ω_L) to Table I's final attitude
