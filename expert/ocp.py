@@ -107,6 +107,8 @@ class TaskOCP:
     phases: list[PhaseOCP]
     resets: list[tuple[ca.SX, ca.SX, str] | None]
     weights: Weights
+    impact_speed: float | None = None
+    """``|ẋ_r|`` the approach's terminal equality imposes at impact (Table I's, or the override)."""
 
 
 def _stack(blocks):
@@ -272,7 +274,7 @@ def build_ocp(
 
     xi = ca.SX.sym("x", NX)
     resets = [None, (xi, impact_map(body, xi), "impact"), None]
-    return TaskOCP(task, body, x0, phases, resets, W)
+    return TaskOCP(task, body, x0, phases, resets, W, float(v_imp))
 
 
 # --------------------------------------------------------------------------- initial guess
@@ -446,6 +448,9 @@ class IpoptResult:
     max_eq_violation: float
     max_ineq_violation: float
     message: str
+    multipliers: dict | None = None
+    """IPOPT's constraint duals split like FT-CDDP's multipliers (same sign convention, ``L = J + λᵀc``):
+    ``{"eq": [(N_i, ng_i)], "ineq": [(N_i, nh_i)], "te": [(nte_i,)]}``."""
 
 
 def solve_ipopt(
@@ -461,8 +466,18 @@ def solve_ipopt(
     Xs0, Us0, Ts0 = init if init is not None else initial_guess(ocp)
     Xv, Uv, Tv = [], [], []
     x_prev_end = None
+    dual_index = []  # per phase: (eq rows, ineq rows, te rows) as index arrays into g
+    ng_rows = 0
+
+    def _rows(n):
+        nonlocal ng_rows
+        r = np.arange(ng_rows, ng_rows + n)
+        ng_rows += n
+        return r
+
     for i, ph in enumerate(ocp.phases):
         N = ph.n_knots
+        eq_rows, in_rows = [], []
         T = ca.MX.sym(f"T{i}")
         w.append(T)
         w0.append([Ts0[i]])
@@ -506,12 +521,16 @@ def solve_ipopt(
         g.append(X[0] - start)
         lbg.append([0.0] * NX)
         ubg.append([0.0] * NX)
+        _rows(NX)
         for k in range(N):
             xn, stage_cost, ge, gi = F(X[k], U[k], dt)
             J = J + stage_cost
             g.append(X[k + 1] - xn)
             lbg.append([0.0] * NX)
             ubg.append([0.0] * NX)
+            _rows(NX)
+            eq_rows.append(_rows(ge.numel()))
+            in_rows.append(_rows(gi.numel()))
             if ge.numel():
                 g.append(ge)
                 lbg.append([0.0] * ge.numel())
@@ -522,10 +541,12 @@ def solve_ipopt(
                 ubg.append([0.0] * gi.numel())
         lf, te = Ft(X[N], dt)
         J = J + lf
+        te_rows = _rows(te.numel())
         if te.numel():
             g.append(te)
             lbg.append([0.0] * te.numel())
             ubg.append([0.0] * te.numel())
+        dual_index.append((np.array(eq_rows, dtype=int), np.array(in_rows, dtype=int), te_rows))
         x_prev_end = X[N]
         Xv.append(X)
         Uv.append(U)
@@ -578,6 +599,12 @@ def solve_ipopt(
         ox += (N + 1) * NX
         ou += N * ph.nu
     rs = st.get("return_status", "")
+    lam = np.asarray(sol["lam_g"]).ravel()
+    duals = {
+        "eq": [lam[e] for e, _, _ in dual_index],
+        "ineq": [lam[h] for _, h, _ in dual_index],
+        "te": [lam[t] for _, _, t in dual_index],
+    }
     return IpoptResult(
         status=rs,
         success=bool(st.get("success", False)),
@@ -590,6 +617,7 @@ def solve_ipopt(
         max_eq_violation=eqv,
         max_ineq_violation=inv,
         message=rs,
+        multipliers=duals,
     )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from dyngrasp_env.tasks import TaskSpec, get_task
 
+from .model.dynamics import NQ
 from .ocp import TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
 
 FEAS_TOL = 1e-6
@@ -132,6 +133,11 @@ def plan(
     task = get_task(task) if isinstance(task, str) else task
     ocp = ocp or build_ocp(task, object_name=object_name, impact_speed=impact_speed)
     Xs, Us, Ts = initial_guess(ocp)
+    if solver == "ftcddp":
+        need = required_sticking_friction(ocp)
+        if need > ocp.body.obj.friction:
+            # decided by the task data before any iteration: no trajectory can start the rolling phase
+            return _impact_infeasible(task, ocp, need, Ts)
     if solver == "ipopt":
         r = solve_ipopt(ocp, init=(Xs, Us, Ts), max_iter=max_iterations or 1000)
         xs, us, T = r.xs, r.us, r.durations
@@ -202,6 +208,56 @@ def plan(
     )
     res._ocp = ocp  # type: ignore[attr-defined]
     res._xs_any, res._us_any = xs, us  # type: ignore[attr-defined]
+    return res
+
+
+def required_sticking_friction(ocp: TaskOCP, n_angles: int = 13) -> float:
+    """Smallest friction coefficient for which the impact can stick, over every pre-impact state the
+    hard terminal equalities of the approach allow.
+
+    Those fix the struck point (``C_r`` at the impact point), the palm's velocity ``[−v, 0, 0]`` and the
+    object (at rest, standing); the palm's tilt ``γ_r`` is the only freedom left. The palm does not spin,
+    so the velocity of ``C_r`` (and with it the impulse of Eq. 3–4 on the object) does not depend on
+    ``γ_r``; the minimum over a grid of tilts is taken all the same, so the result does not rest on that
+    argument. If it exceeds the object's ``μ`` every impact slides and the OCP is infeasible.
+    """
+    body = ocp.body
+    lo, hi = -np.pi / 2 + 0.1, np.pi / 2 - 0.1
+    need = np.inf
+    for g in np.linspace(lo, hi, n_angles):
+        x = np.array(ocp.x0, float).copy()
+        x[0], x[1] = body.impact_palm_pose(float(g))
+        x[2] = g
+        x[NQ:] = 0.0
+        x[NQ] = -(ocp.impact_speed if ocp.impact_speed is not None else ocp.task.impact_speed)
+        need = min(need, _sticking_ratio(ocp, x))
+    return float(need)
+
+
+def _impact_infeasible(task: TaskSpec, ocp: TaskOCP, need: float, Ts) -> PlanResult:
+    mu = ocp.body.obj.friction
+    name = (
+        f"impact: sticking impulse |ρ_t| ≤ μ ρ_n (the sticking impulse would need μ ≥ {need:.3f} for every "
+        f"admissible impact, object μ = {mu}; the impact slides and the rolling pin of Eq. 5 cannot start)"
+    )
+    cum = np.cumsum(Ts)
+    res = PlanResult(
+        task.name,
+        "ftcddp",
+        "infeasible",
+        0,
+        float("nan"),
+        [float(t) for t in Ts],
+        [float(cum[0]), float(cum[0]), float(cum[1]), float(cum[2])],
+        float("nan"),
+        float("nan"),
+        0.0,
+        "infeasible before the first iteration: the hard impact conditions admit no sticking impact",
+        f"{name} (by {need / mu:.3g})",
+        list(task.paper_switching_times),
+    )
+    res._ocp = ocp  # type: ignore[attr-defined]
+    res._xs_any, res._us_any = [], []  # type: ignore[attr-defined]
     return res
 
 
