@@ -366,6 +366,7 @@ def al_stage_terms(
     lam_eq: np.ndarray,
     lam_in: np.ndarray,
     mu: float,
+    margin: float = 0.0,
 ):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
@@ -385,7 +386,7 @@ def al_stage_terms(
     lh_in = np.where(act, v, 0.0)
     if h.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_in, hz)
-        hza = hz * act[:, :, None]
+        hza = hz * (v > -margin)[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
     return Lz, Lzz, lh_eq, lh_in
 
@@ -395,7 +396,26 @@ _FM = {"reassoc", "contract", "nsz", "arcp"}
 
 @nb.njit(cache=True, error_model="numpy", fastmath=_FM)
 def assemble_stage(
-    raw, o_fz, o_lz, o_lzz, o_gz, o_hz, o_fzz, nx, nu, ng, nh, g, h, hz_extra, lam_eq, lam_in, mu, s, with_fzz
+    raw,
+    o_fz,
+    o_lz,
+    o_lzz,
+    o_gz,
+    o_hz,
+    o_fzz,
+    nx,
+    nu,
+    ng,
+    nh,
+    g,
+    h,
+    hz_extra,
+    lam_eq,
+    lam_in,
+    mu,
+    s,
+    with_fzz,
+    margin=0.0,
 ):
     """Compiled :func:`al_stage_terms` + the ``dt -> T`` change of variables, read straight from the packed
     per-knot casadi output ``raw`` (N, total) of column-major blocks at the given offsets.
@@ -435,17 +455,16 @@ def assemble_stage(
                     Lzz[n, a, b] += ra * row[b]
         for c in range(nh_all):
             v = lam_in[n, c] + h[n, c] / mu
-            if v > 0.0:
-                lh_in[n, c] = v
+            lh_in[n, c] = v if v > 0.0 else 0.0
+            if v > -margin:  # active (v > 0), or near-active: curvature of the penalty in the model
                 for j in range(nz):
                     row[j] = raw[n, o_hz + c + nh * j] if c < nh else hz_extra[c - nh, j]
-                    Lz[n, j] += v * row[j]
+                    if v > 0.0:
+                        Lz[n, j] += v * row[j]
                 for a in range(nz):
                     ra = row[a] / mu
                     for b in range(nz):
                         Lzz[n, a, b] += ra * row[b]
-            else:
-                lh_in[n, c] = 0.0
         for a in range(nz):
             Lz[n, a] *= sc[a]
             for b in range(nz):

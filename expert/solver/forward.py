@@ -99,14 +99,21 @@ def rollout(
 
 
 def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
-    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser)."""
+    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser).
+
+    ``mu/2 (||lam + c/mu||^2 - ||lam||^2)`` is evaluated as ``lam.c + ||c||^2 / (2 mu)`` (and, for an
+    inequality row with ``lam + h/mu <= 0``, as ``-mu lam^2 / 2``): the same number without the
+    cancellation of two ``mu lam^2 / 2`` terms, which with large multipliers and a small ``mu`` (e.g.
+    ``lam = 6e5, mu = 1e-4``: ``1.7e7``) buries the merit change of a converging step in round-off.
+    """
     m = traj.cost()
     for g, lam in zip(traj.g + traj.te, mult.eq + mult.te, strict=False):
         if g.size:
-            m += 0.5 * mu * (float(np.sum((lam + g / mu) ** 2)) - float(np.sum(lam**2)))
+            m += float(np.sum(lam * g)) + float(np.sum(g * g)) / (2.0 * mu)
     for h, lam in zip(traj.h, mult.ineq, strict=False):
         if h.size:
-            m += 0.5 * mu * (float(np.sum(np.maximum(lam + h / mu, 0.0) ** 2)) - float(np.sum(lam**2)))
+            act = lam + h / mu > 0.0
+            m += float(np.sum(np.where(act, lam * h + h * h / (2.0 * mu), -0.5 * mu * lam * lam)))
     return m
 
 

@@ -66,6 +66,9 @@ class SolverOptions:
     bcl_alpha_eta: float = 0.1
     bcl_beta_eta: float = 0.9
     max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
+    # inequality rows with ``lam + h/mu > -active_margin`` (active or about to be) enter the Hessian of
+    # the merit model; the gradient keeps the exact [.]_+ (0 = the plain generalised Hessian)
+    active_margin: float = 0.0
     reg0: float = 0.0
     reg_min: float = 1e-10
     reg_max: float = 1e10
@@ -235,6 +238,7 @@ class FTCDDP:
                     mu,
                     s,
                     off[5] >= 0,
+                    self.options.active_margin,
                 )
                 use_fzz = second and off[5] >= 0
             else:  # any ActionModel: the same terms in numpy
@@ -245,7 +249,16 @@ class FTCDDP:
                         [hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1
                     )
                 Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(
-                    d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz, mult.eq[i], mult.ineq[i], mu
+                    d.lz,
+                    d.lzz,
+                    traj.g[i],
+                    d.gz,
+                    traj.h[i],
+                    hz,
+                    mult.eq[i],
+                    mult.ineq[i],
+                    mu,
+                    self.options.active_margin,
                 )
                 # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
                 fz = d.fz
