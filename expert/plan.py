@@ -152,7 +152,9 @@ def plan(
         r = FTCDDP(opts).solve(prob, init=(Xs, Us))
         xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)
         ok = r.status == SolverStatus.CONVERGED
-        solver_infeasible = r.status == SolverStatus.INFEASIBLE
+        # the solver's INFEASIBLE ("violation does not decrease at the largest penalty") is a stalled
+        # AL, not a proof: it is reported as not_converged; proven infeasibility comes from the check above
+        solver_infeasible = False
         it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, f"{r.status}: {r.message}"
     else:
         raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")

@@ -65,7 +65,15 @@ class SolverOptions:
     bcl_eta0: float = 1.0
     bcl_alpha_eta: float = 0.1
     bcl_beta_eta: float = 0.9
+    # outer schedule: "bcl" (above) or "powell" (multipliers updated at every outer step, mu decreased
+    # by mu_factor when the violation fell by less than powell_decrease since the previous outer step)
+    al_schedule: str = "bcl"
+    powell_decrease: float = 0.25
     max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
+    # the inner (fixed-multiplier) loop also ends when it stalls: an accepted step changes the merit by
+    # less than inner_stall_tol (relative), or the regularisation has reached inner_stall_reg
+    inner_stall_tol: float = 1e-12
+    inner_stall_reg: float = 1e6
     # inequality rows with ``lam + h/mu > -active_margin`` (active or about to be) enter the Hessian of
     # the merit model; the gradient keeps the exact [.]_+ (0 = the plain generalised Hessian)
     active_margin: float = 0.0
@@ -83,6 +91,8 @@ class SolverOptions:
     def __post_init__(self) -> None:
         if self.control_bounds not in ("box", "al"):
             raise ValueError(f"SolverOptions.control_bounds: 'box' or 'al', got {self.control_bounds!r}")
+        if self.al_schedule not in ("bcl", "powell"):
+            raise ValueError(f"SolverOptions.al_schedule: 'bcl' or 'powell', got {self.al_schedule!r}")
         if self.hessian not in ("exact", "gauss_newton"):
             raise ValueError(f"SolverOptions.hessian: 'exact' or 'gauss_newton', got {self.hessian!r}")
         for name in ("tol_cost", "tol_feasibility", "tol_stationarity", "mu0", "mu_min"):
@@ -367,6 +377,8 @@ class FTCDDP:
         phi = merit(traj, mult, mu)
         stalled_updates = 0
         inner_its = 0
+        inner_stalled = False
+        feas_outer = np.inf
         box = o.control_bounds == "box"
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
@@ -430,10 +442,34 @@ class FTCDDP:
             if it >= o.max_iterations:
                 break
             # outer AL update once the merit is stationary enough (Algorithm 1 / Eq. 11-13 duals)
-            inner_done = bw.grad_max <= max(omega, o.tol_stationarity) or inner_its >= o.max_inner_iterations
+            inner_done = (
+                bw.grad_max <= max(omega, o.tol_stationarity)
+                or inner_its >= o.max_inner_iterations
+                or inner_stalled
+            )
             if constrained and inner_done and (feas > o.tol_feasibility or comp > o.tol_stationarity):
                 inner_its = 0
-                if feas <= max(eta, o.tol_feasibility):
+                inner_stalled = False
+                if o.al_schedule == "powell":
+                    # Hestenes-Powell: always take the first-order multiplier update; strengthen the
+                    # penalty only when the violation did not drop enough since the last outer update
+                    mult = bw.lam_hat
+                    if feas > o.powell_decrease * feas_outer:
+                        if mu <= o.mu_min:
+                            stalled_updates += 1
+                            if stalled_updates >= 5:
+                                status, message = (
+                                    SolverStatus.INFEASIBLE,
+                                    (
+                                        f"violation {feas:.2e} does not decrease at the largest penalty "
+                                        f"1/mu={1 / mu:.1e}"
+                                    ),
+                                )
+                                break
+                        mu = max(mu * o.mu_factor, o.mu_min)
+                    feas_outer = min(feas_outer, feas)
+                    omega = max(omega * o.mu_factor, o.tol_stationarity)
+                elif feas <= max(eta, o.tol_feasibility):
                     # BCL: constraints good enough for this penalty -> first-order multiplier update
                     mult = bw.lam_hat
                     eta = max(eta * mu**o.bcl_beta_eta, o.tol_feasibility)
@@ -478,18 +514,22 @@ class FTCDDP:
             if accepted is None:
                 alpha = 0.0
                 reg = max(reg * o.reg_factor, o.reg_bump)
+                if reg >= o.inner_stall_reg:
+                    inner_stalled = True  # no step for these multipliers: update them (or the penalty)
                 if reg > o.reg_max:
                     status, message = SolverStatus.DIVERGED, "line search failed at maximal regularisation"
                     break
                 continue
             J_prev = J
+            if abs(accepted[1] - phi) <= o.inner_stall_tol * (1.0 + abs(phi)) or reg >= o.inner_stall_reg:
+                inner_stalled = True  # the merit no longer moves for these multipliers
             traj, phi = accepted
             # Levenberg-Marquardt schedule: trust the quadratic model more after full steps, less after
             # strongly damped ones (the AL's active set changed along the step)
             if alpha >= 0.5:
                 reg = reg / o.reg_factor if reg / o.reg_factor >= o.reg_min else 0.0
             elif alpha < o.ls_small_step:
-                reg = max(reg * o.reg_factor, o.reg_bump)
+                reg = min(max(reg * o.reg_factor, o.reg_bump), o.reg_max)
         eq_v, in_v = violations(traj)
         gains = bw.gains if bw is not None else None
         n = problem.n_phases
