@@ -54,3 +54,21 @@ def test_al_options_reach_the_default_optimum(opts, case):
 def test_al_schedule_is_validated():
     with pytest.raises(ValueError, match="al_schedule"):
         SolverOptions(al_schedule="nope")
+
+
+def test_lagrangian_gradient_with_the_returned_multipliers_vanishes_at_the_solution():
+    from expert.solver.forward import Gains, lagrangian_gradient, rollout
+
+    problem = pendulum_problem(N=60, power_eq=True, tau_max=4.0, omega_max=3.0)
+    res = FTCDDP(SolverOptions(max_iterations=500)).solve(problem)
+    assert res.converged
+    p = problem.phases[0]
+    zero = Gains(
+        [np.zeros((p.n_knots, p.nu))], [np.zeros((p.n_knots, p.nu, p.nx + 1))], np.zeros(1), [np.zeros(p.nx)]
+    )
+    traj = rollout(problem, res.xs, res.us, res.durations, zero, 0.0, True)
+    mult = Multipliers(res.eq_multipliers, res.ineq_multipliers, res.terminal_multipliers)
+    assert lagrangian_gradient(problem, traj, mult) < 1e-5
+    # and it measures something: without the multipliers the constrained optimum is not stationary
+    none = Multipliers([np.zeros_like(a) for a in mult.eq], [np.zeros_like(a) for a in mult.ineq], mult.te)
+    assert lagrangian_gradient(problem, traj, none) > 1e-2

@@ -130,3 +130,53 @@ def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
         float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in, strict=False) if h.size
     ]
     return max(vals or [0.0])
+
+
+def lagrangian_gradient(problem: Problem, traj: Trajectory, mult: Multipliers, box: bool = True) -> float:
+    """``max |d/du (J + lam.c)|`` over all controls (projected on active control bounds in box mode) and
+    free durations (projected on their bounds), for the multipliers ``mult`` as they are.
+
+    The backward pass measures stationarity with the estimate ``lam + c/mu``; at a nearly feasible
+    iterate with a small ``mu`` that estimate carries ``c/mu`` of round-off and the measure cannot reach a
+    tight tolerance although ``(x, lam)`` is a KKT pair.  One adjoint sweep (first derivatives only).
+    """
+    worst, p_next = 0.0, None
+    for i in range(problem.n_phases - 1, -1, -1):
+        ph = problem.phases[i]
+        m, N, nx = ph.model, ph.n_knots, ph.nx
+        dt = traj.T[i] / N
+        d = m.calc_diff(traj.X[i], traj.U[i], dt, np.zeros((N, m.ng)), np.zeros((N, m.nh)), False)
+        td = m.terminal_diff(traj.X[i][-1], dt, np.zeros(m.nte))
+        lam_in = mult.ineq[i]
+        hz = d.hz
+        if lam_in.shape[1] > m.nh:  # control bounds as AL rows
+            hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
+        p = td.lfy[:nx] + td.tey[:, :nx].T @ mult.te[i]
+        gT = td.lfy[nx] + td.tey[:, nx] @ mult.te[i]
+        if p_next is not None:
+            r = problem.resets[i]
+            p = p + (p_next if r is None else r.diff(traj.X[i][-1], False)[1].T @ p_next)
+        for n in range(N - 1, -1, -1):
+            gz = d.lz[n] + d.fz[n].T @ p
+            if m.ng:
+                gz = gz + d.gz[n].T @ mult.eq[i][n]
+            if hz.shape[1]:
+                gz = gz + hz[n].T @ lam_in[n]
+            gu = gz[nx + 1 :]
+            if box and ph.nb:
+                u = traj.U[i][n]
+                at_hi = (u >= ph.u_ub - 1e-12) & (gu < 0.0)
+                at_lo = (u <= ph.u_lb + 1e-12) & (gu > 0.0)
+                gu = np.where(at_hi | at_lo, 0.0, gu)
+            if gu.size:
+                worst = max(worst, float(np.max(np.abs(gu))))
+            gT += gz[nx]
+            p = gz[:nx]
+        if ph.free:
+            gT /= N  # derivatives w.r.t. dt -> w.r.t. the duration T = N dt
+            at_lo = traj.T[i] <= ph.t_min + 1e-12 and gT > 0.0
+            at_hi = traj.T[i] >= ph.t_max - 1e-12 and gT < 0.0
+            if not (at_lo or at_hi):
+                worst = max(worst, abs(float(gT)))
+        p_next = p
+    return worst

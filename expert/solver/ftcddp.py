@@ -41,7 +41,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backward import al_stage_terms, assemble_stage, backward_phase, eliminate_duration, phase_end_value
-from .forward import Gains, Multipliers, Trajectory, complementarity, merit, rollout, violations
+from .forward import (
+    Gains,
+    Multipliers,
+    Trajectory,
+    complementarity,
+    lagrangian_gradient,
+    merit,
+    rollout,
+    violations,
+)
 from .problem import Problem
 from .result import IterationRecord, SolverResult, SolverStatus
 
@@ -408,6 +417,13 @@ class FTCDDP:
             feas = max(eq_v, in_v)
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
+            if constrained and feas <= o.tol_feasibility and kkt > o.tol_stationarity:
+                # the estimate lam + c/mu carries c/mu of round-off at a small mu: the multipliers held
+                # may certify the KKT conditions where the estimate cannot (either pair is a certificate)
+                comp_held = complementarity(traj, mult.ineq)
+                kkt_held = max(lagrangian_gradient(problem, traj, mult, box), comp_held)
+                if kkt_held < kkt:
+                    kkt, comp = kkt_held, comp_held
             J = traj.cost()
             history.append(
                 IterationRecord(
