@@ -365,7 +365,8 @@ def al_stage_terms(
     hz: np.ndarray,
     lam_eq: np.ndarray,
     lam_in: np.ndarray,
-    mu: float,
+    mu_eq,
+    mu_in,
     margin: float = 0.0,
 ):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
@@ -377,17 +378,19 @@ def al_stage_terms(
     """
     Lz = lz.copy()
     Lzz = lzz.copy()
-    lh_eq = lam_eq + g / mu
+    mu_g = np.broadcast_to(np.asarray(mu_eq, dtype=float), g.shape)
+    mu_h = np.broadcast_to(np.asarray(mu_in, dtype=float), h.shape)
+    lh_eq = lam_eq + g / mu_g
     if g.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_eq, gz)
-        Lzz += np.einsum("ncz,ncw->nzw", gz, gz) / mu
-    v = lam_in + h / mu
+        Lzz += np.einsum("ncz,ncw->nzw", gz / mu_g[:, :, None], gz)
+    v = lam_in + h / mu_h
     act = v > 0.0
     lh_in = np.where(act, v, 0.0)
     if h.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_in, hz)
-        hza = hz * (v > -margin)[:, :, None]
-        Lzz += np.einsum("ncz,ncw->nzw", hza, hz) / mu
+        hza = hz * ((v > -margin) / mu_h)[:, :, None]
+        Lzz += np.einsum("ncz,ncw->nzw", hza, hz)
     return Lz, Lzz, lh_eq, lh_in
 
 
@@ -412,7 +415,8 @@ def assemble_stage(
     hz_extra,
     lam_eq,
     lam_in,
-    mu,
+    mu_eq,
+    mu_in,
     s,
     with_fzz,
     margin=0.0,
@@ -444,6 +448,7 @@ def assemble_stage(
             for b in range(nz):
                 Lzz[n, a, b] = raw[n, o_lzz + a + nz * b]
         for c in range(ng):
+            mu = mu_eq[n, c]
             lh = lam_eq[n, c] + g[n, c] / mu
             lh_eq[n, c] = lh
             for j in range(nz):
@@ -454,6 +459,7 @@ def assemble_stage(
                 for b in range(nz):
                     Lzz[n, a, b] += ra * row[b]
         for c in range(nh_all):
+            mu = mu_in[n, c]
             v = lam_in[n, c] + h[n, c] / mu
             lh_in[n, c] = v if v > 0.0 else 0.0
             if v > -margin:  # active (v > 0), or near-active: curvature of the penalty in the model
@@ -478,7 +484,7 @@ def assemble_stage(
 
 
 @nb.njit(cache=True, error_model="numpy")
-def phase_end_value(lfy, lfyy, te, tey, lam_te, mu, s, has_next, J, H, use_H, Vx0, Vxx0, px0):
+def phase_end_value(lfy, lfyy, te, tey, lam_te, mu_te, s, has_next, J, H, use_H, Vx0, Vxx0, px0):
     """Value and adjoint at the terminal knot of a phase, on ``y = (x, T)``: terminal cost, the
     terminal-equality AL term, and the next phase's start value pulled back through the reset map
     (``J``, ``H`` its Jacobian / Hessian; identity map when ``J`` is the identity)."""
@@ -489,11 +495,11 @@ def phase_end_value(lfy, lfyy, te, tey, lam_te, mu, s, has_next, J, H, use_H, Vx
     Vy = lfy.copy()
     Vyy = lfyy.copy()
     for c in range(nte):
-        lh[c] = lam_te[c] + te[c] / mu
+        lh[c] = lam_te[c] + te[c] / mu_te[c]
         for a in range(ny):
             Vy[a] += tey[c, a] * lh[c]
             for b in range(ny):
-                Vyy[a, b] += tey[c, a] * tey[c, b] / mu
+                Vyy[a, b] += tey[c, a] * tey[c, b] / mu_te[c]
     Vy[nx] *= s
     for a in range(ny):
         Vyy[nx, a] *= s

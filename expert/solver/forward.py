@@ -98,22 +98,25 @@ def rollout(
     return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv)
 
 
-def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
-    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser).
+def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
+    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser).  ``mu``: one
+    AL parameter, or per-row parameters shaped like the multipliers (a :class:`Multipliers`).
 
     ``mu/2 (||lam + c/mu||^2 - ||lam||^2)`` is evaluated as ``lam.c + ||c||^2 / (2 mu)`` (and, for an
     inequality row with ``lam + h/mu <= 0``, as ``-mu lam^2 / 2``): the same number without the
     cancellation of two ``mu lam^2 / 2`` terms, which with large multipliers and a small ``mu`` (e.g.
     ``lam = 6e5, mu = 1e-4``: ``1.7e7``) buries the merit change of a converging step in round-off.
     """
+    n = len(traj.g)
+    mus = mu if isinstance(mu, Multipliers) else Multipliers([mu] * n, [mu] * n, [mu] * n)
     m = traj.cost()
-    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te, strict=False):
+    for g, lam, mg in zip(traj.g + traj.te, mult.eq + mult.te, mus.eq + mus.te, strict=False):
         if g.size:
-            m += float(np.sum(lam * g)) + float(np.sum(g * g)) / (2.0 * mu)
-    for h, lam in zip(traj.h, mult.ineq, strict=False):
+            m += float(np.sum(lam * g)) + float(np.sum(g * g / (2.0 * mg)))
+    for h, lam, mh in zip(traj.h, mult.ineq, mus.ineq, strict=False):
         if h.size:
-            act = lam + h / mu > 0.0
-            m += float(np.sum(np.where(act, lam * h + h * h / (2.0 * mu), -0.5 * mu * lam * lam)))
+            act = lam + h / mh > 0.0
+            m += float(np.sum(np.where(act, lam * h + h * h / (2.0 * mh), -0.5 * mh * lam * lam)))
     return m
 
 

@@ -127,6 +127,24 @@ class _Backward:
     lam_hat: Multipliers
 
 
+def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
+    """One AL parameter ``mu`` for every constraint row (arrays shaped like the multipliers)."""
+    return Multipliers(
+        [np.full(a.shape, mu) for a in mult.eq],
+        [np.full(a.shape, mu) for a in mult.ineq],
+        [np.full(a.shape, mu) for a in mult.te],
+    )
+
+
+def _row_violations(traj: Trajectory, mult: Multipliers) -> Multipliers:
+    """``|g|``, ``|te|`` and ``[h]_+`` per row (the shapes of the multipliers)."""
+    return Multipliers(
+        [np.abs(g) for g in traj.g],
+        [np.maximum(h, 0.0) for h in traj.h],
+        [np.abs(t) for t in traj.te],
+    )
+
+
 def _check_array(a, shape: tuple[int, ...], field: str) -> np.ndarray:
     arr = np.asarray(a, dtype=float)
     if arr.shape != shape:
@@ -216,8 +234,15 @@ class FTCDDP:
 
     # ------------------------------------------------------------------ backward pass
     def _backward(
-        self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float, reg: float, second: bool
+        self,
+        problem: Problem,
+        traj: Trajectory,
+        mult: Multipliers,
+        mus: Multipliers,
+        reg: float,
+        second: bool,
     ) -> _Backward | None:
+        """``mus``: the AL parameter of every constraint row (shaped like the multipliers)."""
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -231,9 +256,10 @@ class FTCDDP:
             N, nx, nh = ph.n_knots, m.nx, m.nh
             ny = nx + 1
             dt = traj.T[i] / N
-            v_in = mult.ineq[i] + traj.h[i] / mu
+            mu_eq, mu_in, mu_te = mus.eq[i], mus.ineq[i], mus.te[i]
+            v_in = mult.ineq[i] + traj.h[i] / mu_in
             w_in = np.maximum(v_in[:, :nh], 0.0)
-            w_eq = mult.eq[i] + traj.g[i] / mu
+            w_eq = mult.eq[i] + traj.g[i] / mu_eq
             if not second:  # Gauss-Newton: no constraint curvature either
                 w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             s = 1.0 / N
@@ -254,7 +280,8 @@ class FTCDDP:
                     hz_extra,
                     mult.eq[i],
                     mult.ineq[i],
-                    mu,
+                    mu_eq,
+                    mu_in,
                     s,
                     off[5] >= 0,
                     self.options.active_margin,
@@ -276,7 +303,8 @@ class FTCDDP:
                     hz,
                     mult.eq[i],
                     mult.ineq[i],
-                    mu,
+                    mu_eq,
+                    mu_in,
                     self.options.active_margin,
                 )
                 # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
@@ -293,7 +321,7 @@ class FTCDDP:
                 else:
                     fzz = np.zeros((1, 1, 1, 1))
             # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
-            lam_te_w = mult.te[i] + traj.te[i] / mu
+            lam_te_w = mult.te[i] + traj.te[i] / mu_te
             td = m.terminal_diff(traj.X[i][-1], dt, lam_te_w if second else np.zeros_like(lam_te_w))
             has_next = i < n - 1
             J = H = _EYE0
@@ -312,7 +340,7 @@ class FTCDDP:
                 td.te,
                 td.tey,
                 mult.te[i],
-                mu,
+                mu_te,
                 s,
                 has_next,
                 J,
@@ -383,11 +411,12 @@ class FTCDDP:
         eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
         omega = o.omega0 * mu
         J_prev = np.inf
-        phi = merit(traj, mult, mu)
+        mus = _full_mu(mult, mu)
+        phi = merit(traj, mult, mus)
         stalled_updates = 0
         inner_its = 0
         inner_stalled = False
-        feas_outer = np.inf
+        viol_outer = None
         box = o.control_bounds == "box"
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
@@ -402,10 +431,10 @@ class FTCDDP:
             bw = None
             while bw is None:
                 second = o.hessian == "exact"
-                bw = self._backward(problem, traj, mult, mu, reg, second)
+                bw = self._backward(problem, traj, mult, mus, reg, second)
                 if bw is None and second:
                     second = False
-                    bw = self._backward(problem, traj, mult, mu, reg, second)
+                    bw = self._backward(problem, traj, mult, mus, reg, second)
                 if bw is None:
                     reg = max(reg * o.reg_factor, o.reg_bump)
                     if reg > o.reg_max:
@@ -467,23 +496,40 @@ class FTCDDP:
                 inner_its = 0
                 inner_stalled = False
                 if o.al_schedule == "powell":
-                    # Hestenes-Powell: always take the first-order multiplier update; strengthen the
-                    # penalty only when the violation did not drop enough since the last outer update
+                    # Hestenes-Powell, row by row (as ALTRO): always take the first-order multiplier
+                    # update; a row whose violation fell by less than powell_decrease since the previous
+                    # outer step gets a stronger penalty of its own (a badly scaled row no longer forces
+                    # the penalty of all the others up)
                     mult = bw.lam_hat
-                    if feas > o.powell_decrease * feas_outer:
-                        if mu <= o.mu_min:
-                            stalled_updates += 1
-                            if stalled_updates >= 5:
-                                status, message = (
-                                    SolverStatus.INFEASIBLE,
-                                    (
-                                        f"violation {feas:.2e} does not decrease at the largest penalty "
-                                        f"1/mu={1 / mu:.1e}"
-                                    ),
-                                )
-                                break
-                        mu = max(mu * o.mu_factor, o.mu_min)
-                    feas_outer = min(feas_outer, feas)
+                    viol = _row_violations(traj, mult)
+                    if viol_outer is None:
+                        viol_outer = viol
+                    stuck = True
+                    for a, v, v0 in zip(
+                        mus.eq + mus.ineq + mus.te,
+                        viol.eq + viol.ineq + viol.te,
+                        viol_outer.eq + viol_outer.ineq + viol_outer.te,
+                        strict=True,
+                    ):
+                        if a.size:
+                            bad = (v > o.tol_feasibility) & (v > o.powell_decrease * v0)
+                            a[bad] = np.maximum(a[bad] * o.mu_factor, o.mu_min)
+                            stuck &= not np.any(bad & (a > o.mu_min))
+                    viol_outer = Multipliers(
+                        [np.minimum(a, b) for a, b in zip(viol.eq, viol_outer.eq, strict=True)],
+                        [np.minimum(a, b) for a, b in zip(viol.ineq, viol_outer.ineq, strict=True)],
+                        [np.minimum(a, b) for a, b in zip(viol.te, viol_outer.te, strict=True)],
+                    )
+                    mu = min([float(a.min()) for a in mus.eq + mus.ineq + mus.te if a.size] or [mu])
+                    if feas > o.tol_feasibility and stuck and mu <= o.mu_min:
+                        stalled_updates += 1
+                        if stalled_updates >= 5:
+                            status, message = (
+                                SolverStatus.INFEASIBLE,
+                                f"violation {feas:.2e} does not decrease at the largest penalty "
+                                f"1/mu={1 / mu:.1e}",
+                            )
+                            break
                     omega = max(omega * o.mu_factor, o.tol_stationarity)
                 elif feas <= max(eta, o.tol_feasibility):
                     # BCL: constraints good enough for this penalty -> first-order multiplier update
@@ -506,7 +552,9 @@ class FTCDDP:
                     mu = max(mu * o.mu_factor, o.mu_min)
                     eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
                     omega = o.omega0 * mu
-                phi = merit(traj, mult, mu)
+                if o.al_schedule != "powell":
+                    mus = _full_mu(mult, mu)
+                phi = merit(traj, mult, mus)
                 it += 1
                 alpha = 0.0
                 continue
@@ -517,7 +565,7 @@ class FTCDDP:
             while alpha >= o.ls_min_step:
                 cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box)
                 if cand is not None:
-                    phi_c = merit(cand, mult, mu)
+                    phi_c = merit(cand, mult, mus)
                     expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
                     if np.isfinite(phi_c) and (
                         phi_c - phi <= o.ls_c1 * min(expected, 0.0)
