@@ -3,7 +3,7 @@
 Both solvers see the same casadi expressions (dynamics, costs, constraints, bounds, free durations)
 and start from the same initial guess. Prints a markdown table and one JSON line.
 
-    PYTHONPATH=. python benchmarks/plan_tasks.py [--max-iterations 400] [--tasks catch-low ...]
+    PYTHONPATH=. python benchmarks/plan_tasks.py [--max-iterations 1000] [--tasks catch-low ...]
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from expert.plan import plan
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tasks", nargs="*", default=list(TASKS))
-    ap.add_argument("--max-iterations", type=int, default=400, help="FT-CDDP iteration cap")
+    ap.add_argument("--max-iterations", type=int, default=1000, help="FT-CDDP iteration cap (plan's)")
     a = ap.parse_args()
     rows = []
     for name in a.tasks:

@@ -148,7 +148,16 @@ def plan(
         from .solver import FTCDDP, SolverOptions, SolverStatus
 
         prob = to_solver_problem(ocp, durations=Ts)
-        opts = SolverOptions(max_iterations=max_iterations or 1000, hessian="gauss_newton", mu0=1e-2)
+        opts = SolverOptions(
+            max_iterations=max_iterations or 1000,
+            hessian="gauss_newton",
+            mu0=1e-2,
+            # per-row Powell penalties, near-active rows in the model, an outer step at least every 50
+            # inner steps: what measured best on these OCPs (benchmarks/results/plan_tasks.txt)
+            al_schedule="powell",
+            active_margin=1.0,
+            max_inner_iterations=50,
+        )
         r = FTCDDP(opts).solve(prob, init=(Xs, Us))
         xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)
         ok = r.status == SolverStatus.CONVERGED
