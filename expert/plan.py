@@ -157,6 +157,7 @@ def plan(
             al_schedule="powell",
             active_margin=1.0,
             max_inner_iterations=50,
+            outer_reset_reg=True,
         )
         r = FTCDDP(opts).solve(prob, init=(Xs, Us))
         xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)

@@ -39,7 +39,11 @@ def test_merit_has_no_cancellation_with_large_multipliers():
 
 @pytest.mark.parametrize(
     "opts",
-    [dict(active_margin=1.0), dict(al_schedule="powell"), dict(al_schedule="powell", active_margin=1.0)],
+    [
+        dict(active_margin=1.0),
+        dict(al_schedule="powell"),
+        dict(al_schedule="powell", active_margin=1.0, max_inner_iterations=50, outer_reset_reg=True),
+    ],
 )
 @pytest.mark.parametrize("case", [dict(omega_max=4.0), dict(power_eq=True), dict(tau_max=4.0, omega_max=3.0)])
 def test_al_options_reach_the_default_optimum(opts, case):

@@ -78,6 +78,7 @@ class SolverOptions:
     # by mu_factor when the violation fell by less than powell_decrease since the previous outer step)
     al_schedule: str = "bcl"
     powell_decrease: float = 0.25
+    outer_reset_reg: bool = False  # powell: restart the regularisation at reg0 after each outer step
     max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
     # the inner (fixed-multiplier) loop also ends when it stalls: an accepted step changes the merit by
     # less than inner_stall_tol (relative), or the regularisation has reached inner_stall_reg
@@ -554,6 +555,8 @@ class FTCDDP:
                     omega = o.omega0 * mu
                 if o.al_schedule != "powell":
                     mus = _full_mu(mult, mu)
+                elif o.outer_reset_reg:
+                    reg = o.reg0  # a new merit: the damping earned on the old one does not carry over
                 phi = merit(traj, mult, mus)
                 it += 1
                 alpha = 0.0
