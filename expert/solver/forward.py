@@ -98,15 +98,25 @@ def rollout(
     return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv)
 
 
-def merit(traj: Trajectory, mult: Multipliers, mu: float) -> float:
-    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser)."""
+def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
+    """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser).  ``mu``: one
+    AL parameter, or per-row parameters shaped like the multipliers (a :class:`Multipliers`).
+
+    ``mu/2 (||lam + c/mu||^2 - ||lam||^2)`` is evaluated as ``lam.c + ||c||^2 / (2 mu)`` (and, for an
+    inequality row with ``lam + h/mu <= 0``, as ``-mu lam^2 / 2``): the same number without the
+    cancellation of two ``mu lam^2 / 2`` terms, which with large multipliers and a small ``mu`` (e.g.
+    ``lam = 6e5, mu = 1e-4``: ``1.7e7``) buries the merit change of a converging step in round-off.
+    """
+    n = len(traj.g)
+    mus = mu if isinstance(mu, Multipliers) else Multipliers([mu] * n, [mu] * n, [mu] * n)
     m = traj.cost()
-    for g, lam in zip(traj.g + traj.te, mult.eq + mult.te, strict=False):
+    for g, lam, mg in zip(traj.g + traj.te, mult.eq + mult.te, mus.eq + mus.te, strict=False):
         if g.size:
-            m += 0.5 * mu * (float(np.sum((lam + g / mu) ** 2)) - float(np.sum(lam**2)))
-    for h, lam in zip(traj.h, mult.ineq, strict=False):
+            m += float(np.sum(lam * g)) + float(np.sum(g * g / (2.0 * mg)))
+    for h, lam, mh in zip(traj.h, mult.ineq, mus.ineq, strict=False):
         if h.size:
-            m += 0.5 * mu * (float(np.sum(np.maximum(lam + h / mu, 0.0) ** 2)) - float(np.sum(lam**2)))
+            act = lam + h / mh > 0.0
+            m += float(np.sum(np.where(act, lam * h + h * h / (2.0 * mh), -0.5 * mh * lam * lam)))
     return m
 
 
@@ -123,3 +133,53 @@ def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
         float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in, strict=False) if h.size
     ]
     return max(vals or [0.0])
+
+
+def lagrangian_gradient(problem: Problem, traj: Trajectory, mult: Multipliers, box: bool = True) -> float:
+    """``max |d/du (J + lam.c)|`` over all controls (projected on active control bounds in box mode) and
+    free durations (projected on their bounds), for the multipliers ``mult`` as they are.
+
+    The backward pass measures stationarity with the estimate ``lam + c/mu``; at a nearly feasible
+    iterate with a small ``mu`` that estimate carries ``c/mu`` of round-off and the measure cannot reach a
+    tight tolerance although ``(x, lam)`` is a KKT pair.  One adjoint sweep (first derivatives only).
+    """
+    worst, p_next = 0.0, None
+    for i in range(problem.n_phases - 1, -1, -1):
+        ph = problem.phases[i]
+        m, N, nx = ph.model, ph.n_knots, ph.nx
+        dt = traj.T[i] / N
+        d = m.calc_diff(traj.X[i], traj.U[i], dt, np.zeros((N, m.ng)), np.zeros((N, m.nh)), False)
+        td = m.terminal_diff(traj.X[i][-1], dt, np.zeros(m.nte))
+        lam_in = mult.ineq[i]
+        hz = d.hz
+        if lam_in.shape[1] > m.nh:  # control bounds as AL rows
+            hz = np.concatenate([hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1)
+        p = td.lfy[:nx] + td.tey[:, :nx].T @ mult.te[i]
+        gT = td.lfy[nx] + td.tey[:, nx] @ mult.te[i]
+        if p_next is not None:
+            r = problem.resets[i]
+            p = p + (p_next if r is None else r.diff(traj.X[i][-1], False)[1].T @ p_next)
+        for n in range(N - 1, -1, -1):
+            gz = d.lz[n] + d.fz[n].T @ p
+            if m.ng:
+                gz = gz + d.gz[n].T @ mult.eq[i][n]
+            if hz.shape[1]:
+                gz = gz + hz[n].T @ lam_in[n]
+            gu = gz[nx + 1 :]
+            if box and ph.nb:
+                u = traj.U[i][n]
+                at_hi = (u >= ph.u_ub - 1e-12) & (gu < 0.0)
+                at_lo = (u <= ph.u_lb + 1e-12) & (gu > 0.0)
+                gu = np.where(at_hi | at_lo, 0.0, gu)
+            if gu.size:
+                worst = max(worst, float(np.max(np.abs(gu))))
+            gT += gz[nx]
+            p = gz[:nx]
+        if ph.free:
+            gT /= N  # derivatives w.r.t. dt -> w.r.t. the duration T = N dt
+            at_lo = traj.T[i] <= ph.t_min + 1e-12 and gT > 0.0
+            at_hi = traj.T[i] >= ph.t_max - 1e-12 and gT < 0.0
+            if not (at_lo or at_hi):
+                worst = max(worst, abs(float(gT)))
+        p_next = p
+    return worst

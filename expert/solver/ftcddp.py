@@ -41,7 +41,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backward import al_stage_terms, assemble_stage, backward_phase, eliminate_duration, phase_end_value
-from .forward import Gains, Multipliers, Trajectory, complementarity, merit, rollout, violations
+from .forward import (
+    Gains,
+    Multipliers,
+    Trajectory,
+    complementarity,
+    lagrangian_gradient,
+    merit,
+    rollout,
+    violations,
+)
 from .problem import Problem
 from .result import IterationRecord, SolverResult, SolverStatus
 
@@ -65,7 +74,19 @@ class SolverOptions:
     bcl_eta0: float = 1.0
     bcl_alpha_eta: float = 0.1
     bcl_beta_eta: float = 0.9
+    # outer schedule: "bcl" (above) or "powell" (multipliers updated at every outer step, mu decreased
+    # by mu_factor when the violation fell by less than powell_decrease since the previous outer step)
+    al_schedule: str = "bcl"
+    powell_decrease: float = 0.25
+    outer_reset_reg: bool = False  # powell: restart the regularisation at reg0 after each outer step
     max_inner_iterations: int = 1000  # forces an outer update after this many steps with fixed multipliers
+    # the inner (fixed-multiplier) loop also ends when it stalls: an accepted step changes the merit by
+    # less than inner_stall_tol (relative), or the regularisation has reached inner_stall_reg
+    inner_stall_tol: float = 1e-12
+    inner_stall_reg: float = 1e6
+    # inequality rows with ``lam + h/mu > -active_margin`` (active or about to be) enter the Hessian of
+    # the merit model; the gradient keeps the exact [.]_+ (0 = the plain generalised Hessian)
+    active_margin: float = 0.0
     reg0: float = 0.0
     reg_min: float = 1e-10
     reg_max: float = 1e10
@@ -80,6 +101,8 @@ class SolverOptions:
     def __post_init__(self) -> None:
         if self.control_bounds not in ("box", "al"):
             raise ValueError(f"SolverOptions.control_bounds: 'box' or 'al', got {self.control_bounds!r}")
+        if self.al_schedule not in ("bcl", "powell"):
+            raise ValueError(f"SolverOptions.al_schedule: 'bcl' or 'powell', got {self.al_schedule!r}")
         if self.hessian not in ("exact", "gauss_newton"):
             raise ValueError(f"SolverOptions.hessian: 'exact' or 'gauss_newton', got {self.hessian!r}")
         for name in ("tol_cost", "tol_feasibility", "tol_stationarity", "mu0", "mu_min"):
@@ -103,6 +126,24 @@ class _Backward:
     dV2: float
     grad_max: float
     lam_hat: Multipliers
+
+
+def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
+    """One AL parameter ``mu`` for every constraint row (arrays shaped like the multipliers)."""
+    return Multipliers(
+        [np.full(a.shape, mu) for a in mult.eq],
+        [np.full(a.shape, mu) for a in mult.ineq],
+        [np.full(a.shape, mu) for a in mult.te],
+    )
+
+
+def _row_violations(traj: Trajectory, mult: Multipliers) -> Multipliers:
+    """``|g|``, ``|te|`` and ``[h]_+`` per row (the shapes of the multipliers)."""
+    return Multipliers(
+        [np.abs(g) for g in traj.g],
+        [np.maximum(h, 0.0) for h in traj.h],
+        [np.abs(t) for t in traj.te],
+    )
 
 
 def _check_array(a, shape: tuple[int, ...], field: str) -> np.ndarray:
@@ -194,8 +235,15 @@ class FTCDDP:
 
     # ------------------------------------------------------------------ backward pass
     def _backward(
-        self, problem: Problem, traj: Trajectory, mult: Multipliers, mu: float, reg: float, second: bool
+        self,
+        problem: Problem,
+        traj: Trajectory,
+        mult: Multipliers,
+        mus: Multipliers,
+        reg: float,
+        second: bool,
     ) -> _Backward | None:
+        """``mus``: the AL parameter of every constraint row (shaped like the multipliers)."""
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -209,9 +257,10 @@ class FTCDDP:
             N, nx, nh = ph.n_knots, m.nx, m.nh
             ny = nx + 1
             dt = traj.T[i] / N
-            v_in = mult.ineq[i] + traj.h[i] / mu
+            mu_eq, mu_in, mu_te = mus.eq[i], mus.ineq[i], mus.te[i]
+            v_in = mult.ineq[i] + traj.h[i] / mu_in
             w_in = np.maximum(v_in[:, :nh], 0.0)
-            w_eq = mult.eq[i] + traj.g[i] / mu
+            w_eq = mult.eq[i] + traj.g[i] / mu_eq
             if not second:  # Gauss-Newton: no constraint curvature either
                 w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             s = 1.0 / N
@@ -232,9 +281,11 @@ class FTCDDP:
                     hz_extra,
                     mult.eq[i],
                     mult.ineq[i],
-                    mu,
+                    mu_eq,
+                    mu_in,
                     s,
                     off[5] >= 0,
+                    self.options.active_margin,
                 )
                 use_fzz = second and off[5] >= 0
             else:  # any ActionModel: the same terms in numpy
@@ -245,7 +296,17 @@ class FTCDDP:
                         [hz, np.broadcast_to(ph.bound_jacobian(), (N, ph.nb, hz.shape[2]))], axis=1
                     )
                 Lz, Lzz, lh_eq[i], lh_in[i] = al_stage_terms(
-                    d.lz, d.lzz, traj.g[i], d.gz, traj.h[i], hz, mult.eq[i], mult.ineq[i], mu
+                    d.lz,
+                    d.lzz,
+                    traj.g[i],
+                    d.gz,
+                    traj.h[i],
+                    hz,
+                    mult.eq[i],
+                    mult.ineq[i],
+                    mu_eq,
+                    mu_in,
+                    self.options.active_margin,
                 )
                 # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
                 fz = d.fz
@@ -261,7 +322,7 @@ class FTCDDP:
                 else:
                     fzz = np.zeros((1, 1, 1, 1))
             # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
-            lam_te_w = mult.te[i] + traj.te[i] / mu
+            lam_te_w = mult.te[i] + traj.te[i] / mu_te
             td = m.terminal_diff(traj.X[i][-1], dt, lam_te_w if second else np.zeros_like(lam_te_w))
             has_next = i < n - 1
             J = H = _EYE0
@@ -280,7 +341,7 @@ class FTCDDP:
                 td.te,
                 td.tey,
                 mult.te[i],
-                mu,
+                mu_te,
                 s,
                 has_next,
                 J,
@@ -351,9 +412,12 @@ class FTCDDP:
         eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
         omega = o.omega0 * mu
         J_prev = np.inf
-        phi = merit(traj, mult, mu)
+        mus = _full_mu(mult, mu)
+        phi = merit(traj, mult, mus)
         stalled_updates = 0
         inner_its = 0
+        inner_stalled = False
+        viol_outer = None
         box = o.control_bounds == "box"
         history: list[IterationRecord] = []
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
@@ -368,10 +432,10 @@ class FTCDDP:
             bw = None
             while bw is None:
                 second = o.hessian == "exact"
-                bw = self._backward(problem, traj, mult, mu, reg, second)
+                bw = self._backward(problem, traj, mult, mus, reg, second)
                 if bw is None and second:
                     second = False
-                    bw = self._backward(problem, traj, mult, mu, reg, second)
+                    bw = self._backward(problem, traj, mult, mus, reg, second)
                 if bw is None:
                     reg = max(reg * o.reg_factor, o.reg_bump)
                     if reg > o.reg_max:
@@ -383,6 +447,13 @@ class FTCDDP:
             feas = max(eq_v, in_v)
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
+            if constrained and feas <= o.tol_feasibility and kkt > o.tol_stationarity:
+                # the estimate lam + c/mu carries c/mu of round-off at a small mu: the multipliers held
+                # may certify the KKT conditions where the estimate cannot (either pair is a certificate)
+                comp_held = complementarity(traj, mult.ineq)
+                kkt_held = max(lagrangian_gradient(problem, traj, mult, box), comp_held)
+                if kkt_held < kkt:
+                    kkt, comp = kkt_held, comp_held
             J = traj.cost()
             history.append(
                 IterationRecord(
@@ -417,10 +488,51 @@ class FTCDDP:
             if it >= o.max_iterations:
                 break
             # outer AL update once the merit is stationary enough (Algorithm 1 / Eq. 11-13 duals)
-            inner_done = bw.grad_max <= max(omega, o.tol_stationarity) or inner_its >= o.max_inner_iterations
+            inner_done = (
+                bw.grad_max <= max(omega, o.tol_stationarity)
+                or inner_its >= o.max_inner_iterations
+                or inner_stalled
+            )
             if constrained and inner_done and (feas > o.tol_feasibility or comp > o.tol_stationarity):
                 inner_its = 0
-                if feas <= max(eta, o.tol_feasibility):
+                inner_stalled = False
+                if o.al_schedule == "powell":
+                    # Hestenes-Powell, row by row (as ALTRO): always take the first-order multiplier
+                    # update; a row whose violation fell by less than powell_decrease since the previous
+                    # outer step gets a stronger penalty of its own (a badly scaled row no longer forces
+                    # the penalty of all the others up)
+                    mult = bw.lam_hat
+                    viol = _row_violations(traj, mult)
+                    if viol_outer is None:
+                        viol_outer = viol
+                    stuck = True
+                    for a, v, v0 in zip(
+                        mus.eq + mus.ineq + mus.te,
+                        viol.eq + viol.ineq + viol.te,
+                        viol_outer.eq + viol_outer.ineq + viol_outer.te,
+                        strict=True,
+                    ):
+                        if a.size:
+                            bad = (v > o.tol_feasibility) & (v > o.powell_decrease * v0)
+                            a[bad] = np.maximum(a[bad] * o.mu_factor, o.mu_min)
+                            stuck &= not np.any(bad & (a > o.mu_min))
+                    viol_outer = Multipliers(
+                        [np.minimum(a, b) for a, b in zip(viol.eq, viol_outer.eq, strict=True)],
+                        [np.minimum(a, b) for a, b in zip(viol.ineq, viol_outer.ineq, strict=True)],
+                        [np.minimum(a, b) for a, b in zip(viol.te, viol_outer.te, strict=True)],
+                    )
+                    mu = min([float(a.min()) for a in mus.eq + mus.ineq + mus.te if a.size] or [mu])
+                    if feas > o.tol_feasibility and stuck and mu <= o.mu_min:
+                        stalled_updates += 1
+                        if stalled_updates >= 5:
+                            status, message = (
+                                SolverStatus.INFEASIBLE,
+                                f"violation {feas:.2e} does not decrease at the largest penalty "
+                                f"1/mu={1 / mu:.1e}",
+                            )
+                            break
+                    omega = max(omega * o.mu_factor, o.tol_stationarity)
+                elif feas <= max(eta, o.tol_feasibility):
                     # BCL: constraints good enough for this penalty -> first-order multiplier update
                     mult = bw.lam_hat
                     eta = max(eta * mu**o.bcl_beta_eta, o.tol_feasibility)
@@ -441,7 +553,11 @@ class FTCDDP:
                     mu = max(mu * o.mu_factor, o.mu_min)
                     eta = o.bcl_eta0 * mu**o.bcl_alpha_eta
                     omega = o.omega0 * mu
-                phi = merit(traj, mult, mu)
+                if o.al_schedule != "powell":
+                    mus = _full_mu(mult, mu)
+                elif o.outer_reset_reg:
+                    reg = o.reg0  # a new merit: the damping earned on the old one does not carry over
+                phi = merit(traj, mult, mus)
                 it += 1
                 alpha = 0.0
                 continue
@@ -452,7 +568,7 @@ class FTCDDP:
             while alpha >= o.ls_min_step:
                 cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box)
                 if cand is not None:
-                    phi_c = merit(cand, mult, mu)
+                    phi_c = merit(cand, mult, mus)
                     expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
                     if np.isfinite(phi_c) and (
                         phi_c - phi <= o.ls_c1 * min(expected, 0.0)
@@ -465,18 +581,22 @@ class FTCDDP:
             if accepted is None:
                 alpha = 0.0
                 reg = max(reg * o.reg_factor, o.reg_bump)
+                if reg >= o.inner_stall_reg:
+                    inner_stalled = True  # no step for these multipliers: update them (or the penalty)
                 if reg > o.reg_max:
                     status, message = SolverStatus.DIVERGED, "line search failed at maximal regularisation"
                     break
                 continue
             J_prev = J
+            if abs(accepted[1] - phi) <= o.inner_stall_tol * (1.0 + abs(phi)) or reg >= o.inner_stall_reg:
+                inner_stalled = True  # the merit no longer moves for these multipliers
             traj, phi = accepted
             # Levenberg-Marquardt schedule: trust the quadratic model more after full steps, less after
             # strongly damped ones (the AL's active set changed along the step)
             if alpha >= 0.5:
                 reg = reg / o.reg_factor if reg / o.reg_factor >= o.reg_min else 0.0
             elif alpha < o.ls_small_step:
-                reg = max(reg * o.reg_factor, o.reg_bump)
+                reg = min(max(reg * o.reg_factor, o.reg_bump), o.reg_max)
         eq_v, in_v = violations(traj)
         gains = bw.gains if bw is not None else None
         n = problem.n_phases
