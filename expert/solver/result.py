@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass, field
 
@@ -95,26 +96,27 @@ class SolverResult:
             m = min(n, a.shape[0])
             return np.concatenate([a[m:], np.repeat(a[-1:], m, axis=0)], axis=0)
 
-        return SolverResult(
-            status=self.status,
+        return self._warm_start(
             message=f"shifted by {n}",
             xs=[sh(x) for x in self.xs],
             us=[sh(u) for u in self.us],
             k=[sh(v) for v in self.k],
             K=[sh(v) for v in self.K],
-            duration_gains=[v.copy() for v in self.duration_gains],
             durations=self.durations.copy(),
             eq_multipliers=[sh(v) for v in self.eq_multipliers],
             ineq_multipliers=[sh(v) for v in self.ineq_multipliers],
+        )
+
+    def _warm_start(self, **changed) -> SolverResult:
+        """A copy of this result as a warm start: ``changed`` fields replaced, no iterations or history."""
+        return dataclasses.replace(
+            self,
+            duration_gains=[v.copy() for v in self.duration_gains],
             terminal_multipliers=[v.copy() for v in self.terminal_multipliers],
-            cost=self.cost,
-            max_eq_violation=self.max_eq_violation,
-            max_ineq_violation=self.max_ineq_violation,
-            stationarity=self.stationarity,
             iterations=0,
             solve_time_s=0.0,
-            penalty=self.penalty,
             history=[],
+            **changed,
         )
 
     def _time_shifted(self, n: int) -> SolverResult:
@@ -140,26 +142,15 @@ class SolverResult:
         us = [interp(self.us[0], t_old_u, t_new_u)] + [u.copy() for u in self.us[1:]]
         durations = self.durations.copy()
         durations[0] = T_new
-        return SolverResult(
-            status=self.status,
+        return self._warm_start(
             message=f"time-shifted by {n} knot(s)",
             xs=xs,
             us=us,
             k=[np.zeros_like(v) for v in self.k],
             K=[self.K[0][nearest]] + [v.copy() for v in self.K[1:]],
-            duration_gains=[v.copy() for v in self.duration_gains],
             durations=durations,
             eq_multipliers=[interp(self.eq_multipliers[0], t_old_u, t_new_u)]
             + [v.copy() for v in self.eq_multipliers[1:]],
             ineq_multipliers=[interp(self.ineq_multipliers[0], t_old_u, t_new_u)]
             + [v.copy() for v in self.ineq_multipliers[1:]],
-            terminal_multipliers=[v.copy() for v in self.terminal_multipliers],
-            cost=self.cost,
-            max_eq_violation=self.max_eq_violation,
-            max_ineq_violation=self.max_ineq_violation,
-            stationarity=self.stationarity,
-            iterations=0,
-            solve_time_s=0.0,
-            penalty=self.penalty,
-            history=[],
         )
