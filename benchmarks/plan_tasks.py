@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 from dyngrasp_env.tasks import TASKS
 from expert.plan import plan
@@ -81,7 +82,18 @@ def main() -> None:
             f"{max(d['max_eq_violation'], d['max_ineq_violation']):.1e} "
             f"| {r['time_ratio_ftcddp_over_ipopt']:.1f} |"
         )
-    print(json.dumps({"benchmark": "plan_tasks", "rows": rows}))
+    print(json.dumps(_finite({"benchmark": "plan_tasks", "rows": rows}), allow_nan=False))
+
+
+def _finite(obj):
+    """NaN/inf (e.g. the cost of a solve that never ran) → null, so strict JSON readers accept the line."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 if __name__ == "__main__":
