@@ -28,32 +28,8 @@ def main() -> None:
         rows.append(
             {
                 "task": name,
-                "ipopt": {
-                    k: ri.to_json()[k]
-                    for k in (
-                        "status",
-                        "iterations",
-                        "cost",
-                        "solve_time_s",
-                        "phase_end_times",
-                        "max_eq_violation",
-                        "max_ineq_violation",
-                        "violated_constraint",
-                    )
-                },
-                "ftcddp": {
-                    k: rd.to_json()[k]
-                    for k in (
-                        "status",
-                        "iterations",
-                        "cost",
-                        "solve_time_s",
-                        "phase_end_times",
-                        "max_eq_violation",
-                        "max_ineq_violation",
-                        "message",
-                    )
-                },
+                "ipopt": _pick(ri, "violated_constraint"),
+                "ftcddp": _pick(rd, "message"),
                 "cost_rel_diff": (rd.cost - ri.cost) / abs(ri.cost)
                 if ri.status == rd.status == "converged"
                 else None,
@@ -83,6 +59,16 @@ def main() -> None:
             f"| {r['time_ratio_ftcddp_over_ipopt']:.1f} |"
         )
     print(json.dumps(_finite({"benchmark": "plan_tasks", "rows": rows}), allow_nan=False))
+
+
+_SUMMARY_KEYS = ("status", "iterations", "cost", "solve_time_s", "phase_end_times", "max_eq_violation",
+                 "max_ineq_violation")
+
+
+def _pick(res, *extra: str) -> dict:
+    """The summary fields of a plan result (and ``extra`` ones) from its JSON form."""
+    js = res.to_json()
+    return {k: js[k] for k in (*_SUMMARY_KEYS, *extra)}
 
 
 def _finite(obj):

@@ -33,20 +33,21 @@ def test_open_loop_replay_does_not_catch_nominal_catch_low(catch_low):
     assert not res.success
 
 
-def test_expert_catches_nominal_catch_exp_softly():
-    env = gym.make("dyngrasp/CatchExp-v0")
+def _expert_episode(env_id: str):
+    """The expert's seed-0 episode on the nominal (deterministic) scene of ``env_id``."""
+    env = gym.make(env_id)
     try:
-        res = run_episode(env, ExpertPolicy(env), seed=0)
+        return run_episode(env, ExpertPolicy(env), seed=0)
     finally:
         env.close()
+
+
+def test_expert_catches_nominal_catch_exp_softly():
+    res = _expert_episode("dyngrasp/CatchExp-v0")
     assert res.success, res
     assert res.landing_spin is not None and res.landing_spin < 2.0
 
 
 def test_expert_grasps_nominal_grasp_low():
-    env = gym.make("dyngrasp/GraspLow-v0")
-    try:
-        res = run_episode(env, ExpertPolicy(env), seed=0)
-    finally:
-        env.close()
+    res = _expert_episode("dyngrasp/GraspLow-v0")
     assert res.success, res
