@@ -11,6 +11,7 @@ import pytest
 import dyngrasp_env
 from dyngrasp_env.envs.base import APPROACH, COLLIDE, FAILURES, HOLD, ROLL
 from dyngrasp_env.randomization import PRESETS
+from dyngrasp_env.show import slide_under_action
 
 ENV_IDS = list(dyngrasp_env.ENV_IDS)
 
@@ -81,10 +82,9 @@ def test_strike_spin_matches_the_measured_scene():
 def test_slide_under_lands_the_object_hard_and_fails():
     """A flat palm driven under the object gets it onto the palm but slams it: not a success."""
     env = gym.make("dyngrasp/CatchHigh-v0")
-    env.reset(seed=0)
-    for i in range(150):
-        a = np.array([-0.5 if i < 12 else 0.0, 0.0, 0.0], np.float32)
-        _, _, term, trunc, info = env.step(a)
+    _, info = env.reset(seed=0)
+    for _ in range(150):
+        _, _, term, trunc, info = env.step(slide_under_action(env, info["time"]))
         if term or trunc:
             break
     assert term and not info["is_success"]
@@ -270,3 +270,25 @@ def test_landing_needs_the_object_on_the_palm_not_just_parallel_to_it():
             break
     assert info["landed"] and info["landing_spin"] < 0.5
     assert info["time"] > 0.07  # ≈ free fall of 3 cm (78 ms)
+
+
+def test_an_object_knocked_onto_the_table_fails_once_it_has_lain_there_0_1_s():
+    """fell_on_table needs the tipped object on the table, off the palm, for ``lost_contact_time``."""
+    env = gym.make("dyngrasp/CatchLow-v0")
+    u = env.unwrapped
+    env.reset(seed=0)
+    first_on_table = None
+    for i in range(150):
+        # strike at 0.5 m/s, then pull the palm back 20 cm, out of the object's way
+        a = np.array([-0.25, 0.0, 0.0] if i < 18 else [1.0, 0.0, 0.0] if i < 30 else [0.0, 0.0, 0.0],
+                     np.float32)
+        _, _, term, trunc, info = env.step(a)
+        sn = u._snap
+        tipped = abs(sn["po"][2] - math.pi / 2) > 0.6
+        if first_on_table is None and info["phase"] >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
+            first_on_table = info["time"]
+        if term or trunc:
+            break
+    assert term and FAILURES[info["failure"]] == "fell_on_table" and not info["landed"]
+    assert first_on_table is not None
+    assert info["time"] - first_on_table >= u.lost_contact_time - 1e-9

@@ -264,16 +264,17 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._peak_force, self._palm_table_peak = peak, table_peak
 
     def _object_on_palm_face(self, qpos) -> bool:
-        """Is the object's centroid within ``landing_gap`` of lying on the palm's top face?
+        """Is the object's centroid over the palm and within ``landing_gap`` of lying on its top face?
 
         Together with a relative angle below ``landing_angle`` this is a landing; the angle alone
-        would also fire for an object still centimetres above the palm."""
+        would also fire for an object still centimetres above the palm, and the height alone for an
+        object lying flat on the table beside a flat palm."""
         qp, qo = self._qp, self._qo
         c, s = math.cos(qpos[qp[2]]), math.sin(qpos[qp[2]])
         dx, dz = qpos[qo[0]] - qpos[qp[0]], qpos[qo[1]] - qpos[qp[1]]
-        rel_z = -s * dx + c * dz
+        rel_x, rel_z = c * dx + s * dz, -s * dx + c * dz
         rest = self.params.palm.thickness + self.params.object.thickness / 2.0
-        return rel_z < rest + self.landing_gap
+        return 0.0 <= rel_x <= self.params.palm.length and rel_z < rest + self.landing_gap
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset_model(self) -> np.ndarray:
@@ -467,6 +468,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._palm_table_peak = 0.0
         self._hold = 0.0
         self._no_contact = 0.0
+        self._on_table = 0.0
         self._success = False
         self._failure = 0
         self._action_clipped = False
@@ -496,6 +498,10 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._no_contact = 0.0 if sn["c_po"] else self._no_contact + self.dt
         tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
         if self._phase >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
+            self._on_table += self.dt
+        else:
+            self._on_table = 0.0
+        if self._on_table > self.lost_contact_time + 1e-9:
             return True, FAILURES.index("fell_off_palm" if self._landed else "fell_on_table")
         if self._landed and self._no_contact > self.lost_contact_time + 1e-9:
             return True, FAILURES.index("fell_off_palm")
