@@ -79,3 +79,45 @@ def test_ipopt_optimum_is_a_kkt_point_of_the_problem_ftcddp_is_given():
     # without the duals the same point is far from stationary: the multipliers carry the problem
     M0 = {k: [np.zeros_like(a) for a in v] for k, v in ri.multipliers.items()}
     assert _lagrangian_gradient(prob, traj, M0) > 1.0
+
+
+def test_ftcddp_started_at_ipopts_kkt_pair_keeps_it():
+    """Local consistency on a Table I OCP (grasp-high): started at IPOPT's optimum with IPOPT's duals and a
+    moderate penalty, full DDP keeps the point (feasible to 1e-6, IPOPT's cost to 1e-7 relative).  It does
+    not certify it: its KKT measure stalls at ~5e-5 (README, "What blocks it"), so no status is asserted."""
+    from expert.solver import FTCDDP, SolverOptions
+    from expert.solver.result import SolverResult, SolverStatus
+
+    ocp = build_ocp("grasp-high")
+    ri = solve_ipopt(ocp)
+    assert ri.success
+    T = np.array([min(max(d, p.t_min), p.t_max) for d, p in zip(ri.durations, ocp.phases, strict=True)])
+    prob = to_solver_problem(ocp, T)
+    M, ph = ri.multipliers, prob.phases
+    init = SolverResult(
+        status=SolverStatus.CONVERGED,
+        message="IPOPT",
+        xs=ri.xs,
+        us=ri.us,
+        k=[np.zeros((p.n_knots, p.nu)) for p in ph],
+        K=[np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in ph],
+        durations=T,
+        eq_multipliers=[M["eq"][i].reshape(p.n_knots, -1) for i, p in enumerate(ph)],
+        ineq_multipliers=[np.maximum(M["ineq"][i].reshape(p.n_knots, -1), 0.0) for i, p in enumerate(ph)],
+        terminal_multipliers=[np.asarray(M["te"][i]) for i in range(len(ph))],
+        cost=ri.cost,
+        max_eq_violation=0.0,
+        max_ineq_violation=0.0,
+        stationarity=0.0,
+        iterations=0,
+        solve_time_s=0.0,
+        penalty=1e-4,
+        duration_gains=[np.zeros(p.nx) for p in ph],
+    )
+    opts = SolverOptions(max_iterations=20, hessian="exact", al_schedule="powell", active_margin=1.0)
+    r = FTCDDP(opts).solve(prob, init=init)
+    # the single-shooting rollout of IPOPT's controls alone is off by ~9e-6 (the held object is unstable
+    # open loop: ~1.6x per knot over the 25 grasp knots); the feedback law brings it back
+    assert r.feasibility <= 1e-6
+    assert abs(r.cost - ri.cost) <= 1e-7 * abs(ri.cost)
+    assert r.stationarity < 1e-3
