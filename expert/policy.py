@@ -64,6 +64,31 @@ MAX_SPIN = {"catch": 12.0, "grasp": 20.0}
 catch law lands CatchLow/CatchExp softly and GraspLow hard; with 20 (the env's limit) the reverse.
 A tuning point of a sensitive law, not a principle (see README)."""
 
+DEFAULT_GAINS: dict[str, Any] = {
+    "landing_tol": 0.06, "closing_decel": 20.0, "closing_offset": 0.02, "closing_knee": 0.2,
+    "closing_gain": 30.0, "max_closing_spin": 20.0, "max_upward_spin": 15.0, "max_tilt": 1.0,
+    "skim_height": 0.001, "roll_height": 0.003, "slide_gain": 3.0, "slide_target": 0.1,
+    "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
+    "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5,
+}
+"""The feedback law's gains (module doc); hand-tuned on the nominal episodes."""
+
+TUNED_GAINS: dict[str, dict[str, Any]] = {
+    # benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 (random + local search, 40 episodes on seeds
+    # 1000..1039 under randomization="default"): 17/40 there; on the held-out seeds 0..99 31/100 against
+    # 19/100 for DEFAULT_GAINS, nominal episode still a success. Other tasks: the search found nothing
+    # that beats DEFAULT_GAINS on held-out seeds (CatchExp 14/100 vs 12/100 but the nominal episode
+    # lost; GraspLow ≤ 1/40).
+    "catch-low": {
+        "closing_decel": 60.556, "closing_offset": 0.017, "closing_knee": 0.291, "closing_gain": 20.388,
+        "max_upward_spin": 5.864, "max_tilt": 0.921, "slide_gain": 0.752, "slide_target": 0.090,
+        "strike_time_constant": 0.015, "gap_gain": 29.054, "gap_speed": 0.163, "landing_tol": 0.035,
+        "max_spin": 13.507, "braking_decel": 189.399,
+    },
+}
+"""Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (values rounded
+to the shown digits); keyword arguments of :class:`ExpertPolicy` override both."""
+
 
 @dataclass(frozen=True)
 class PalmPlan:
@@ -144,20 +169,17 @@ class ExpertPolicy:
         solver: ``"ipopt"`` or ``"ftcddp"`` for the plan.
         feedback: ``False`` replays the plan on its own clock (the open-loop baseline).
         replan: reserved for receding-horizon re-planning; not available yet (see README).
-        landing_tol: |γ_o − γ_r| (rad) below which the object counts as landed for the tracker.
+        object_name: the task's object whose plan to use (default: the env's nominal object).
+        max_spin: the expert's palm spin limit (rad/s); default per task/strategy (:data:`MAX_SPIN`).
+        **gains: overrides of the feedback law's gains (:data:`DEFAULT_GAINS` names, e.g.
+            ``landing_tol``, |γ_o − γ_r| below which the object counts as landed for the tracker);
+            the task's :data:`TUNED_GAINS` apply first. An unknown name raises ``ValueError``.
     """
 
     name = "expert"
 
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
-                 landing_tol: float = 0.06, object_name: str | None = None,
-                 closing_decel: float = 20.0, closing_offset: float = 0.02, closing_knee: float = 0.2,
-                 closing_gain: float = 30.0, max_closing_spin: float = 20.0, max_upward_spin: float = 15.0,
-                 max_tilt: float = 1.0, skim_height: float = 0.001, roll_height: float = 0.003,
-                 slide_gain: float = 3.0, slide_target: float = 0.1, max_slide_speed: float = 0.4,
-                 strike_time_constant: float = 0.015, braking_decel: float = 400.0,
-                 final_duration: tuple[float, float] = (0.03, 0.25), gap_gain: float = 10.0,
-                 gap_speed: float = 0.5, max_spin: float | None = None) -> None:
+                 object_name: str | None = None, max_spin: float | None = None, **gains: Any) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -169,24 +191,17 @@ class ExpertPolicy:
         self.n_act = u.action_space.shape[0]
         self.t_max = u.max_episode_seconds
         self.feedback = feedback
-        self.landing_tol = landing_tol
-        self.closing_decel = closing_decel
-        self.closing_offset = closing_offset
-        self.closing_knee = closing_knee
-        self.closing_gain = closing_gain
-        self.max_closing_spin = max_closing_spin
-        self.max_upward_spin = max_upward_spin
-        self.max_tilt = max_tilt
-        self.skim_height = skim_height
-        self.roll_height = roll_height
-        self.slide_gain = slide_gain
-        self.slide_target = slide_target
-        self.max_slide_speed = max_slide_speed
-        self.strike_time_constant = strike_time_constant
-        self.final_duration = final_duration
-        self.braking_decel = braking_decel
-        self.gap_gain = gap_gain
-        self.gap_speed = gap_speed
+        bad = sorted(set(gains) - set(DEFAULT_GAINS))
+        if bad:
+            raise ValueError(f"unknown ExpertPolicy gain(s) {bad}; valid: {sorted(DEFAULT_GAINS)}")
+        tuned = dict(TUNED_GAINS.get(u.task.name, {}))
+        tuned_spin = tuned.pop("max_spin", None)
+        resolved = {**DEFAULT_GAINS, **tuned, **gains}
+        for name, value in resolved.items():
+            setattr(self, name, value)
+        self.gains = resolved
+        if max_spin is None:
+            max_spin = tuned_spin
         self._obj_len = float(u.nominal_params.object.length)
         self._obj_th = float(u.nominal_params.object.thickness)
         self.strategy = u.task.strategy

@@ -1,10 +1,11 @@
 """The expert policy in the MuJoCo envs: what it achieves today (nominal scene, seeded).
 
-Measured, not aspirational: the feedback law catches the nominal CatchLow and CatchExp episodes softly
-(the nominal scene is deterministic, so each is one episode; CatchExp is a narrow tuning point of the
-gap-closing gain), and the nominal GraspLow episode is grasped (with the expert's palm spin limit at
-the env's 20 rad/s; see ``expert.policy.MAX_SPIN``). Under
-``randomization="default"`` success is rare (see benchmarks/results/expert_policy.md): not tested here.
+Measured, not aspirational: the feedback law (CatchLow with its tuned gains, ``TUNED_GAINS``) catches
+the nominal CatchLow and CatchExp episodes softly (the nominal scene is deterministic, so each is one
+episode; CatchExp is a narrow tuning point of the gap-closing gain), and the nominal GraspLow episode
+is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``).
+Under ``randomization="default"`` success is a minority of episodes (README,
+benchmarks/results/expert_success.txt): not tested here.
 """
 
 import gymnasium as gym
@@ -51,3 +52,16 @@ def test_expert_catches_nominal_catch_exp_softly():
 def test_expert_grasps_nominal_grasp_low():
     res = _expert_episode("dyngrasp/GraspLow-v0")
     assert res.success, res
+
+
+def test_tuned_gains_apply_per_task_and_kwargs_override_them(catch_low):
+    from expert.policy import DEFAULT_GAINS, TUNED_GAINS
+
+    tuned = TUNED_GAINS["catch-low"]
+    pol = ExpertPolicy(catch_low)
+    assert pol.closing_decel == tuned["closing_decel"] != DEFAULT_GAINS["closing_decel"]
+    assert pol.max_spin == tuned["max_spin"]
+    pol = ExpertPolicy(catch_low, closing_decel=7.0, max_spin=9.0)
+    assert pol.closing_decel == 7.0 and pol.max_spin == 9.0
+    with pytest.raises(ValueError, match="closing_decl"):
+        ExpertPolicy(catch_low, closing_decl=7.0)

@@ -1,0 +1,101 @@
+"""Tune the expert's feedback-law gains for one env id by random search, on tuning seeds only.
+
+The law of :class:`expert.ExpertPolicy` has a dozen gains (closing speed, tilt and spin limits, slide,
+gap closing, landing tolerance). This script draws ``--random`` configurations log-uniformly from
+:data:`SPACE`, then perturbs the best ones ``--local`` times (log-normal, σ = 0.2), scoring each by
+the number of successes on ``--episodes`` episodes with seeds ``--seed .. --seed + episodes − 1``
+under ``--randomization`` (default seeds 1000.., disjoint from the 0..99 that
+``benchmarks/expert_success.py`` reports). The best configuration is re-scored on the held-out seeds
+0..``--holdout`` − 1 next to the policy's current defaults, so the selection bias of the search is
+visible. Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
+
+    python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from expert.policy import ExpertPolicy
+from expert.rollout import evaluate
+
+SPACE: dict[str, tuple[float, float]] = {
+    "closing_decel": (8.0, 60.0), "closing_offset": (0.001, 0.05), "closing_knee": (0.05, 0.5),
+    "closing_gain": (5.0, 60.0), "max_upward_spin": (6.0, 20.0), "max_tilt": (0.5, 1.2),
+    "slide_gain": (0.5, 10.0), "slide_target": (0.06, 0.14), "strike_time_constant": (0.005, 0.05),
+    "gap_gain": (2.0, 30.0), "gap_speed": (0.1, 1.0), "landing_tol": (0.03, 0.12),
+    "max_spin": (10.0, 20.0), "braking_decel": (100.0, 800.0),
+}
+"""Search ranges (drawn log-uniformly) of the :class:`~expert.policy.ExpertPolicy` gains."""
+
+
+def score(env_id: str, kw: dict[str, float], episodes: int, seed: int, randomization: str) -> int:
+    summary, _ = evaluate(env_id, lambda e: ExpertPolicy(e, **kw), episodes, seed=seed,
+                          randomization=randomization, progress=False)
+    return summary.successes
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="dyngrasp/CatchLow-v0")
+    p.add_argument("--randomization", default="default")
+    p.add_argument("--episodes", type=int, default=40)
+    p.add_argument("--seed", type=int, default=1000, help="first tuning seed")
+    p.add_argument("--random", type=int, default=150, help="random configurations")
+    p.add_argument("--local", type=int, default=120, help="perturbations of the best")
+    p.add_argument("--holdout", type=int, default=100, help="held-out seeds 0..N-1 for the final check")
+    p.add_argument("--search-seed", type=int, default=1)
+    p.add_argument("--out", type=Path, default=None)
+    a = p.parse_args(argv)
+    if a.seed < a.holdout:
+        p.error(f"--seed {a.seed} overlaps the held-out seeds 0..{a.holdout - 1}")
+    rng = np.random.default_rng(a.search_seed)
+    trials: list[tuple[int, dict[str, float]]] = []
+
+    def draw() -> dict[str, float]:
+        return {k: float(math.exp(rng.uniform(math.log(lo), math.log(hi)))) for k, (lo, hi) in SPACE.items()}
+
+    def perturb(kw: dict[str, float]) -> dict[str, float]:
+        return {k: float(v * math.exp(rng.normal(0.0, 0.2))) for k, v in kw.items()}
+
+    out = a.out.open("w") if a.out else None
+    bar = tqdm(total=a.random + a.local, desc=f"tuning {a.env}", file=sys.stderr)
+    for i in range(a.random + a.local):
+        if i < a.random:
+            kw = draw()
+        else:
+            pool = sorted(trials, key=lambda t: -t[0])[:3]
+            kw = perturb(pool[int(rng.integers(len(pool)))][1])
+        k = score(a.env, kw, a.episodes, a.seed, a.randomization)
+        trials.append((k, kw))
+        if out:
+            out.write(json.dumps({"trial": i, "successes": k, "kwargs": kw}) + "\n")
+        bar.update()
+        bar.set_postfix(best=max(t[0] for t in trials))
+    bar.close()
+    best_k, best = max(trials, key=lambda t: t[0])
+    cur_tune = score(a.env, {}, a.episodes, a.seed, a.randomization)
+    cur_hold = score(a.env, {}, a.holdout, 0, a.randomization)
+    best_hold = score(a.env, best, a.holdout, 0, a.randomization)
+    print(f"\n{a.env}, randomization={a.randomization}")
+    print(f"{'policy':<18}{'tuning seeds':>16}{'held-out seeds':>18}")
+    print(f"{'current defaults':<18}{cur_tune:>10}/{a.episodes:<5}{cur_hold:>12}/{a.holdout}")
+    print(f"{'best of search':<18}{best_k:>10}/{a.episodes:<5}{best_hold:>12}/{a.holdout}")
+    print("best kwargs:", {k: round(v, 4) for k, v in best.items()})
+    row = {"benchmark": "tune_expert", "env": a.env, "randomization": a.randomization,
+           "tuning_seeds": [a.seed, a.seed + a.episodes - 1], "trials": len(trials),
+           "current": {"tuning": cur_tune, "holdout": cur_hold},
+           "best": {"tuning": best_k, "holdout": best_hold, "kwargs": best}, "holdout_episodes": a.holdout}
+    print(json.dumps(row))
+    return row
+
+
+if __name__ == "__main__":
+    main()
