@@ -36,10 +36,13 @@ servo error`` (with 0.5 mm of observation noise, using the observation directly 
 into the table). ``feedback=False`` gives the open-loop baseline: the plan replayed on its own clock
 from t = 0 (through the same dead-reckoned reference).
 
-Measured (benchmarks/results/expert_policy.md): nominal CatchLow, CatchExp and GraspLow succeed
+Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task overrides
+:data:`TUNED_GAINS` found by random search on tuning seeds (``benchmarks/tune_expert.py``).
+
+Measured (``benchmarks/expert_success.py``, README): nominal CatchLow, CatchExp and GraspLow succeed
 (deterministic scenes; CatchExp is a narrow tuning point of ``gap_gain``); under
-``randomization="default"`` only a few episodes succeed; CatchHigh and GraspHigh land hard (the strike
-spins the object at ≈ 16.7 rad/s).
+``randomization="default"`` a minority of episodes succeeds (CatchLow about a third); CatchHigh and
+GraspHigh land hard (the strike spins the object at ≈ 16.7 rad/s).
 
 Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
 and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
