@@ -390,6 +390,7 @@ class ExpertPolicy:
         h = 10 * s**3 - 15 * s**4 + 6 * s**5
         hv = s - 6 * s**3 + 8 * s**4 - 3 * s**5
         g = g_l + w_l * T * hv + (g_f - g_l) * h
+        g = max(g, g_f) if g_f <= g_l else min(g, g_f)  # never past γ_f (T clipped up overshoots)
         x_l, z_l, v_l = self._land_palm
         x = x_l + v_l * T * hv + 0.5 * v_l * T * h
         th = self._palm_thickness
