@@ -22,7 +22,9 @@ import numpy as np
 # reassociation/contraction let LLVM vectorise the small dense loops (~2x measured); NaN/inf semantics
 # are kept (no "nnan"/"ninf"), so the positive-definiteness tests still catch NaN.
 @nb.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
-def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box):
+def backward_phase(
+    fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box, gap, has_gap, W
+):
     """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
 
     ``fz`` (N, nx, nz) dynamics Jacobian w.r.t. ``z = (x, T, u)``; ``Lz``, ``Lzz`` gradient and Hessian
@@ -30,7 +32,15 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
     ``Vyy_in`` the value at the phase end, ``p_in`` the adjoint (exact gradient) at the phase end.
     ``lo``, ``hi`` (N, nu): box of the control step ``u_lb - ubar <= k <= u_ub - ubar`` (if ``has_box``);
     the reported control gradient is projected on that box (zero where a bound is active).
-    Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max)``.
+    Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max,
+    sg, sq)``.
+
+    Gaps (multiple shooting, ``has_gap``): ``gap`` (N, nx) holds the defects ``f(x_n, u_n) - x_{n+1}``;
+    the Q function at knot ``n`` then sees the value of knot ``n+1`` at the state the dynamics reach,
+    ``V_y + V_yy [gap_n; 0]`` (FDDP), while the adjoint ``p`` stays that of the multiple-shooting
+    Lagrangian (no gap term: its multipliers of the defects).  ``W`` (N+1, nx, ny) receives the rows
+    ``V_yy[:nx, :]`` of every knot ``1..N`` (for the expected improvement of the line search), and
+    ``sg = sum (V_x + V_xx gap).gap``, ``sq = sum gap.V_xx gap`` over the knots ``1..N`` are returned.
     """
     N, nx, nz = fz.shape
     ny = nx + 1
@@ -54,21 +64,40 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
     dk = np.zeros(nu)
     kn = np.zeros(nu)
     pn = np.zeros(ny)
+    Vc = np.zeros(ny)
     dV1 = 0.0
     dV2 = 0.0
     gmax = 0.0
+    sg = 0.0
+    sq = 0.0
     for n in range(N - 1, -1, -1):
         for i in range(nx):
             for a in range(ny):
                 A[i, a] = fz[n, i, a]
             for b in range(nu):
                 B[i, b] = fz[n, i, ny + b]
+        # value gradient at the state the dynamics reach (FDDP): V_y + V_yy [gap; 0]
+        for a in range(ny):
+            s = Vy[a]
+            if has_gap:
+                for j in range(nx):
+                    s += Vyy[a, j] * gap[n, j]
+            Vc[a] = s
+        if has_gap:
+            for i in range(nx):
+                for a in range(ny):
+                    W[n + 1, i, a] = Vyy[i, a]
+                sg += Vc[i] * gap[n, i]
+                t = 0.0
+                for j in range(nx):
+                    t += Vyy[i, j] * gap[n, j]
+                sq += gap[n, i] * t
         # Q gradients and the exact adjoint gradient (first-order stationarity, independent of reg)
         for a in range(ny):
             s = Lz[n, a]
             t = Lz[n, a]
             for i in range(ny):
-                s += A[i, a] * Vy[i]
+                s += A[i, a] * Vc[i]
                 t += A[i, a] * p[i]
             Qy[a] = s
             pn[a] = t
@@ -76,7 +105,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
             s = Lz[n, ny + b]
             t = Lz[n, ny + b]
             for i in range(ny):
-                s += B[i, b] * Vy[i]
+                s += B[i, b] * Vc[i]
                 t += B[i, b] * p[i]
             Qu[b] = s
             if has_box and ((hi[n, b] <= 1e-12 and t < 0.0) or (lo[n, b] >= -1e-12 and t > 0.0)):
@@ -116,7 +145,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
                 Quy[b, c] = s
         if exact:
             for i in range(nx):
-                w = Vy[i]
+                w = Vc[i]
                 if w != 0.0:
                     for a in range(ny):
                         for c in range(ny):
@@ -130,7 +159,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
         if nu == 1:  # scalar fast path (same result as _box_qp)
             q = Quu[0, 0] + reg
             if not (q > 1e-14):
-                return n, Vy, Vyy, p, dV1, dV2, gmax
+                return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
             kk = -Qu[0] / q
             clamped = False
             if has_box:
@@ -149,7 +178,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
                         s -= Lc[b, m] * Lc[c, m]
                     if b == c:
                         if not (s > 1e-14):
-                            return n, Vy, Vyy, p, dV1, dV2, gmax
+                            return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
                         Lc[b, b] = np.sqrt(s)
                     else:
                         Lc[b, c] = s / Lc[c, c]
@@ -170,7 +199,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
                     else:
                         K[n, b, col] = tmp[b]
         elif not _box_qp(Quu, Qu, Quy, reg, lo[n], hi[n], has_box, k[n], K[n], Lc, free, idx, tmp, dk, kn):
-            return n, Vy, Vyy, p, dV1, dV2, gmax
+            return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
         # value update (uses the unregularised Quu)
         for a in range(ny):
             s = Qy[a]
@@ -196,7 +225,7 @@ def backward_phase(fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, 
                 qk += Quu[b, c] * k[n, c]
             dV1 += k[n, b] * Qu[b]
             dV2 += 0.5 * k[n, b] * qk
-    return -1, Vy, Vyy, p, dV1, dV2, gmax
+    return -1, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
 
 
 @nb.njit(cache=True, error_model="numpy")

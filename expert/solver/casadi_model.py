@@ -188,6 +188,13 @@ class CasadiActionModel(ActionModel):
             [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
             [dense(fn), dense(uk), dense(ln), dense(gn), dense(hn)],
         )
+        # multiple shooting (FDDP): the same step, the reached state offset by the kept part of the gap
+        gap = ca.SX.sym("gap", nx)
+        self._step_gap = ca.Function(
+            f"{name}_stepg",
+            [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub, gap],
+            [dense(fn - gap), dense(uk), dense(ln), dense(gn), dense(hn)],
+        )
         self.jit = jit
         self._maps: dict[tuple[str, int], _Fast] = {}
         self._jit_base: dict[str, ca.Function] = {}
@@ -197,7 +204,13 @@ class CasadiActionModel(ActionModel):
         key = (kind, n)
         fun = self._maps.get(key)
         if fun is None:
-            base = {"d1": self._deriv1, "d2": self._deriv2, "ev": self._eval, "roll": self._step}[kind]
+            base = {
+                "d1": self._deriv1,
+                "d2": self._deriv2,
+                "ev": self._eval,
+                "roll": self._step,
+                "rollg": self._step_gap,
+            }[kind]
             jit = self.jit and kind in ("d1", "d2")  # measured: a mapaccum over a jitted step is slower
             if jit:  # compiled on first use, then mapped (the map calls the compiled kernel per knot)
                 if kind not in self._jit_base:
@@ -205,7 +218,7 @@ class CasadiActionModel(ActionModel):
                         f"{base.name()}_jit", base.sx_in(), base.call(base.sx_in()), JIT_OPTIONS
                     )
                 base = self._jit_base[kind]
-            if kind == "roll":  # closed-loop rollout and the terminal values of its last state in one call
+            if kind in ("roll", "rollg"):  # closed-loop rollout + terminal values of its last state, one call
                 acc = base.mapaccum(f"{self.name}_acc{n}", n)
                 ins = acc.mx_in()
                 outs = acc.call(ins)
@@ -256,11 +269,16 @@ class CasadiActionModel(ActionModel):
         tey = v[o + nte : o + nte + nte * ny].reshape(ny, nte).T.copy()
         return TerminalDerivatives(lf=float(v[0]), lfy=v[1 : 1 + ny].copy(), lfyy=H, te=te, tey=tey)
 
-    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub):
+    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub, gap=None):
+        """``gap`` (N, nx), multiple shooting: ``x_{n+1} = f(x_n, u_n) - gap_n`` (the kept part of the
+        defects, already scaled by ``1 - alpha``)."""
         n = Ubar.shape[0]
-        fun = self._mapped("roll", n)
         Kf = np.transpose(K, (0, 2, 1))  # per knot: column-major vec of the (nu, ny) gain
-        Xn, Uo, lo, go, ho, lf_te = fun(x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
+        args = (x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
+        if gap is None:
+            Xn, Uo, lo, go, ho, lf_te = self._mapped("roll", n)(*args)
+        else:
+            Xn, Uo, lo, go, ho, lf_te = self._mapped("rollg", n)(*args, gap)
         X = np.empty((n + 1, self.nx))
         X[0] = x0
         X[1:] = Xn.reshape(n, self.nx)

@@ -4,6 +4,12 @@ Controls are clipped to the phase's bounds in the rollout (box handling, see the
 The rollout of Algorithm 1 with the line-search step ``alpha`` applied to the feedforward of the
 controls *and* of the durations: ``T_i <- clip(T_i + alpha kT_i + KTx_i dx_0^i, t_min, t_max)``, then
 ``u_k = ubar_k + alpha k_k + K_k [x_k - xbar_k; T_i - Tbar_i]`` with ``dt_i = T_i / N_i``.
+
+Multiple shooting (``SolverOptions(multiple_shooting=True)``, FDDP of Mastalli et al. 2020): the iterate
+may carry defects ("gaps") ``gap_{n+1} = f(x_n, u_n) - x_{n+1}`` inside a phase, ``gap_0 = x0 - x_0`` at
+the start and ``Delta(x_N) - x_0`` across a reset; the rollout then follows
+``x_{n+1} = f(x_n, u_n) - (1 - alpha) gap_{n+1}`` (and starts a phase at ``(x0 or Delta(x_N)) -
+(1 - alpha) gap_0``), so a full step closes every gap and a partial one shrinks them by ``1 - alpha``.
 """
 
 from __future__ import annotations
@@ -29,6 +35,12 @@ class Trajectory:
     lf: np.ndarray
     te: list[np.ndarray]
     bviol: list[float]  # control-bound violation per phase (0 with box handling: the rollout clips)
+    # multiple shooting: per phase (N+1, nx) defects, row 0 the phase-start gap, row n+1 the gap
+    # f(x_n, u_n) - x_{n+1}; None = a dynamically consistent (single-shooting) trajectory
+    gaps: list[np.ndarray] | None = None
+
+    def max_gap(self) -> float:
+        return max((float(np.max(np.abs(G))) for G in self.gaps if G.size), default=0.0) if self.gaps else 0.0
 
     def cost(self) -> float:
         return float(sum(float(np.sum(li)) for li in self.l) + float(np.sum(self.lf)))
@@ -62,24 +74,31 @@ def rollout(
     gains: Gains,
     alpha: float,
     box: bool = True,
+    gaps: list[np.ndarray] | None = None,
 ) -> Trajectory | None:
-    """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers."""
+    """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers.
+
+    ``gaps`` (multiple shooting): the current defects, kept scaled by ``1 - alpha`` (none at ``alpha=1``).
+    """
     X, U, ls, gs, hs, lfs, tes, bv = [], [], [], [], [], [], [], []
     T = Tbar.copy()
     x0 = problem.x0
+    keep = 1.0 - alpha if gaps is not None else 0.0
     for i, ph in enumerate(problem.phases):
         if i > 0:
             r = problem.resets[i - 1]
             x0 = X[-1][-1] if r is None else r(X[-1][-1])
             if not math.isfinite(float(x0.sum())):
                 return None
+        if keep:
+            x0 = x0 - keep * gaps[i][0]
         dx0 = x0 - Xbar[i][0]
         if ph.free:
             T[i] = min(max(Tbar[i] + alpha * gains.kT[i] + float(gains.KTx[i] @ dx0), ph.t_min), ph.t_max)
         lb, ub = (ph.u_lb, ph.u_ub) if box else (np.full(ph.nu, -np.inf), np.full(ph.nu, np.inf))
-        ro = ph.model.rollout(
-            x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, T[i] - Tbar[i], T[i] / ph.n_knots, lb, ub
-        )
+        dT, dt = T[i] - Tbar[i], T[i] / ph.n_knots
+        args = (x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, dT, dt, lb, ub)
+        ro = ph.model.rollout(*args, gap=keep * gaps[i][1:]) if keep else ph.model.rollout(*args)
         if not math.isfinite(float(ro.X.sum()) + float(ro.U.sum())):  # NaN/inf propagate into the sums
             return None
         X.append(ro.X)
@@ -95,7 +114,56 @@ def rollout(
             hs.append(ro.h)
         lfs.append(ro.lf)
         tes.append(ro.te)
-    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv)
+    G = [keep * Gi for Gi in gaps] if keep else None
+    return Trajectory(X=X, U=U, T=T, l=ls, g=gs, h=hs, lf=np.array(lfs), te=tes, bviol=bv, gaps=G)
+
+
+def gapped_trajectory(
+    problem: Problem, X: list[np.ndarray], U: list[np.ndarray], T: np.ndarray, box: bool = True
+) -> Trajectory:
+    """A multiple-shooting iterate at given states and controls: costs, constraints and the gaps
+    (box mode: the controls are clipped to their bounds, as the rollout does)."""
+    ls, gs, hs, lfs, tes, bv, G = [], [], [], [], [], [], []
+    U = list(U)
+    for i, ph in enumerate(problem.phases):
+        m, N = ph.model, ph.n_knots
+        dt = T[i] / N
+        if box:
+            U[i] = np.clip(U[i], ph.u_lb, ph.u_ub)
+        f, li, gi, hi = m.evaluate(X[i], U[i], dt)
+        td = m.terminal_diff(X[i][-1], dt, np.zeros(m.nte))
+        if i == 0:
+            start = problem.x0
+        else:
+            r = problem.resets[i - 1]
+            start = X[i - 1][-1] if r is None else r(X[i - 1][-1])
+        Gi = np.empty((N + 1, ph.nx))
+        Gi[0] = start - X[i][0]
+        Gi[1:] = f - X[i][1:]
+        G.append(Gi)
+        ls.append(li)
+        gs.append(gi)
+        if ph.nb and not box:
+            br = ph.bound_residual(U[i])
+            bv.append(max(float(br.max()), 0.0))
+            hs.append(np.concatenate([hi, br], axis=1))
+        else:
+            bv.append(0.0)
+            hs.append(hi)
+        lfs.append(td.lf)
+        tes.append(td.te)
+    return Trajectory(
+        X=[x.copy() for x in X],
+        U=[u.copy() for u in U],
+        T=T.copy(),
+        l=ls,
+        g=gs,
+        h=hs,
+        lf=np.array(lfs),
+        te=tes,
+        bviol=bv,
+        gaps=G,
+    )
 
 
 def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
@@ -121,8 +189,9 @@ def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
 
 
 def violations(traj: Trajectory) -> tuple[float, float]:
-    """``(max |g|, max [h]_+)`` over path and terminal equalities, path inequalities and control bounds."""
-    eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] or [0.0])
+    """``(max |g|, max [h]_+)`` over path and terminal equalities (and the gaps of a multiple-shooting
+    iterate), path inequalities and control bounds."""
+    eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] + [traj.max_gap()] or [0.0])
     ineq = max([float(np.max(h)) for h in traj.h if h.size] + traj.bviol + [0.0])
     return eq, max(ineq, 0.0)
 

@@ -46,6 +46,7 @@ from .forward import (
     Multipliers,
     Trajectory,
     complementarity,
+    gapped_trajectory,
     lagrangian_gradient,
     merit,
     rollout,
@@ -96,6 +97,13 @@ class SolverOptions:
     ls_min_step: float = 1e-4
     ls_small_step: float = 0.1  # accepted steps below this raise the regularisation
     reg_bump: float = 1e-6
+    # multiple shooting (FDDP, Mastalli et al. 2020): an ``init=(X, U)`` state guess is kept with its
+    # defects instead of being replaced by the rollout of U; the backward pass sees the gaps
+    # (V_x + V_xx gap at the next knot), the rollout closes them by the fraction alpha of the step, and
+    # the line search uses the FDDP model of the merit change (which may be an increase while gaps
+    # close: accepted if the merit rises by less than ls_accept_increase times the model)
+    multiple_shooting: bool = False
+    ls_accept_increase: float = 2.0
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -117,6 +125,8 @@ class SolverOptions:
 _V0 = np.zeros(0)
 _EYE0 = np.zeros((0, 0))
 _H0 = np.zeros((0, 0, 0))
+_GAP0 = np.zeros((1, 1))
+_W0 = np.zeros((1, 1, 1))
 
 
 @dataclass
@@ -126,6 +136,11 @@ class _Backward:
     dV2: float
     grad_max: float
     lam_hat: Multipliers
+    # multiple shooting: sum (V_x + V_xx gap).gap and sum gap.V_xx gap over all knots, and per phase
+    # the rows V_yy[:nx, :] of every knot (knot 0: the value after the duration is eliminated)
+    sg: float = 0.0
+    sq: float = 0.0
+    W: list[np.ndarray] | None = None
 
 
 def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
@@ -144,6 +159,30 @@ def _row_violations(traj: Trajectory, mult: Multipliers) -> Multipliers:
         [np.maximum(h, 0.0) for h in traj.h],
         [np.abs(t) for t in traj.te],
     )
+
+
+def _expected_change(bw: _Backward, traj: Trajectory, cand: Trajectory, alpha: float) -> float:
+    """Model of the merit change of the step ``alpha`` (negative: a decrease).
+
+    Single shooting: ``alpha dV1 + alpha^2 dV2`` (``dV1 = sum Q_u k``, ``dV2 = sum k Q_uu k / 2``).  With
+    gaps (FDDP, Mastalli et al. 2020): ``alpha (dV1 + sg) + alpha^2 (dV2 - sq/2) - (1 - alpha) sv`` with
+    ``sg = sum (V_x + V_xx gap).gap``, ``sq = sum gap.V_xx gap`` and ``sv = sum gap.V_yy dy`` for the
+    deviation ``dy = (x - xbar, T - Tbar)`` of the trial rollout at every knot.  This is exact on a
+    linear-quadratic problem for every ``alpha`` (there ``dy = alpha dy*``; a test checks it); Crocoddyl's
+    ``expectedImprovement`` puts ``sv`` where this has ``sv / alpha`` (equal only at ``alpha = 1``),
+    which on such a problem predicts a rise of the cost for steps that lower it.
+    """
+    e = alpha * bw.dV1 + alpha * alpha * bw.dV2
+    if traj.gaps is None:
+        return e
+    sv = 0.0
+    for i, (W, G) in enumerate(zip(bw.W, traj.gaps, strict=True)):
+        dY = np.empty((W.shape[0], W.shape[2]))
+        nx = G.shape[1]
+        dY[:, :nx] = cand.X[i] - traj.X[i]
+        dY[:, nx] = cand.T[i] - traj.T[i]
+        sv += float(np.einsum("ni,nia,na->", G, W, dY))
+    return e + alpha * bw.sg - 0.5 * alpha * alpha * bw.sq - (1.0 - alpha) * sv
 
 
 def _check_array(a, shape: tuple[int, ...], field: str) -> np.ndarray:
@@ -220,8 +259,15 @@ class FTCDDP:
             U = [_check_array(Ug[i], (p.n_knots, p.nu), f"init U[{i}]") for i, p in enumerate(phases)]
             if Xg is not None:
                 # single shooting: X is validated; the first rollout is open loop from x0
-                for i, p in enumerate(phases):
-                    _check_array(Xg[i], (p.n_knots + 1, p.nx), f"init X[{i}]")
+                Xc = [
+                    _check_array(x, (p.n_knots + 1, p.nx), f"init X[{i}]")
+                    for i, (x, p) in enumerate(zip(Xg, phases, strict=True))
+                ]
+                if self.options.multiple_shooting:  # the state guess is the iterate, gaps and all
+                    traj = gapped_trajectory(problem, Xc, U, T, self.options.control_bounds == "box")
+                    if traj.max_gap() == 0.0:
+                        traj.gaps = None
+                    return traj, mult, mu
         gains = Gains(
             k=[np.zeros((p.n_knots, p.nu)) for p in phases],
             K=K,
@@ -251,6 +297,10 @@ class FTCDDP:
         dV1 = dV2 = 0.0
         gmax = 0.0
         Vx0 = Vxx0 = px0 = None
+        gaps = traj.gaps
+        has_gap = gaps is not None
+        Ws = [None] * n if has_gap else None
+        sg = sq = 0.0
         for i in range(n - 1, -1, -1):
             ph = problem.phases[i]
             m = ph.model
@@ -358,7 +408,12 @@ class FTCDDP:
                 lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
             else:
                 lo = hi = np.zeros((1, 1))
-            fail, Vy0, Vyy0, p0, d1, d2, gm = backward_phase(
+            if has_gap:
+                gap_i = np.ascontiguousarray(gaps[i][1:])
+                W = np.zeros((N + 1, nx, ny))
+            else:
+                gap_i, W = _GAP0, _W0
+            fail, Vy0, Vyy0, p0, d1, d2, gm, sg_i, sq_i = backward_phase(
                 np.ascontiguousarray(fz),
                 Lz,
                 np.ascontiguousarray(Lzz),
@@ -374,12 +429,22 @@ class FTCDDP:
                 lo,
                 hi,
                 has_box,
+                gap_i,
+                has_gap,
+                W,
             )
             if fail >= 0:
                 return None
             kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(
                 Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max, ph.free, reg
             )
+            if has_gap:  # the phase-start gap: the previous phase (or x0) sees V at the reached state
+                g0 = gaps[i][0]
+                W[0, :, :nx] = Vxx0
+                Ws[i] = W
+                Vx0 = Vx0 + Vxx0 @ g0
+                sg += sg_i + float(Vx0 @ g0)
+                sq += sq_i + float(g0 @ Vxx0 @ g0)
             px0 = p0[:nx]
             gmax = max(gmax, gm)
             if ph.free:
@@ -391,7 +456,9 @@ class FTCDDP:
             ks[i], Ks[i], KTxs[i], kT[i] = k, K, KTx, kTi
             dV1 += d1 + d1T
             dV2 += d2 + d2T
-        return _Backward(Gains(ks, Ks, kT, KTxs), dV1, dV2, gmax, Multipliers(lh_eq, lh_in, lh_te))
+        return _Backward(
+            Gains(ks, Ks, kT, KTxs), dV1, dV2, gmax, Multipliers(lh_eq, lh_in, lh_te), sg, sq, Ws
+        )
 
     # ------------------------------------------------------------------ main loop
     def solve(self, problem: Problem, init=None) -> SolverResult:
@@ -566,14 +633,15 @@ class FTCDDP:
             accepted = None
             inner_its += 1
             while alpha >= o.ls_min_step:
-                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box)
+                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps)
                 if cand is not None:
                     phi_c = merit(cand, mult, mus)
-                    expected = alpha * bw.dV1 + alpha * alpha * bw.dV2
-                    if np.isfinite(phi_c) and (
-                        phi_c - phi <= o.ls_c1 * min(expected, 0.0)
-                        or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))
-                    ):
+                    expected = _expected_change(bw, traj, cand, alpha)
+                    if traj.gaps is None or expected < 0.0:
+                        ok = phi_c - phi <= o.ls_c1 * min(expected, 0.0)
+                    else:  # closing gaps may cost merit: accept what the model predicts, within a factor
+                        ok = phi_c - phi <= o.ls_accept_increase * expected
+                    if np.isfinite(phi_c) and (ok or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
                         accepted = (cand, phi_c)
                         break
                 alpha *= o.ls_factor
