@@ -6,8 +6,9 @@ gap closing, landing tolerance). This script draws ``--random`` configurations l
 the number of successes on ``--episodes`` episodes with seeds ``--seed .. --seed + episodes − 1``
 under ``--randomization`` (default seeds 1000.., disjoint from the 0..99 that
 ``benchmarks/expert_success.py`` reports). The best configuration is re-scored on the held-out seeds
-0..``--holdout`` − 1 next to the policy as shipped (DEFAULT_GAINS + the env's TUNED_GAINS), so the selection bias of the search is
-visible. Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
+0..``--holdout`` − 1 next to the policy as shipped (DEFAULT_GAINS + the env's TUNED_GAINS), so the
+selection bias of the search is visible. Prints a table and one JSON line (``--out`` also writes the
+trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
 """
@@ -86,7 +87,7 @@ def main(argv: list[str] | None = None) -> dict:
     best_hold = score(a.env, best, a.holdout, 0, a.randomization)
     print(f"\n{a.env}, randomization={a.randomization}")
     print(f"{'policy':<18}{'tuning seeds':>16}{'held-out seeds':>18}")
-    print(f"{"policy as shipped":<18}{cur_tune:>10}/{a.episodes:<5}{cur_hold:>12}/{a.holdout}")
+    print(f"{'policy as shipped':<18}{cur_tune:>10}/{a.episodes:<5}{cur_hold:>12}/{a.holdout}")
     print(f"{'best of search':<18}{best_k:>10}/{a.episodes:<5}{best_hold:>12}/{a.holdout}")
     print("best kwargs:", {k: round(v, 4) for k, v in best.items()})
     row = {"benchmark": "tune_expert", "env": a.env, "randomization": a.randomization,
