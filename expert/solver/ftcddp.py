@@ -535,12 +535,13 @@ class FTCDDP:
                     second,
                     traj.T.copy(),
                     time.perf_counter() - t0,
+                    traj.max_gap(),
                 )
             )
             if o.verbose:
                 print(
                     f"it {it:3d} J={J:.10g} merit={phi:.10g} feas={feas:.2e} kkt={kkt:.2e} "
-                    f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} 2nd={int(second)} "
+                    f"alpha={alpha:.3g} mu={mu:.1e} reg={reg:.1e} 2nd={int(second)} gap={traj.max_gap():.1e} "
                     f"T={np.array2string(traj.T, precision=5)}"
                 )
             if not np.isfinite(J):

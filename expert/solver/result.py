@@ -29,6 +29,7 @@ class IterationRecord:
     second_order: bool
     durations: np.ndarray
     time_s: float
+    gap: float = 0.0  # multiple shooting: largest defect of the iterate (0 once the gaps are closed)
 
 
 @dataclass
