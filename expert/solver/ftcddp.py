@@ -24,6 +24,10 @@ knot QP as a box-QP by projected Newton (as Crocoddyl's BoxDDP), with zero feedb
 controls, and the rollout clips the controls, so bounds hold exactly at every iterate;
 ``control_bounds="al"`` treats them as AL inequalities like ``h``.
 
+Multiple shooting (``multiple_shooting=True``, FDDP): an ``init=(X, U)`` state guess is the first iterate
+with its defects; the backward pass, rollout and merit model account for them (:mod:`.forward`,
+:func:`_expected_change`) until a full step closes them.  Without a state guess it changes nothing.
+
 Path constraints ``g``, ``h`` and the bounds are enforced at the running knots ``0..N-1`` of every phase,
 ``terminal_eq`` at knot ``N`` of its phase.
 
@@ -258,7 +262,8 @@ class FTCDDP:
                 raise ValueError(f"init: expected per-phase lists of length {len(phases)}")
             U = [_check_array(Ug[i], (p.n_knots, p.nu), f"init U[{i}]") for i, p in enumerate(phases)]
             if Xg is not None:
-                # single shooting: X is validated; the first rollout is open loop from x0
+                # single shooting: X is validated, the first rollout is open loop from x0;
+                # multiple shooting: (X, U) is the first iterate, with its gaps
                 Xc = [
                     _check_array(x, (p.n_knots + 1, p.nx), f"init X[{i}]")
                     for i, (x, p) in enumerate(zip(Xg, phases, strict=True))
@@ -463,7 +468,7 @@ class FTCDDP:
     # ------------------------------------------------------------------ main loop
     def solve(self, problem: Problem, init=None) -> SolverResult:
         """Algorithm 1.  ``init``: ``None``, a :class:`SolverResult` (warm start, e.g. ``res.shifted(1)``)
-        or ``(X, U)`` per-phase lists (``X`` may be ``None``)."""
+        or ``(X, U)`` per-phase lists (``X`` may be ``None``; kept with its gaps if ``multiple_shooting``)."""
         o = self.options
         if o.hessian == "exact":
             for i, r in enumerate(problem.resets):
