@@ -10,6 +10,11 @@ may carry defects ("gaps") ``gap_{n+1} = f(x_n, u_n) - x_{n+1}`` inside a phase,
 the start and ``Delta(x_N) - x_0`` across a reset; the rollout then follows
 ``x_{n+1} = f(x_n, u_n) - (1 - alpha) gap_{n+1}`` (and starts a phase at ``(x0 or Delta(x_N)) -
 (1 - alpha) gap_0``), so a full step closes every gap and a partial one shrinks them by ``1 - alpha``.
+
+Linear rollout (``SolverOptions(rollout="linear")``, multiple-shooting SQP): no nonlinear rollout at all;
+the trial states are the linear prediction of the Riccati sweep, ``x + dx`` with
+``dx_{n+1} = A dx_n + B du_n + alpha gap_{n+1}`` (:func:`linear_phase`), and the defects of the trial are
+whatever the nonlinear dynamics leave (:func:`gapped_trajectory`).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from .problem import Problem
@@ -166,6 +172,54 @@ def gapped_trajectory(
     )
 
 
+@nb.njit(cache=True, error_model="numpy")
+def linear_phase(fz, k, K, Ubar, lo, hi, box, dx0, dT, alpha, gap, Lz, tg):
+    """Linear rollout of one phase: ``du_n = alpha k_n + K_n [dx_n; dT]`` (clipped to the box
+    ``lo <= ubar + du <= hi`` if ``box``), ``dx_{n+1} = A_n [dx_n; dT] + B_n du_n + alpha gap_{n+1}``.
+
+    ``fz`` (N, nx, nz) the Jacobians w.r.t. ``z = (x, T, u)``, ``gap`` (N+1, nx) the defects (row 0, the
+    phase-start gap, is already inside ``dx0``).  ``Lz`` (N, nz), ``tg`` (nx+1,): gradients of the stage
+    merit and of the phase's terminal merit w.r.t. ``z`` and ``(x, T)``; returns ``(dX, dU, slope)`` with
+    ``slope = sum Lz . dz + tg . [dx_N; dT]``, the directional derivative of the merit along the step.
+    """
+    N, nx, nz = fz.shape
+    nu = nz - nx - 1
+    dX = np.empty((N + 1, nx))
+    dU = np.empty((N, nu))
+    dX[0] = dx0
+    slope = 0.0
+    for n in range(N):
+        for b in range(nu):
+            s = alpha * k[n, b] + K[n, b, nx] * dT
+            for j in range(nx):
+                s += K[n, b, j] * dX[n, j]
+            if box:
+                u = min(max(Ubar[n, b] + s, lo[b]), hi[b])
+                s = u - Ubar[n, b]
+            dU[n, b] = s
+        for i in range(nx):
+            s = alpha * gap[n + 1, i] + fz[n, i, nx] * dT
+            for j in range(nx):
+                s += fz[n, i, j] * dX[n, j]
+            for b in range(nu):
+                s += fz[n, i, nx + 1 + b] * dU[n, b]
+            dX[n + 1, i] = s
+        for j in range(nx):
+            slope += Lz[n, j] * dX[n, j]
+        slope += Lz[n, nx] * dT
+        for b in range(nu):
+            slope += Lz[n, nx + 1 + b] * dU[n, b]
+    for j in range(nx):
+        slope += tg[j] * dX[N, j]
+    slope += tg[nx] * dT
+    return dX, dU, slope
+
+
+def l1_gaps(traj: Trajectory) -> float:
+    """``sum |gap|`` over all defects of a multiple-shooting iterate (0 without gaps)."""
+    return float(sum(float(np.sum(np.abs(G))) for G in traj.gaps)) if traj.gaps else 0.0
+
+
 def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
     """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser).  ``mu``: one
     AL parameter, or per-row parameters shaped like the multipliers (a :class:`Multipliers`).
@@ -188,10 +242,11 @@ def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
     return m
 
 
-def violations(traj: Trajectory) -> tuple[float, float]:
+def violations(traj: Trajectory, with_gaps: bool = True) -> tuple[float, float]:
     """``(max |g|, max [h]_+)`` over path and terminal equalities (and the gaps of a multiple-shooting
-    iterate), path inequalities and control bounds."""
-    eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] + [traj.max_gap()] or [0.0])
+    iterate unless ``with_gaps=False``), path inequalities and control bounds."""
+    gap = [traj.max_gap()] if with_gaps else []
+    eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] + gap or [0.0])
     ineq = max([float(np.max(h)) for h in traj.h if h.size] + traj.bviol + [0.0])
     return eq, max(ineq, 0.0)
 

@@ -51,7 +51,9 @@ from .forward import (
     Trajectory,
     complementarity,
     gapped_trajectory,
+    l1_gaps,
     lagrangian_gradient,
+    linear_phase,
     merit,
     rollout,
     violations,
@@ -108,6 +110,15 @@ class SolverOptions:
     # close: accepted if the merit rises by less than ls_accept_increase times the model)
     multiple_shooting: bool = False
     ls_accept_increase: float = 2.0
+    # rollout="linear" (multiple-shooting SQP, as the linear rollout of ProxDDP/Aligator or the GNMS of
+    # Giftthaler et al. 2018): no nonlinear rollout; the trial states are the Riccati sweep's linear
+    # prediction x + dx (dx_{n+1} = A dx_n + B du_n + alpha gap_{n+1}), the defects stay equality rows
+    # (costates = their multipliers) measured in the l1 merit AL + nu sum|gap|; nu is raised so that the
+    # step is a descent direction with slope <= -l1_rho nu sum|gap| (Byrd-Nocedal, Nocedal-Wright 18.3).
+    # "nonlinear" (default): the closed-loop rollout of Algorithm 1.
+    rollout: str = "nonlinear"
+    l1_rho: float = 0.1
+    l1_nu0: float = 0.0
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -115,6 +126,12 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.control_bounds: 'box' or 'al', got {self.control_bounds!r}")
         if self.al_schedule not in ("bcl", "powell"):
             raise ValueError(f"SolverOptions.al_schedule: 'bcl' or 'powell', got {self.al_schedule!r}")
+        if self.rollout not in ("nonlinear", "linear"):
+            raise ValueError(f"SolverOptions.rollout: 'nonlinear' or 'linear', got {self.rollout!r}")
+        if self.rollout == "linear" and self.multiple_shooting:
+            raise ValueError("SolverOptions: rollout='linear' keeps the gaps itself; multiple_shooting: off")
+        if not 0 < self.l1_rho < 1:
+            raise ValueError("SolverOptions.l1_rho: must be in (0, 1)")
         if self.hessian not in ("exact", "gauss_newton"):
             raise ValueError(f"SolverOptions.hessian: 'exact' or 'gauss_newton', got {self.hessian!r}")
         for name in ("tol_cost", "tol_feasibility", "tol_stationarity", "mu0", "mu_min"):
@@ -145,6 +162,12 @@ class _Backward:
     sg: float = 0.0
     sq: float = 0.0
     W: list[np.ndarray] | None = None
+    # linear rollout: per phase the Jacobians fz (w.r.t. (x, T, u)), the merit gradients Lz and the
+    # terminal merit gradient on (x, T), and the reset Jacobian to the next phase (None for the last)
+    fz: list[np.ndarray] | None = None
+    Lz: list[np.ndarray] | None = None
+    tg: list[np.ndarray] | None = None
+    J: list[np.ndarray | None] | None = None
 
 
 def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
@@ -268,9 +291,10 @@ class FTCDDP:
                     _check_array(x, (p.n_knots + 1, p.nx), f"init X[{i}]")
                     for i, (x, p) in enumerate(zip(Xg, phases, strict=True))
                 ]
-                if self.options.multiple_shooting:  # the state guess is the iterate, gaps and all
+                linear = self.options.rollout == "linear"
+                if self.options.multiple_shooting or linear:  # the state guess is the iterate, gaps and all
                     traj = gapped_trajectory(problem, Xc, U, T, self.options.control_bounds == "box")
-                    if traj.max_gap() == 0.0:
+                    if traj.max_gap() == 0.0 and not linear:
                         traj.gaps = None
                     return traj, mult, mu
         gains = Gains(
@@ -282,6 +306,8 @@ class FTCDDP:
         traj = rollout(problem, Xbar, U, T, gains, 0.0, self.options.control_bounds == "box")
         if traj is None:
             raise ValueError("init: the initial rollout is not finite (NaN/inf states)")
+        if self.options.rollout == "linear":  # the iterate of the SQP carries its (here zero) defects
+            traj.gaps = [np.zeros((p.n_knots + 1, p.nx)) for p in phases]
         return traj, mult, mu
 
     # ------------------------------------------------------------------ backward pass
@@ -306,6 +332,7 @@ class FTCDDP:
         has_gap = gaps is not None
         Ws = [None] * n if has_gap else None
         sg = sq = 0.0
+        fzs, Lzs, tgs, Jrs = [None] * n, [None] * n, [None] * n, [None] * n
         for i in range(n - 1, -1, -1):
             ph = problem.phases[i]
             m = ph.model
@@ -390,6 +417,7 @@ class FTCDDP:
                     _, J, Hr = r.diff(traj.X[i][-1], second)
                     if second:
                         H, use_H = Hr, True
+            Jrs[i] = J if has_next else None
             Vy, Vyy, p, lh_te[i] = phase_end_value(
                 td.lfy,
                 td.lfyy,
@@ -406,6 +434,9 @@ class FTCDDP:
                 Vxx0 if has_next else _EYE0,
                 px0 if has_next else _V0,
             )
+            tg = td.lfy + td.tey.T @ lh_te[i]
+            tg[nx] *= s
+            fzs[i], Lzs[i], tgs[i] = fz, Lz, tg
             k = np.zeros((N, m.nu))
             K = np.zeros((N, m.nu, ny))
             has_box = ph.nb > 0 and self.options.control_bounds == "box"
@@ -462,8 +493,90 @@ class FTCDDP:
             dV1 += d1 + d1T
             dV2 += d2 + d2T
         return _Backward(
-            Gains(ks, Ks, kT, KTxs), dV1, dV2, gmax, Multipliers(lh_eq, lh_in, lh_te), sg, sq, Ws
+            Gains(ks, Ks, kT, KTxs),
+            dV1,
+            dV2,
+            gmax,
+            Multipliers(lh_eq, lh_in, lh_te),
+            sg,
+            sq,
+            Ws,
+            fzs,
+            Lzs,
+            tgs,
+            Jrs,
         )
+
+    # ------------------------------------------------------------------ linear rollout (SQP step)
+    def _linear_trial(self, problem: Problem, traj: Trajectory, bw: _Backward, alpha: float):
+        """The trial point ``(X + dX, U + dU, T + dT)`` of the linear rollout and the slope of the stage and
+        terminal merit along it; ``None`` if it is not finite."""
+        box = self.options.control_bounds == "box"
+        g = bw.gains
+        Xn, Un = [], []
+        Tn = traj.T.copy()
+        slope = 0.0
+        dxN = None
+        for i, ph in enumerate(problem.phases):
+            G = traj.gaps[i]
+            dx0 = alpha * G[0] if i == 0 else bw.J[i - 1] @ dxN + alpha * G[0]
+            if ph.free:
+                Tn[i] = min(max(traj.T[i] + alpha * g.kT[i] + float(g.KTx[i] @ dx0), ph.t_min), ph.t_max)
+            dT = Tn[i] - traj.T[i]
+            dX, dU, sl = linear_phase(
+                bw.fz[i],
+                g.k[i],
+                g.K[i],
+                traj.U[i],
+                ph.u_lb,
+                ph.u_ub,
+                box and ph.nb > 0,
+                np.ascontiguousarray(dx0),
+                dT,
+                alpha,
+                G,
+                bw.Lz[i],
+                bw.tg[i],
+            )
+            slope += sl
+            dxN = dX[-1]
+            Xn.append(traj.X[i] + dX)
+            Un.append(traj.U[i] + dU)
+        if not all(np.isfinite(x).all() for x in Xn) or not np.isfinite(slope):
+            return None, slope
+        cand = gapped_trajectory(problem, Xn, Un, Tn, box)
+        if not np.isfinite(cand.cost()) or not np.isfinite(l1_gaps(cand)):
+            return None, slope
+        return cand, slope
+
+    def _linear_search(self, problem, traj, bw, mult, mus, nu, phi):
+        """Backtracking on the l1 merit ``AL + nu sum|gap|`` along the linear rollout.
+
+        The slope of the merit along the step is ``slope - nu sum|gap|`` (the linearised defects of the
+        trial are ``(1 - alpha) gap``); ``nu`` is first raised, if needed, so that this is at most
+        ``-l1_rho nu sum|gap|``.  Returns ``(accepted or None, alpha, nu, phi)`` with ``phi`` the merit of
+        the current iterate at the (possibly new) ``nu``."""
+        o = self.options
+        c_cur = l1_gaps(traj)
+        cand, slope = self._linear_trial(problem, traj, bw, 1.0)
+        if c_cur > 0.0 and np.isfinite(slope):
+            need = slope / ((1.0 - o.l1_rho) * c_cur)
+            if need > nu:
+                nu = need
+                phi = merit(traj, mult, mus) + nu * c_cur
+        alpha = 1.0
+        while alpha >= o.ls_min_step:
+            if alpha < 1.0:
+                cand, slope = self._linear_trial(problem, traj, bw, alpha)
+            if cand is not None:
+                phi_c = merit(cand, mult, mus) + nu * l1_gaps(cand)
+                # first-order model of the merit change of this trial (the clipped durations and controls
+                # make the trial piecewise linear in alpha): its slope term is that of the trial itself
+                ok = phi_c - phi <= o.ls_c1 * min(slope - alpha * nu * c_cur, 0.0)
+                if np.isfinite(phi_c) and (ok or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
+                    return (cand, phi_c), alpha, nu, phi
+            alpha *= o.ls_factor
+        return None, alpha, nu, phi
 
     # ------------------------------------------------------------------ main loop
     def solve(self, problem: Problem, init=None) -> SolverResult:
@@ -485,7 +598,9 @@ class FTCDDP:
         omega = o.omega0 * mu
         J_prev = np.inf
         mus = _full_mu(mult, mu)
-        phi = merit(traj, mult, mus)
+        linear = o.rollout == "linear"
+        nu_l1 = o.l1_nu0  # l1 weight of the defects in the merit of the linear rollout
+        phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
         stalled_updates = 0
         inner_its = 0
         inner_stalled = False
@@ -566,7 +681,10 @@ class FTCDDP:
                 or inner_its >= o.max_inner_iterations
                 or inner_stalled
             )
-            if constrained and inner_done and (feas > o.tol_feasibility or comp > o.tol_stationarity):
+            # the outer (AL) schedule judges the path constraints; the defects of the linear rollout are
+            # the inner loop's (exact l1 penalty), so they neither trigger an update nor raise 1/mu
+            feas_al = max(violations(traj, False)) if linear else feas
+            if constrained and inner_done and (feas_al > o.tol_feasibility or comp > o.tol_stationarity):
                 inner_its = 0
                 inner_stalled = False
                 if o.al_schedule == "powell":
@@ -595,7 +713,7 @@ class FTCDDP:
                         [np.minimum(a, b) for a, b in zip(viol.te, viol_outer.te, strict=True)],
                     )
                     mu = min([float(a.min()) for a in mus.eq + mus.ineq + mus.te if a.size] or [mu])
-                    if feas > o.tol_feasibility and stuck and mu <= o.mu_min:
+                    if feas_al > o.tol_feasibility and stuck and mu <= o.mu_min:
                         stalled_updates += 1
                         if stalled_updates >= 5:
                             status, message = (
@@ -605,7 +723,7 @@ class FTCDDP:
                             )
                             break
                     omega = max(omega * o.mu_factor, o.tol_stationarity)
-                elif feas <= max(eta, o.tol_feasibility):
+                elif feas_al <= max(eta, o.tol_feasibility):
                     # BCL: constraints good enough for this penalty -> first-order multiplier update
                     mult = bw.lam_hat
                     eta = max(eta * mu**o.bcl_beta_eta, o.tol_feasibility)
@@ -630,7 +748,7 @@ class FTCDDP:
                     mus = _full_mu(mult, mu)
                 elif o.outer_reset_reg:
                     reg = o.reg0  # a new merit: the damping earned on the old one does not carry over
-                phi = merit(traj, mult, mus)
+                phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
                 it += 1
                 alpha = 0.0
                 continue
@@ -638,7 +756,9 @@ class FTCDDP:
             alpha = 1.0
             accepted = None
             inner_its += 1
-            while alpha >= o.ls_min_step:
+            if linear:
+                accepted, alpha, nu_l1, phi = self._linear_search(problem, traj, bw, mult, mus, nu_l1, phi)
+            while not linear and alpha >= o.ls_min_step:
                 cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps)
                 if cand is not None:
                     phi_c = merit(cand, mult, mus)
@@ -669,7 +789,10 @@ class FTCDDP:
             # strongly damped ones (the AL's active set changed along the step)
             if alpha >= 0.5:
                 reg = reg / o.reg_factor if reg / o.reg_factor >= o.reg_min else 0.0
-            elif alpha < o.ls_small_step:
+            elif alpha < o.ls_small_step and not linear:
+                # (not with the linear rollout: damping the controls does not shorten the state step,
+                # which the defects fix; measured on the pendulum with the power equality, 377 iterations
+                # without the bump, INFEASIBLE at 1/mu = 1e9 with it)
                 reg = min(max(reg * o.reg_factor, o.reg_bump), o.reg_max)
         eq_v, in_v = violations(traj)
         gains = bw.gains if bw is not None else None
