@@ -28,6 +28,10 @@ Multiple shooting (``multiple_shooting=True``, FDDP): an ``init=(X, U)`` state g
 with its defects; the backward pass, rollout and merit model account for them (:mod:`.forward`,
 :func:`_expected_change`) until a full step closes them.  Without a state guess it changes nothing.
 
+Linear rollout (``rollout="linear"``, multiple-shooting SQP): the forward pass never rolls the nonlinear
+dynamics out; the trial is the linear prediction of the gapped Riccati sweep (:func:`.forward.linear_phase`),
+the defects stay in the iterate and in an l1 term of the merit (:meth:`FTCDDP._linear_search`).
+
 Path constraints ``g``, ``h`` and the bounds are enforced at the running knots ``0..N-1`` of every phase,
 ``terminal_eq`` at knot ``N`` of its phase.
 
