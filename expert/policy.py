@@ -44,6 +44,11 @@ Measured (``benchmarks/expert_success.py``, README): nominal CatchLow, CatchExp 
 ``randomization="default"`` a minority of episodes succeeds (CatchLow about a third); CatchHigh and
 GraspHigh land hard (the strike spins the object at ≈ 16.7 rad/s).
 
+``mpc=True`` (off by default, not adopted: 33/100 vs 31/100 on CatchLow ``default``, README) replaces the
+rolling law's command, while |φ| < ``mpc_phi_max``, by the best of a few candidates scored by MuJoCo
+rollouts (predictive sampling, :mod:`expert.mpc`): the law run in closed loop on the predicted state with
+its spin offset by ``mpc_candidates``, scored by the predicted landing spin over ``mpc_horizon``.
+
 Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
 and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
 """
@@ -73,6 +78,10 @@ DEFAULT_GAINS: dict[str, Any] = {
     "skim_height": 0.001, "roll_height": 0.003, "slide_gain": 3.0, "slide_target": 0.1,
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5,
+    # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
+    "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
+    # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
+    "mpc_candidates": ((-3.0, 0.0, 0.0), (-1.5, 0.0, 0.0), (1.5, 0.0, 0.0), (3.0, 0.0, 0.0)),
 }
 """The feedback law's gains (module doc); hand-tuned on the nominal episodes."""
 
@@ -174,6 +183,7 @@ class ExpertPolicy:
         replan: reserved for receding-horizon re-planning; not available yet (see README).
         object_name: the task's object whose plan to use (default: the env's nominal object).
         max_spin: the expert's palm spin limit (rad/s); default per task/strategy (:data:`MAX_SPIN`).
+        mpc: predictive sampling in the rolling phase (:mod:`expert.mpc`; ``mpc_*`` gains); off by default.
         **gains: overrides of the feedback law's gains (:data:`DEFAULT_GAINS` names, e.g.
             ``landing_tol``, |γ_o − γ_r| below which the object counts as landed for the tracker);
             the task's :data:`TUNED_GAINS` apply first. An unknown name raises ``ValueError``.
@@ -182,7 +192,8 @@ class ExpertPolicy:
     name = "expert"
 
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
-                 object_name: str | None = None, max_spin: float | None = None, **gains: Any) -> None:
+                 object_name: str | None = None, max_spin: float | None = None, mpc: bool = False,
+                 **gains: Any) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
@@ -235,6 +246,14 @@ class ExpertPolicy:
         self._v_lo[2] = max(self._v_lo[2], -self.max_spin)
         self._v_hi[2] = min(self._v_hi[2], self.max_spin)
         self.latencies_s: list[float] = []
+        self._mpc = None
+        if mpc:
+            from expert.mpc import RollingMPC
+
+            self._mpc = RollingMPC(u, self.mpc_candidates, horizon=self.mpc_horizon,
+                                   landing_tol=self.landing_tol, no_landing_cost=self.mpc_no_landing_cost,
+                                   margin=self.mpc_margin)
+        self.mpc_choices: list[int] = []
         self._reset_state()
 
     # ------------------------------------------------------------------ episode
@@ -269,6 +288,9 @@ class ExpertPolicy:
         self._last_t = float(obs[24]) * self.t_max
         if info and "object_length" in info:  # privileged: the episode's true object size (env info)
             self._obj_len, self._obj_th = float(info["object_length"]), float(info["object_thickness"])
+            if self._mpc is not None:
+                self._mpc.set_object(info.get("object_mass"), info["object_length"],
+                                     info["object_thickness"], info.get("object_friction"))
 
     # ------------------------------------------------------------------ control
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
@@ -280,6 +302,11 @@ class ExpertPolicy:
         self._ref = self._reference(obs)
         target = self._target(obs, t)
         v = np.clip((target - self._ref) / self.dt, self._v_lo, self._v_hi)
+        if self._mpc is not None and self._mode == 1 and abs(float(obs[14])) < self.mpc_phi_max:
+            v_mpc, k = self._mpc.plan(obs, self._ref, self._ref + v * self.dt, self._floor,
+                                      self._law_spin)
+            v = np.clip(v_mpc, self._v_lo, self._v_hi)
+            self.mpc_choices.append(k)
         if self._ref_dr is not None:
             self._ref_dr = self._ref_dr + v * self.dt
         a = np.clip(v / self.scale, -1.0, 1.0)
@@ -359,6 +386,27 @@ class ExpertPolicy:
         if self.gap_gain > 0.0 and obs[22] < 0.5:  # object off the table: close the gap to its lowest corner
             x_r, z_r = self._close_gap(obs, x_r, z_r, g_r, th)
         return np.array([x_r, max(z_r, z_floor), g_r])
+
+    def _law_spin(self, g_o: np.ndarray, w_o: np.ndarray, g_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rolling law's palm spin command (:meth:`_roll_target`, vectorised, for :mod:`expert.mpc`)."""
+        phi = (g_o - g_ref + np.pi) % (2 * np.pi) - np.pi
+        ph = phi - self.closing_offset
+        knee = self.closing_knee
+        c = np.where(ph < knee, np.sqrt(2.0 * self.closing_decel * np.maximum(ph, 0.0)),
+                     math.sqrt(2.0 * self.closing_decel * knee) + self.closing_gain * (ph - knee))
+        w_r = np.minimum(w_o + np.minimum(c, self.max_closing_spin), self.max_upward_spin)
+        brake = np.sqrt(2.0 * self.braking_decel * np.maximum(g_ref - self.target_attitude, 0.0))
+        w_r = np.maximum(w_r, -brake)
+        g_r = np.minimum(np.minimum(g_ref + w_r * self.dt, self.max_tilt), g_o + w_o * self.dt)
+        return (g_r - g_ref) / self.dt, g_r
+
+    def _floor(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rolling law's geometry at tilt(s) ``g`` (for :mod:`expert.mpc`): the lowest palm z that
+        keeps its rear and leading edge off the table, and the x shift th·sin γ that keeps the top
+        leading edge still."""
+        th = self._palm_thickness
+        z = np.maximum(self.roll_height + th * (1 - np.cos(g)), 0.003 - self._palm_length * np.sin(g))
+        return z, th * np.sin(g)
 
     def _close_gap(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float,
                    th: float) -> tuple[float, float]:

@@ -65,3 +65,12 @@ def test_tuned_gains_apply_per_task_and_kwargs_override_them(catch_low):
     assert pol.closing_decel == 7.0 and pol.max_spin == 9.0
     with pytest.raises(ValueError, match="closing_decl"):
         ExpertPolicy(catch_low, closing_decl=7.0)
+
+
+def test_mpc_option_keeps_the_nominal_catch_low_episode(catch_low):
+    # predictive sampling (expert.mpc) is an option, off by default; on the nominal episode the law's
+    # own command is the best candidate, so the episode is the law's soft catch
+    pol = ExpertPolicy(catch_low, mpc=True)
+    res = run_episode(catch_low, pol, seed=0)
+    assert res.success, res
+    assert ExpertPolicy(catch_low)._mpc is None
