@@ -32,6 +32,7 @@ APPROACH, COLLIDE, ROLL, HOLD = 0, 1, 2, 3
 
 FAILURES = ("none", "hard_landing", "fell_on_table", "fell_off_palm", "palm_hit_table", "timeout")
 """Names of ``info["failure"]`` codes."""
+_HARD_LANDING, _FELL_ON_TABLE, _FELL_OFF_PALM, _PALM_HIT_TABLE, _TIMEOUT = range(1, 6)
 
 DEFAULT_CAMERA_CONFIG = {
     "trackbodyid": -1,
@@ -349,7 +350,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         terminated, failure = self._check_outcome()
         truncated = False
         if not terminated and self._snap["t"] >= self.max_episode_seconds - 1e-9:
-            truncated, failure = True, FAILURES.index("timeout")
+            truncated, failure = True, _TIMEOUT
         self._failure = failure
         obs = self._get_obs()
         reward = self._reward()
@@ -488,25 +489,25 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
 
     def _check_outcome(self) -> tuple[bool, int]:
         """``(terminated, failure code)``; success sets ``self._success``."""
-        sn = self._snap
+        sn, dt = self._snap, self._dt
         if self._palm_table_peak > self.palm_table_force_tol:
-            return True, FAILURES.index("palm_hit_table")
+            return True, _PALM_HIT_TABLE
         if self._landed and self._landing_spin > self.soft_landing_tol:
             # the outcome is decided; terminate after the window, so that the slam's force is seen
-            done = self._snap["t"] - self._landing_time >= self.landing_window - 1e-9
-            return done, FAILURES.index("hard_landing") if done else 0
-        self._no_contact = 0.0 if sn["c_po"] else self._no_contact + self.dt
+            done = sn["t"] - self._landing_time >= self.landing_window - 1e-9
+            return done, _HARD_LANDING if done else 0
+        self._no_contact = 0.0 if sn["c_po"] else self._no_contact + dt
         tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
         if self._phase >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
-            self._on_table += self.dt
+            self._on_table += dt
         else:
             self._on_table = 0.0
         if self._on_table > self.lost_contact_time + 1e-9:
-            return True, FAILURES.index("fell_off_palm" if self._landed else "fell_on_table")
+            return True, _FELL_OFF_PALM if self._landed else _FELL_ON_TABLE
         if self._landed and self._no_contact > self.lost_contact_time + 1e-9:
-            return True, FAILURES.index("fell_off_palm")
+            return True, _FELL_OFF_PALM
         if self._landed and self._held():
-            self._hold += self.dt
+            self._hold += dt
         else:
             self._hold = 0.0
         if self._hold >= self.hold_time - 1e-9:
@@ -543,9 +544,9 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             cost = abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(sn["rel_p"][2])
             if self._phase == HOLD:
                 cost += 0.5 * (math.hypot(vr[0], vr[1]) + math.hypot(vo[0], vo[1]))
-        reward = -cost * self.dt
+        reward = -cost * self._dt
         if self._success:
             reward += 10.0
-        elif self._failure and FAILURES[self._failure] != "timeout":
+        elif self._failure and self._failure != _TIMEOUT:
             reward -= 5.0
         return float(reward)
