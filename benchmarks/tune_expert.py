@@ -7,8 +7,9 @@ the number of successes on ``--episodes`` episodes with seeds ``--seed .. --seed
 under ``--randomization`` (default seeds 1000.., disjoint from the 0..99 that
 ``benchmarks/expert_success.py`` reports). The best configuration is re-scored on the held-out seeds
 0..``--holdout`` − 1 next to the policy as shipped (DEFAULT_GAINS + the env's TUNED_GAINS), so the
-selection bias of the search is visible. Prints a table and one JSON line (``--out`` also writes the
-trials as JSON lines).
+selection bias of the search is visible. A configuration that loses the nominal (deterministic)
+episode scores −1 unless ``--allow-nominal-loss``. Prints a table and one JSON line (``--out`` also
+writes the trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
 """
@@ -43,6 +44,13 @@ def score(env_id: str, kw: dict[str, float], episodes: int, seed: int, randomiza
     return summary.successes
 
 
+def nominal_ok(env_id: str, kw: dict[str, float]) -> bool:
+    """Does the configuration still catch the nominal (deterministic) episode?"""
+    summary, _ = evaluate(env_id, lambda e: ExpertPolicy(e, **kw), 1, seed=0, randomization="none",
+                          progress=False)
+    return summary.successes == 1
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="dyngrasp/CatchLow-v0")
@@ -54,6 +62,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--holdout", type=int, default=100, help="held-out seeds 0..N-1 for the final check")
     p.add_argument("--search-seed", type=int, default=1)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--allow-nominal-loss", action="store_true",
+                   help="score configurations that fail the nominal episode too (default: they score -1)")
     a = p.parse_args(argv)
     if a.seed < a.holdout:
         p.error(f"--seed {a.seed} overlaps the held-out seeds 0..{a.holdout - 1}")
@@ -75,6 +85,8 @@ def main(argv: list[str] | None = None) -> dict:
             pool = sorted(trials, key=lambda t: -t[0])[:3]
             kw = perturb(pool[int(rng.integers(len(pool)))][1])
         k = score(a.env, kw, a.episodes, a.seed, a.randomization)
+        if not a.allow_nominal_loss and k > 0 and not nominal_ok(a.env, kw):
+            k = -1  # the issue's nominal target comes first
         trials.append((k, kw))
         if out:
             out.write(json.dumps({"trial": i, "successes": k, "kwargs": kw}) + "\n")

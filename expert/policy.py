@@ -88,18 +88,41 @@ DEFAULT_GAINS: dict[str, Any] = {
 TUNED_GAINS: dict[str, dict[str, Any]] = {
     # benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 (random + local search, 40 episodes on seeds
     # 1000..1039 under randomization="default"): 17/40 there; on the held-out seeds 0..99 31/100 against
-    # 19/100 for DEFAULT_GAINS, nominal episode still a success. Other tasks: the search found nothing
-    # that beats DEFAULT_GAINS on held-out seeds (CatchExp 14/100 vs 12/100 but the nominal episode
-    # lost; GraspLow ≤ 1/40).
+    # 19/100 for DEFAULT_GAINS, nominal episode still a success (a second search, 700 trials, search
+    # seed 2, found nothing better: 31/100).
     "catch-low": {
         "closing_decel": 60.556, "closing_offset": 0.017, "closing_knee": 0.291, "closing_gain": 20.388,
         "max_upward_spin": 5.864, "max_tilt": 0.921, "slide_gain": 0.752, "slide_target": 0.090,
         "strike_time_constant": 0.015, "gap_gain": 29.054, "gap_speed": 0.163, "landing_tol": 0.035,
         "max_spin": 13.507, "braking_decel": 189.399,
     },
+    # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --random 400 --local 300 --search-seed 2
+    # (configurations that lose the nominal episode excluded): 12/40 on seeds 1000..1039; held-out
+    # seeds 0..99 21/100 against 12/100 for DEFAULT_GAINS. Full precision: the nominal episode is
+    # knife-edge (these values rounded to 4 decimals land it hard at 2.6 rad/s).
+    "catch-exp": {
+        "closing_decel": 66.51961438119106, "closing_offset": 0.04414496163712322, "closing_knee":
+        0.05767143084968203, "closing_gain": 81.34301161621187, "max_upward_spin":
+        12.232767182244327, "max_tilt": 0.9002629614018327, "slide_gain": 0.590580483529213,
+        "slide_target": 0.14016007519607324, "strike_time_constant": 0.018136654707339977,
+        "gap_gain": 22.249883269636, "gap_speed": 0.7336005118781078, "landing_tol":
+        0.0733095845969878, "max_spin": 10.553879188847258, "braking_decel": 141.77087336291805,
+    },
+    # benchmarks/tune_expert.py --env dyngrasp/GraspLow-v0 --random 400 --local 300 --search-seed 2
+    # (nominal episode kept): 6/40 on seeds 1000..1039; held-out seeds 0..99 9/100 against 4/100 for
+    # DEFAULT_GAINS. Full precision.
+    "grasp-low": {
+        "closing_decel": 11.43007470742956, "closing_offset": 0.03335172174022197, "closing_knee":
+        0.11602514467722377, "closing_gain": 34.89261432802525, "max_upward_spin":
+        16.72182636904379, "max_tilt": 1.1032287334691206, "slide_gain": 2.681273620834822,
+        "slide_target": 0.09268221348037531, "strike_time_constant": 0.030764015935397036,
+        "gap_gain": 28.07711246590752, "gap_speed": 0.08223490593902977, "landing_tol":
+        0.09018779134369793, "max_spin": 13.463716945932463, "braking_decel": 116.14259447574258,
+    },
 }
-"""Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (values rounded
-to the shown digits); keyword arguments of :class:`ExpertPolicy` override both."""
+"""Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (catch-low rounded
+to 3 decimals and re-validated, the others at full precision); keyword arguments of
+:class:`ExpertPolicy` override both."""
 
 
 @dataclass(frozen=True)
