@@ -292,3 +292,29 @@ def test_an_object_knocked_onto_the_table_fails_once_it_has_lain_there_0_1_s():
     assert term and FAILURES[info["failure"]] == "fell_on_table" and not info["landed"]
     assert first_on_table is not None
     assert info["time"] - first_on_table >= u.lost_contact_time - 1e-9
+
+
+def test_a_timeout_is_penalised_like_a_failure_so_never_striking_scores_below_a_failed_catch():
+    # a still palm never strikes: the episode runs to the 1.5 s time limit
+    env = gym.make("dyngrasp/CatchLow-v0")
+    env.reset(seed=0)
+    total, steps = 0.0, 0
+    while True:
+        _, reward, term, trunc, info = env.step(np.zeros(3, np.float32))
+        total, steps = total + reward, steps + 1
+        if term or trunc:
+            break
+    assert trunc and not term and FAILURES[info["failure"]] == "timeout"
+    assert reward < -5.0  # the failure penalty on the truncating step
+    # a hard landing (a failed catch) of the same scene ends with the same penalty, so the
+    # timeout's return (−5 plus 1.5 s of approach cost) is not above a failed catch's −5 − …
+    env.reset(seed=0)
+    _place_on_palm(env, spin=-6.0, tilt=0.5)
+    fail_total = 0.0
+    while True:
+        _, r, term, trunc, info = env.step(np.zeros(3, np.float32))
+        fail_total += r
+        if term or trunc:
+            break
+    assert FAILURES[info["failure"]] == "hard_landing" and r < -5.0
+    assert total < fail_total

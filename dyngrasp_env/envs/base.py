@@ -547,6 +547,6 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         reward = -cost * self._dt
         if self._success:
             reward += 10.0
-        elif self._failure and self._failure != _TIMEOUT:
+        elif self._failure:  # a timeout too: an unfinished task must not outscore a failed catch
             reward -= 5.0
         return float(reward)

@@ -75,8 +75,9 @@ class CatchEnv(DynGraspEnv):
     **Rewards.** ``reward_type="sparse"``: 1 on the success step, else 0. ``"dense"``: per step
     ``−dt · c`` with ``c`` = |x_r − x_face| + |z_r − clearance| before contact, then
     |γ_o − γ*| + |γ_r − γ*| + 0.5 |γ_o − γ_r| (+ 0.5 (|v_r| + |v_o|) once landed), γ* the final
-    attitude of Table I; +10 on success, −5 on a failure other than timeout. (Measured defect: never
-    striking, a timeout, then scores ≈ −1.2, above a failed catch, −5 − …; RL learns not to strike.)
+    attitude of Table I; +10 on success, −5 on any failure, the timeout included (until 2026-12-13 a
+    timeout went unpenalised, so never striking, ≈ −1.2, outscored the expert's attempts, ≈ −4.1, and
+    SAC learned not to strike).
 
     **Randomisation** ``randomization="none" | "default" | "hard" | dict``: ranges in
     :mod:`dyngrasp_env.randomization`, drawn from the ``reset(seed=...)`` generator. ``info`` carries
