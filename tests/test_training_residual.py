@@ -91,6 +91,29 @@ def test_wrapper_composes_clips_and_exposes_the_base_action() -> None:
         ResidualActionWrapper(gym.make(ENV), Const(), scale=-1.0)
 
 
+def test_action_penalty_subtracts_the_residual_effort_from_the_env_reward() -> None:
+    class Still:
+        def reset(self, obs, info):
+            pass
+
+        def act(self, obs, info):
+            return np.zeros(3, np.float32)
+
+    residual = np.array([0.5, -1.0, 0.25], np.float32)
+    ref, pen = gym.make(ENV), ResidualActionWrapper(gym.make(ENV), Still(), scale=0.2, action_penalty=0.1)
+    ref.reset(seed=3), pen.reset(seed=3)
+    for _ in range(5):
+        _, r_ref, *_ = ref.step(0.2 * residual)
+        _, r_pen, _, _, info = pen.step(residual)
+        assert info["residual_penalty"] == pytest.approx(0.1 * (0.25 + 1.0 + 0.0625), rel=1e-6)
+        assert r_pen == pytest.approx(r_ref - info["residual_penalty"], abs=1e-12)
+    # a zero residual costs nothing: the zero-init check's returns still equal the base policy's
+    _, _, _, _, info = pen.step(np.zeros(3, np.float32))
+    assert info["residual_penalty"] == 0.0
+    with pytest.raises(ValueError, match="action_penalty"):
+        ResidualActionWrapper(gym.make(ENV), Still(), action_penalty=float("nan"))
+
+
 def test_critic_burn_in_freezes_the_actor_exactly_then_releases_it() -> None:
     venv = _residual_venv()
     cfg = load_config(

@@ -3,17 +3,21 @@
 
     a = clip(a_base(obs) + scale · a_residual(obs'),  env.action_space)
     obs' = [obs, a_base(obs)]            (include_base_action=True, the default)  or  obs
+    r' = r − action_penalty · |a_residual|²                   (action_penalty = 0, the default)
 
 :class:`ResidualActionWrapper` runs the base policy inside the env: the learner sees obs' and acts in a
 residual space ``Box(-1, 1)`` of the env's action shape; the wrapper adds the base action it computed
 from the raw observation and ``info`` of the previous step. With a residual policy whose output layer
 is zero (:func:`training.algos.zero_init_action_layer`) the applied action *is* the base action, bit
 for bit. Observation normalisation (VecNormalize) sits outside this wrapper, so the base policy always
-sees raw observations.
+sees raw observations. ``action_penalty`` > 0 is a control-effort cost on the residual (the learner's
+raw action in [-1, 1]): a critic learns it exactly, so the actor leaves the base action only where the
+task return pays for it (``info["residual_penalty"]`` is what was subtracted).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -26,7 +30,7 @@ class ResidualActionWrapper(gym.Wrapper):
     """Add a base policy's action to the learner's scaled residual; expose the base action in obs'.
 
     ``info`` gains ``base_action`` (the base action applied this step), ``residual_action`` (the
-    learner's raw residual) and ``applied_action`` (what the env received).
+    learner's raw residual), ``applied_action`` (what the env received) and ``residual_penalty``.
     """
 
     def __init__(
@@ -35,6 +39,7 @@ class ResidualActionWrapper(gym.Wrapper):
         base_policy: BasePolicy,
         scale: float | list[float] = 0.3,
         include_base_action: bool = True,
+        action_penalty: float = 0.0,
     ) -> None:
         super().__init__(env)
         space = env.action_space
@@ -43,6 +48,11 @@ class ResidualActionWrapper(gym.Wrapper):
         scale_a = np.broadcast_to(np.asarray(scale, dtype=np.float64), space.shape).copy()
         if not np.all(np.isfinite(scale_a)) or np.any(scale_a < 0):
             raise ValueError(f"residual scale must be finite and non-negative, got {scale!r}")
+        if not (math.isfinite(action_penalty) and action_penalty >= 0):
+            raise ValueError(
+                f"residual action_penalty must be finite and non-negative, got {action_penalty!r}"
+            )
+        self.action_penalty = float(action_penalty)
         self.base_policy = base_policy
         self.scale = scale_a
         self.include_base_action = bool(include_base_action)
@@ -95,9 +105,14 @@ class ResidualActionWrapper(gym.Wrapper):
         applied = self.compose(residual)
         base = self._base_action
         obs, reward, terminated, truncated, info = self.env.step(applied)
+        penalty = self.action_penalty * float(residual @ residual)
         info = dict(
-            info, base_action=base, residual_action=residual.astype(np.float32), applied_action=applied
+            info,
+            base_action=base,
+            residual_action=residual.astype(np.float32),
+            applied_action=applied,
+            residual_penalty=penalty,
         )
         # the base action for the next step (also on the terminal obs, for the critic's bootstrap)
         self._base_action = self._base(obs, info)
-        return self._augment(obs), reward, terminated, truncated, info
+        return self._augment(obs), float(reward) - penalty, terminated, truncated, info

@@ -203,6 +203,7 @@ def train(
                 {
                     "scale": res_cfg.get("scale", 0.3),
                     "include_base_action": res_cfg.get("include_base_action", True),
+                    "action_penalty": res_cfg.get("action_penalty", 0.0),
                 }
                 if residual
                 else None
