@@ -259,13 +259,50 @@ def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
     return max(vals or [0.0])
 
 
+@nb.njit(cache=True, error_model="numpy")
+def _adjoint_sweep(fz, lz, gz, lam_eq, hz, lam_in, U, lb, ub, box, p_in, gT_in):
+    """One adjoint sweep of a phase (first derivatives only): returns ``(max |grad_u|, grad_T, p_0)`` of
+    ``J + lam.c``; ``grad_u`` projected on active control bounds if ``box``."""
+    N, nx, nz = fz.shape
+    nu = nz - nx - 1
+    ng = gz.shape[1]
+    nh = hz.shape[1]
+    p = p_in.copy()
+    gz_n = np.empty(nz)
+    worst = 0.0
+    gT = gT_in
+    for n in range(N - 1, -1, -1):
+        for j in range(nz):
+            s = lz[n, j]
+            for i in range(nx):
+                s += fz[n, i, j] * p[i]
+            for c in range(ng):
+                s += gz[n, c, j] * lam_eq[n, c]
+            for c in range(nh):
+                s += hz[n, c, j] * lam_in[n, c]
+            gz_n[j] = s
+        for b in range(nu):
+            gu = gz_n[nx + 1 + b]
+            if box:
+                u = U[n, b]
+                if (u >= ub[b] - 1e-12 and gu < 0.0) or (u <= lb[b] + 1e-12 and gu > 0.0):
+                    gu = 0.0
+            if abs(gu) > worst:
+                worst = abs(gu)
+        gT += gz_n[nx]
+        for i in range(nx):
+            p[i] = gz_n[i]
+    return worst, gT, p
+
+
 def lagrangian_gradient(problem: Problem, traj: Trajectory, mult: Multipliers, box: bool = True) -> float:
     """``max |d/du (J + lam.c)|`` over all controls (projected on active control bounds in box mode) and
     free durations (projected on their bounds), for the multipliers ``mult`` as they are.
 
     The backward pass measures stationarity with the estimate ``lam + c/mu``; at a nearly feasible
     iterate with a small ``mu`` that estimate carries ``c/mu`` of round-off and the measure cannot reach a
-    tight tolerance although ``(x, lam)`` is a KKT pair.  One adjoint sweep (first derivatives only).
+    tight tolerance although ``(x, lam)`` is a KKT pair.  One adjoint sweep (first derivatives only,
+    compiled: :func:`_adjoint_sweep`).
     """
     worst, p_next = 0.0, None
     for i in range(problem.n_phases - 1, -1, -1):
@@ -283,22 +320,21 @@ def lagrangian_gradient(problem: Problem, traj: Trajectory, mult: Multipliers, b
         if p_next is not None:
             r = problem.resets[i]
             p = p + (p_next if r is None else r.diff(traj.X[i][-1], False)[1].T @ p_next)
-        for n in range(N - 1, -1, -1):
-            gz = d.lz[n] + d.fz[n].T @ p
-            if m.ng:
-                gz = gz + d.gz[n].T @ mult.eq[i][n]
-            if hz.shape[1]:
-                gz = gz + hz[n].T @ lam_in[n]
-            gu = gz[nx + 1 :]
-            if box and ph.nb:
-                u = traj.U[i][n]
-                at_hi = (u >= ph.u_ub - 1e-12) & (gu < 0.0)
-                at_lo = (u <= ph.u_lb + 1e-12) & (gu > 0.0)
-                gu = np.where(at_hi | at_lo, 0.0, gu)
-            if gu.size:
-                worst = max(worst, float(np.max(np.abs(gu))))
-            gT += gz[nx]
-            p = gz[:nx]
+        w, gT, p = _adjoint_sweep(
+            np.ascontiguousarray(d.fz),
+            np.ascontiguousarray(d.lz),
+            np.ascontiguousarray(d.gz),
+            np.ascontiguousarray(mult.eq[i], dtype=float),
+            np.ascontiguousarray(hz),
+            np.ascontiguousarray(lam_in, dtype=float),
+            np.ascontiguousarray(traj.U[i], dtype=float),
+            np.asarray(ph.u_lb, dtype=float),
+            np.asarray(ph.u_ub, dtype=float),
+            bool(box and ph.nb),
+            np.ascontiguousarray(p, dtype=float),
+            float(gT),
+        )
+        worst = max(worst, w)
         if ph.free:
             gT /= N  # derivatives w.r.t. dt -> w.r.t. the duration T = N dt
             at_lo = traj.T[i] <= ph.t_min + 1e-12 and gT > 0.0
