@@ -23,7 +23,31 @@ import numpy as np
 # are kept (no "nnan"/"ninf"), so the positive-definiteness tests still catch NaN.
 @nb.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
 def backward_phase(
-    fz, Lz, Lzz, fzz, exact, Vy_in, Vyy_in, p_in, reg, nu, k, K, lo, hi, has_box, gap, has_gap, W
+    fz,
+    Lz,
+    Lzz,
+    fzz,
+    exact,
+    Vy_in,
+    Vyy_in,
+    p_in,
+    reg,
+    nu,
+    k,
+    K,
+    lo,
+    hi,
+    has_box,
+    gap,
+    has_gap,
+    W,
+    gz,
+    gv,
+    has_eq,
+    Y,
+    gzz,
+    use_gzz,
+    lhe,
 ):
     """Riccati recursion over one phase on the augmented state ``y = (x, T)``.
 
@@ -34,6 +58,19 @@ def backward_phase(
     the reported control gradient is projected on that box (zero where a bound is active).
     Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max,
     sg, sq)``.
+
+    Equality rows solved in the QP (``has_eq``, no box): ``gz`` (N, ng, nz) the Jacobians of the path
+    equalities w.r.t. ``z = (x, T, u)``, ``gv`` (N, ng) their values.  At a knot whose ``g_u`` has full row
+    rank the control step satisfies the linearised equality exactly, ``g + g_y dy + g_u du = 0`` (the KKT
+    system of Eq. 14-15 with the dual block ``-mu I`` replaced by 0 for these rows, range-space solve);
+    ``Y[n]`` receives the QP multiplier of the rows, as a correction of the estimate ``lam + g/mu`` held in
+    ``Lz`` (zero at a knot where ``g_u`` is rank deficient: there the rows stay AL terms only).  The AL
+    terms of the rows stay in ``Q`` (on the linearised constraint they are constant), so ``dV1 + dV2`` is
+    still the model of the AL merit along the step.  ``use_gzz`` (full DDP): the rows' curvature
+    ``lam_n . g_zz`` (``gzz`` (N, ng, nz, nz)) enters ``Q`` with the least-squares multiplier of the knot,
+    ``lam_n = lhe_n - (g_u g_u^T)^-1 g_u Q_u`` (``lhe`` the estimate inside ``Lz``; ``Q_u`` with the
+    value gradient of the next knot): the multiplier that makes ``Q_u`` orthogonal to the rows, as if the
+    equality were substituted into the cost (``Lzz`` must then not contain the rows' curvature).
 
     Gaps (multiple shooting, ``has_gap``): ``gap`` (N, nx) holds the defects ``f(x_n, u_n) - x_{n+1}``;
     the Q function at knot ``n`` then sees the value of knot ``n+1`` at the state the dynamics reach,
@@ -65,6 +102,11 @@ def backward_phase(
     kn = np.zeros(nu)
     pn = np.zeros(ny)
     Vc = np.zeros(ny)
+    ng = gz.shape[1] if has_eq else 0
+    Xh = np.zeros((nu, ng))
+    Ls = np.zeros((ng, ng))
+    ye = np.zeros(ng)
+    wv = np.zeros(nu)
     dV1 = 0.0
     dV2 = 0.0
     gmax = 0.0
@@ -155,6 +197,8 @@ def backward_phase(
                             Quu[b, c] += w * fzz[n, i, ny + b, ny + c]
                         for c in range(ny):
                             Quy[b, c] += w * fzz[n, i, ny + b, c]
+        if use_gzz and has_eq and not has_box and ng <= nu:
+            _eq_curvature(Qu, Qyy, Quu, Quy, gz[n], gzz[n], lhe[n], Ls, ye)
         # Eq. (14-15) for the controls: box-constrained QP in k (projected Newton), gains on the free set
         if nu == 1:  # scalar fast path (same result as _box_qp)
             q = Quu[0, 0] + reg
@@ -170,6 +214,9 @@ def backward_phase(
             k[n, 0] = kk
             for c in range(ny):
                 K[n, 0, c] = 0.0 if clamped else -Quy[0, c] / q
+        elif has_eq and not has_box and ng <= nu:  # equality rows exact in the QP (range space)
+            if _eq_qp(Quu, Qu, Quy, reg, gz[n], gv[n], k[n], K[n], Y[n], Lc, tmp, Xh, Ls, ye, wv) != 0:
+                return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
         elif not has_box:  # unconstrained controls: Cholesky of Quu + reg I, solves inline
             for b in range(nu):
                 for c in range(b + 1):
@@ -226,6 +273,192 @@ def backward_phase(
             dV1 += k[n, b] * Qu[b]
             dV2 += 0.5 * k[n, b] * qk
     return -1, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _eq_curvature(Qu, Qyy, Quu, Quy, G, Gzz, lhe, Ls, ye):
+    """Add ``lam . g_zz`` to the Q Hessians with the least-squares multiplier
+    ``lam = lhe - (G_u G_u^T)^-1 G_u Q_u`` (``lhe`` if ``G_u G_u^T`` is numerically singular)."""
+    nu = Quu.shape[0]
+    ny = Qyy.shape[0]
+    ng = G.shape[0]
+    dmax = 0.0
+    for a in range(ng):
+        t = 0.0
+        for b in range(nu):
+            t += G[a, ny + b] * G[a, ny + b]
+        dmax = max(dmax, t)
+    ok = dmax > 1e-300
+    for a in range(ng):
+        if not ok:
+            break
+        for c in range(a + 1):
+            s = 0.0
+            for b in range(nu):
+                s += G[a, ny + b] * G[c, ny + b]
+            for m in range(c):
+                s -= Ls[a, m] * Ls[c, m]
+            if a == c:
+                if not (s > 1e-10 * dmax):
+                    ok = False
+                    break
+                Ls[a, a] = np.sqrt(s)
+            else:
+                Ls[a, c] = s / Ls[c, c]
+    for a in range(ng):
+        s = 0.0
+        if ok:
+            for b in range(nu):
+                s += G[a, ny + b] * Qu[b]
+        ye[a] = s
+    if ok:
+        for a in range(ng):
+            s = ye[a]
+            for m in range(a):
+                s -= Ls[a, m] * ye[m]
+            ye[a] = s / Ls[a, a]
+        for a in range(ng - 1, -1, -1):
+            s = ye[a]
+            for m in range(a + 1, ng):
+                s -= Ls[m, a] * ye[m]
+            ye[a] = s / Ls[a, a]
+    for a in range(ng):
+        w = lhe[a] - ye[a]
+        if w == 0.0:
+            continue
+        for i in range(ny):
+            for j in range(ny):
+                Qyy[i, j] += w * Gzz[a, i, j]
+        for b in range(nu):
+            for c in range(nu):
+                Quu[b, c] += w * Gzz[a, ny + b, ny + c]
+            for j in range(ny):
+                Quy[b, j] += w * Gzz[a, ny + b, j]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _eq_qp(Quu, Qu, Quy, reg, G, gval, k, K, y, L, tmp, Xh, Ls, ye, wv):
+    """min 1/2 du^T (Quu + reg I) du + (Qu + Quy dy)^T du  s.t.  g + G_y dy + G_u du = 0 (range space).
+
+    ``G`` (ng, ny + nu) rows ``[G_y, G_u]``.  Fills ``k``, ``K`` and the multiplier ``y`` of the
+    feedforward; returns 1 if ``Quu + reg I`` is not positive definite.  If ``G_u G_u^T`` is numerically
+    singular (rank-deficient ``g_u``) the unconstrained step is taken and ``y = 0``."""
+    nu = Quu.shape[0]
+    ny = Quy.shape[1]
+    ng = G.shape[0]
+    # rank test on G_u G_u^T (Cholesky with a relative pivot threshold)
+    hard = ng > 0
+    dmax = 0.0
+    for a in range(ng):
+        t = 0.0
+        for b in range(nu):
+            t += G[a, ny + b] * G[a, ny + b]
+        dmax = max(dmax, t)
+    for a in range(ng):
+        for c in range(a + 1):
+            s = 0.0
+            for b in range(nu):
+                s += G[a, ny + b] * G[c, ny + b]
+            for m in range(c):
+                s -= Ls[a, m] * Ls[c, m]
+            if a == c:
+                if not (s > 1e-10 * dmax) or not (dmax > 1e-300):
+                    hard = False
+                    break
+                Ls[a, a] = np.sqrt(s)
+            else:
+                Ls[a, c] = s / Ls[c, c]
+        if not hard:
+            break
+    # H = Quu + reg I (+ rho G_u^T G_u): on the linearised constraint rho changes nothing but the
+    # multiplier (y = y_rho - rho e), so only the reduced Hessian has to be positive definite
+    qmax = 0.0
+    for b in range(nu):
+        qmax = max(qmax, abs(Quu[b, b]))
+    rho = 0.0
+    for attempt in range(2):
+        ok = True
+        for b in range(nu):
+            for c in range(b + 1):
+                s = Quu[b, c] + (reg if b == c else 0.0)
+                if rho > 0.0:
+                    for a in range(ng):
+                        s += rho * G[a, ny + b] * G[a, ny + c]
+                for m in range(c):
+                    s -= L[b, m] * L[c, m]
+                if b == c:
+                    if not (s > 1e-14):
+                        ok = False
+                        break
+                    L[b, b] = np.sqrt(s)
+                else:
+                    L[b, c] = s / L[c, c]
+            if not ok:
+                break
+        if ok:
+            break
+        if not hard or attempt == 1:
+            return 1
+        rho = 1e3 * (1.0 + qmax + reg) / dmax
+    if hard:
+        # Xh = H^-1 G_u^T, S = G_u H^-1 G_u^T (PD), its Cholesky in Ls
+        for a in range(ng):
+            for b in range(nu):
+                tmp[b] = G[a, ny + b]
+            _chol_solve(L, nu, tmp, wv)
+            for b in range(nu):
+                Xh[b, a] = wv[b]
+        for a in range(ng):
+            for c in range(a + 1):
+                s = 0.0
+                for b in range(nu):
+                    s += G[a, ny + b] * Xh[b, c]
+                for m in range(c):
+                    s -= Ls[a, m] * Ls[c, m]
+                if a == c:
+                    if not (s > 0.0):
+                        hard = False
+                        break
+                    Ls[a, a] = np.sqrt(s)
+                else:
+                    Ls[a, c] = s / Ls[c, c]
+            if not hard:
+                break
+    for col in range(ny + 1):
+        for b in range(nu):
+            tmp[b] = Qu[b] if col == ny else Quy[b, col]
+        _chol_solve(L, nu, tmp, wv)  # w = H^-1 r
+        if hard:
+            # y = S^-1 (e - G_u w),  du = -(w + Xh y)
+            for a in range(ng):
+                s = gval[a] if col == ny else G[a, col]
+                for b in range(nu):
+                    s -= G[a, ny + b] * wv[b]
+                ye[a] = s
+            for a in range(ng):
+                s = ye[a]
+                for m in range(a):
+                    s -= Ls[a, m] * ye[m]
+                ye[a] = s / Ls[a, a]
+            for a in range(ng - 1, -1, -1):
+                s = ye[a]
+                for m in range(a + 1, ng):
+                    s -= Ls[m, a] * ye[m]
+                ye[a] = s / Ls[a, a]
+            for b in range(nu):
+                s = wv[b]
+                for a in range(ng):
+                    s += Xh[b, a] * ye[a]
+                wv[b] = s
+        for b in range(nu):
+            if col == ny:
+                k[b] = -wv[b]
+            else:
+                K[b, col] = -wv[b]
+        if col == ny:
+            for a in range(ng):
+                y[a] = ye[a] - rho * gval[a] if hard else 0.0
+    return 0
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -449,12 +682,15 @@ def assemble_stage(
     s,
     with_fzz,
     margin=0.0,
+    o_gzz=-1,
 ):
     """Compiled :func:`al_stage_terms` + the ``dt -> T`` change of variables, read straight from the packed
     per-knot casadi output ``raw`` (N, total) of column-major blocks at the given offsets.
 
     Rows ``nh..`` of ``h`` (AL control bounds) use the constant Jacobian ``hz_extra``.  Returns ``fz``,
-    ``Lz``, ``Lzz``, ``fzz`` (w.r.t. ``z = (x, T, u)``) and the multiplier estimates ``lam_hat``.
+    ``Lz``, ``Lzz``, ``fzz`` (w.r.t. ``z = (x, T, u)``), the multiplier estimates ``lam_hat``, the equality
+    Jacobian ``g_z`` and, if ``o_gzz >= 0``, the equality Hessians ``g_zz`` (w.r.t. ``z``, for the rows solved
+    exactly in the QP).
     """
     N = raw.shape[0]
     nz = nx + 1 + nu
@@ -465,6 +701,8 @@ def assemble_stage(
     fzz = np.zeros((N if with_fzz else 1, nx, nz, nz))
     lh_eq = np.empty((N, ng))
     lh_in = np.empty((N, nh_all))
+    gzo = np.empty((N, ng, nz))
+    gzz = np.zeros((N if o_gzz >= 0 else 1, ng, nz, nz))
     sc = np.ones(nz)
     sc[nx] = s
     row = np.empty(nz)
@@ -483,6 +721,7 @@ def assemble_stage(
             for j in range(nz):
                 row[j] = raw[n, o_gz + c + ng * j]
                 Lz[n, j] += lh * row[j]
+                gzo[n, c, j] = row[j] * sc[j]
             for a in range(nz):
                 ra = row[a] / mu
                 for b in range(nz):
@@ -509,7 +748,12 @@ def assemble_stage(
                 for j in range(nz):
                     for m in range(nz):
                         fzz[n, i, j, m] = raw[n, o_fzz + i + nx * j + nx * nz * m] * sc[j] * sc[m]
-    return fz, Lz, Lzz, fzz, lh_eq, lh_in
+        if o_gzz >= 0:
+            for c in range(ng):
+                for j in range(nz):
+                    for m in range(nz):
+                        gzz[n, c, j, m] = raw[n, o_gzz + c + ng * j + ng * nz * m] * sc[j] * sc[m]
+    return fz, Lz, Lzz, fzz, lh_eq, lh_in, gzo, gzz
 
 
 @nb.njit(cache=True, error_model="numpy")

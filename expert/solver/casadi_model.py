@@ -153,6 +153,15 @@ class CasadiActionModel(ActionModel):
             [x, u, dt, wg, wh],
             [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]]))],
         )
+        # the equality rows' own Hessians (ng, nz, nz), appended for the solver's path_equality="qp"
+        # (the rows' curvature is then weighted inside the backward pass, not through wg)
+        gzz = ca.jacobian(ca.vec(ca.jacobian(g, z)), z)  # [c + ng*j, m] = d2 g_c / dz_j dz_m
+        self._deriv1g = ca.Function(
+            f"{name}_d1g", [x, u, dt, wg, wh], [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [gzz]]))]
+        )
+        self._deriv2g = ca.Function(
+            f"{name}_d2g", [x, u, dt, wg, wh], [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz, gzz]]))]
+        )
         self._plan1, self._plan2 = _gather_plan(self._layout), _gather_plan(self._layout2)
         offs, o = {}, 0
         for key, shape in self._layout2:
@@ -160,6 +169,7 @@ class CasadiActionModel(ActionModel):
             o += int(np.prod(shape)) if shape else 1
         base = (offs["fz"], offs["lz"], offs["lzz"], offs["gz"], offs["hz"])
         self._offsets1, self._offsets2 = base + (-1,), base + (offs["fzz"],)
+        self._gzz_offset1, self._gzz_offset2 = offs["fzz"], o  # gzz follows lzz..hz (d1g) or fzz (d2g)
         self._eval = ca.Function(f"{name}_ev", [x, u, dt], [dense(ca.vertcat(f, lc, g, h))])
 
         # terminal: one packed dense vector [lf, lf_y, H_yy, te, te_y]
@@ -182,6 +192,23 @@ class CasadiActionModel(ActionModel):
             ca.fmax(ubar + alpha * kff + ca.reshape(Kf, nu, ny) @ ca.vertcat(xk - xbar, dT), ulb), uub
         )
         sub = ca.Function("s", [x, u, dt], [f, lc, g, h])
+        # the same step with the control projected onto g(x, u) = 0 (two Gauss-Newton steps of minimal norm,
+        # u <- u - g_u^T (g_u g_u^T + eps)^-1 g; exact in one step for g affine in u): the rollout of the
+        # solver's path_equality="qp", a second-order correction of the linearised equality
+        up = uk
+        if self.ng:
+            gfun = ca.Function("gq", [x, u, dt], [g, ca.jacobian(g, u)])
+            for _ in range(2):
+                gq, Gq = gfun(xk, up, dt)
+                M = Gq @ Gq.T
+                eps = 1e-14 * (1.0 + ca.trace(M))
+                up = up - Gq.T @ ca.solve(M + eps * ca.SX.eye(self.ng), gq)
+        fp, lp, gp, hp = sub(xk, up, dt)
+        self._step_proj = ca.Function(
+            f"{name}_stepp",
+            [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
+            [dense(fp), dense(up), dense(lp), dense(gp), dense(hp)],
+        )
         fn, ln, gn, hn = sub(xk, uk, dt)
         self._step = ca.Function(
             f"{name}_step",
@@ -207,18 +234,30 @@ class CasadiActionModel(ActionModel):
             base = {
                 "d1": self._deriv1,
                 "d2": self._deriv2,
+                "d1g": self._deriv1g,
+                "d2g": self._deriv2g,
                 "ev": self._eval,
                 "roll": self._step,
                 "rollg": self._step_gap,
+                "rollp": self._step_proj,
             }[kind]
-            jit = self.jit and kind in ("d1", "d2")  # measured: a mapaccum over a jitted step is slower
+            jit = self.jit and kind in (
+                "d1",
+                "d2",
+                "d1g",
+                "d2g",
+            )  # measured: a mapaccum over a jitted step is slower
             if jit:  # compiled on first use, then mapped (the map calls the compiled kernel per knot)
                 if kind not in self._jit_base:
                     self._jit_base[kind] = ca.Function(
                         f"{base.name()}_jit", base.sx_in(), base.call(base.sx_in()), JIT_OPTIONS
                     )
                 base = self._jit_base[kind]
-            if kind in ("roll", "rollg"):  # closed-loop rollout + terminal values of its last state, one call
+            if kind in (
+                "roll",
+                "rollg",
+                "rollp",
+            ):  # closed-loop rollout + terminal values of its last state, one call
                 acc = base.mapaccum(f"{self.name}_acc{n}", n)
                 ins = acc.mx_in()
                 outs = acc.call(ins)
@@ -250,13 +289,18 @@ class CasadiActionModel(ActionModel):
             fzz=d.get("fzz"),
         )
 
-    def calc_diff_raw(self, X, U, dt, w_eq, w_ineq, second_order):
+    def calc_diff_raw(self, X, U, dt, w_eq, w_ineq, second_order, eq_hessian=False):
         """Fast path for the solver: the packed per-knot output (N, total) -- a view of casadi's buffer,
-        valid until the next call -- and the column offsets ``(fz, lz, lzz, gz, hz, fzz or -1)``."""
+        valid until the next call -- and the column offsets ``(fz, lz, lzz, gz, hz, fzz or -1)``; with
+        ``eq_hessian`` a seventh offset, of the equality rows' Hessians ``gzz`` (ng, nz, nz)."""
         n = U.shape[0]
         tensor = second_order and not self.dynamics_affine
-        (out,) = self._mapped("d2" if tensor else "d1", n)(X[:n], U, dt, w_eq, w_ineq)
-        return out.reshape(n, -1), (self._offsets2 if tensor else self._offsets1)
+        kind = ("d2" if tensor else "d1") + ("g" if eq_hessian else "")
+        (out,) = self._mapped(kind, n)(X[:n], U, dt, w_eq, w_ineq)
+        offs = self._offsets2 if tensor else self._offsets1
+        if eq_hessian:
+            offs = offs + (self._gzz_offset2 if tensor else self._gzz_offset1,)
+        return out.reshape(n, -1), offs
 
     def terminal_diff(self, xN, dt, w_te):
         nx, nte = self.nx, self.nte
@@ -269,14 +313,15 @@ class CasadiActionModel(ActionModel):
         tey = v[o + nte : o + nte + nte * ny].reshape(ny, nte).T.copy()
         return TerminalDerivatives(lf=float(v[0]), lfy=v[1 : 1 + ny].copy(), lfyy=H, te=te, tey=tey)
 
-    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub, gap=None):
+    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub, gap=None, project=False):
         """``gap`` (N, nx), multiple shooting: ``x_{n+1} = f(x_n, u_n) - gap_n`` (the kept part of the
-        defects, already scaled by ``1 - alpha``)."""
+        defects, already scaled by ``1 - alpha``).  ``project`` (no gap): each control is projected onto
+        the path equality ``g(x, u) = 0`` after the feedback law (minimal-norm Gauss-Newton steps)."""
         n = Ubar.shape[0]
         Kf = np.transpose(K, (0, 2, 1))  # per knot: column-major vec of the (nu, ny) gain
         args = (x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
         if gap is None:
-            Xn, Uo, lo, go, ho, lf_te = self._mapped("roll", n)(*args)
+            Xn, Uo, lo, go, ho, lf_te = self._mapped("rollp" if project and self.ng else "roll", n)(*args)
         else:
             Xn, Uo, lo, go, ho, lf_te = self._mapped("rollg", n)(*args, gap)
         X = np.empty((n + 1, self.nx))

@@ -81,10 +81,12 @@ def rollout(
     alpha: float,
     box: bool = True,
     gaps: list[np.ndarray] | None = None,
+    project: list[bool] | None = None,
 ) -> Trajectory | None:
     """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers.
 
     ``gaps`` (multiple shooting): the current defects, kept scaled by ``1 - alpha`` (none at ``alpha=1``).
+    ``project[i]``: phase ``i``'s controls are projected onto its path equality (``path_equality="qp"``).
     """
     X, U, ls, gs, hs, lfs, tes, bv = [], [], [], [], [], [], [], []
     T = Tbar.copy()
@@ -104,7 +106,12 @@ def rollout(
         lb, ub = (ph.u_lb, ph.u_ub) if box else (np.full(ph.nu, -np.inf), np.full(ph.nu, np.inf))
         dT, dt = T[i] - Tbar[i], T[i] / ph.n_knots
         args = (x0, Xbar[i], Ubar[i], gains.k[i], gains.K[i], alpha, dT, dt, lb, ub)
-        ro = ph.model.rollout(*args, gap=keep * gaps[i][1:]) if keep else ph.model.rollout(*args)
+        if keep:
+            ro = ph.model.rollout(*args, gap=keep * gaps[i][1:])
+        elif project is not None and project[i]:
+            ro = ph.model.rollout(*args, project=True)
+        else:
+            ro = ph.model.rollout(*args)
         if not math.isfinite(float(ro.X.sum()) + float(ro.U.sum())):  # NaN/inf propagate into the sums
             return None
         X.append(ro.X)

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backward import al_stage_terms, assemble_stage, backward_phase, eliminate_duration, phase_end_value
+from .casadi_model import CasadiActionModel
 from .forward import (
     Gains,
     Multipliers,
@@ -121,6 +122,11 @@ class SolverOptions:
     # step is a descent direction with slope <= -l1_rho nu sum|gap| (Byrd-Nocedal, Nocedal-Wright 18.3).
     # "nonlinear" (default): the closed-loop rollout of Algorithm 1.
     rollout: str = "nonlinear"
+    # path equalities g(x, u) = 0: "al" (AL terms of Eq. 11-12 only), or "qp": at every knot where g_u has
+    # full row rank (and the phase has no box bounds) the knot QP also satisfies the linearised equality
+    # exactly (Eq. 14-15 with a zero dual block for these rows) and the rows' multipliers take the QP's
+    # multiplier at every accepted step (SQP-like); the AL terms stay in the merit.  Nonlinear rollout only.
+    path_equality: str = "qp"
     l1_rho: float = 0.1
     l1_nu0: float = 0.0
     verbose: bool = False
@@ -130,6 +136,8 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.control_bounds: 'box' or 'al', got {self.control_bounds!r}")
         if self.al_schedule not in ("bcl", "powell"):
             raise ValueError(f"SolverOptions.al_schedule: 'bcl' or 'powell', got {self.al_schedule!r}")
+        if self.path_equality not in ("al", "qp"):
+            raise ValueError(f"SolverOptions.path_equality: 'al' or 'qp', got {self.path_equality!r}")
         if self.rollout not in ("nonlinear", "linear"):
             raise ValueError(f"SolverOptions.rollout: 'nonlinear' or 'linear', got {self.rollout!r}")
         if self.rollout == "linear" and self.multiple_shooting:
@@ -152,6 +160,9 @@ _EYE0 = np.zeros((0, 0))
 _H0 = np.zeros((0, 0, 0))
 _GAP0 = np.zeros((1, 1))
 _W0 = np.zeros((1, 1, 1))
+_GZ0 = np.zeros((1, 0, 1))
+_G0 = np.zeros((1, 0))
+_GZZ0 = np.zeros((1, 0, 1, 1))
 
 
 @dataclass
@@ -172,6 +183,8 @@ class _Backward:
     Lz: list[np.ndarray] | None = None
     tg: list[np.ndarray] | None = None
     J: list[np.ndarray | None] | None = None
+    # path_equality="qp": per phase the QP multiplier correction of the equality rows (None: AL rows)
+    eq_y: list[np.ndarray | None] | None = None
 
 
 def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
@@ -230,6 +243,17 @@ class FTCDDP:
 
     def __init__(self, options: SolverOptions | None = None) -> None:
         self.options = options or SolverOptions()
+
+    def _hard_eq(self, phase) -> bool:
+        """``path_equality="qp"`` applies to this phase: equality rows, no more than controls, no box."""
+        o = self.options
+        box = phase.nb > 0 and o.control_bounds == "box"
+        return (
+            o.path_equality == "qp"
+            and o.rollout == "nonlinear"
+            and 0 < phase.model.ng <= phase.nu
+            and not box
+        )
 
     def _nb_al(self, phase) -> int:
         return phase.nb if self.options.control_bounds == "al" else 0
@@ -337,6 +361,7 @@ class FTCDDP:
         Ws = [None] * n if has_gap else None
         sg = sq = 0.0
         fzs, Lzs, tgs, Jrs = [None] * n, [None] * n, [None] * n, [None] * n
+        eq_y = [None] * n
         for i in range(n - 1, -1, -1):
             ph = problem.phases[i]
             m = ph.model
@@ -346,15 +371,20 @@ class FTCDDP:
             mu_eq, mu_in, mu_te = mus.eq[i], mus.ineq[i], mus.te[i]
             v_in = mult.ineq[i] + traj.h[i] / mu_in
             w_in = np.maximum(v_in[:, :nh], 0.0)
+            has_box = ph.nb > 0 and self.options.control_bounds == "box"
+            hard = self._hard_eq(ph)
             w_eq = mult.eq[i] + traj.g[i] / mu_eq
+            eq_h = hard and second and hasattr(m, "calc_diff_raw")
+            if eq_h:  # the rows' curvature is weighted in the backward pass (least-squares multiplier)
+                w_eq = np.zeros_like(w_eq)
             if not second:  # Gauss-Newton: no constraint curvature either
                 w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             s = 1.0 / N
             nb_al = self._nb_al(ph)
             if hasattr(m, "calc_diff_raw"):  # compiled path: AL terms and dt -> T scaling in one pass
-                raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
+                raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second, eq_h)
                 hz_extra = ph.bound_jacobian() if nb_al else np.zeros((0, nx + 1 + m.nu))
-                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i] = assemble_stage(
+                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i], gzs, gzzs = assemble_stage(
                     raw,
                     *off[:5],
                     max(off[5], 0),
@@ -372,6 +402,7 @@ class FTCDDP:
                     s,
                     off[5] >= 0,
                     self.options.active_margin,
+                    off[6] if eq_h else -1,
                 )
                 use_fzz = second and off[5] >= 0
             else:  # any ActionModel: the same terms in numpy
@@ -400,6 +431,8 @@ class FTCDDP:
                 Lz[:, nx] *= s
                 Lzz[:, nx, :] *= s
                 Lzz[:, :, nx] *= s
+                gzs, gzzs = d.gz.copy(), None
+                gzs[:, :, nx] *= s
                 use_fzz = second and d.fzz is not None
                 if use_fzz:
                     fzz = d.fzz
@@ -443,7 +476,16 @@ class FTCDDP:
             fzs[i], Lzs[i], tgs[i] = fz, Lz, tg
             k = np.zeros((N, m.nu))
             K = np.zeros((N, m.nu, ny))
-            has_box = ph.nb > 0 and self.options.control_bounds == "box"
+            if hard:
+                gz_i, gv_i, Y = (
+                    np.ascontiguousarray(gzs),
+                    np.ascontiguousarray(traj.g[i]),
+                    np.zeros((N, m.ng)),
+                )
+                lhe_i = lh_eq[i]
+            else:
+                gz_i, gv_i, Y, lhe_i = _GZ0, _G0, _G0, _G0
+            gzz_i = gzzs if eq_h else _GZZ0
             if has_box:
                 lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
             else:
@@ -472,9 +514,19 @@ class FTCDDP:
                 gap_i,
                 has_gap,
                 W,
+                gz_i,
+                gv_i,
+                hard,
+                Y,
+                gzz_i,
+                eq_h,
+                lhe_i,
             )
             if fail >= 0:
                 return None
+            if hard:  # the QP's multiplier of the rows: the estimate lam + g/mu plus the QP's correction
+                lh_eq[i] = lh_eq[i] + Y
+                eq_y[i] = Y
             kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(
                 Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max, ph.free, reg
             )
@@ -509,6 +561,7 @@ class FTCDDP:
             Lzs,
             tgs,
             Jrs,
+            eq_y,
         )
 
     # ------------------------------------------------------------------ linear rollout (SQP step)
@@ -611,6 +664,9 @@ class FTCDDP:
         viol_outer = None
         box = o.control_bounds == "box"
         history: list[IterationRecord] = []
+        # path_equality="qp": phases whose rollout projects the controls onto the path equality
+        project = [self._hard_eq(p) and isinstance(p.model, CasadiActionModel) for p in problem.phases]
+        project = project if any(project) else None
         status, message = SolverStatus.MAX_ITERATIONS, f"reached max_iterations={o.max_iterations}"
         bw = None
         alpha = 0.0
@@ -763,7 +819,7 @@ class FTCDDP:
             if linear:
                 accepted, alpha, nu_l1, phi = self._linear_search(problem, traj, bw, mult, mus, nu_l1, phi)
             while not linear and alpha >= o.ls_min_step:
-                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps)
+                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps, project)
                 if cand is not None:
                     phi_c = merit(cand, mult, mus)
                     expected = _expected_change(bw, traj, cand, alpha)
@@ -789,6 +845,12 @@ class FTCDDP:
             if abs(accepted[1] - phi) <= o.inner_stall_tol * (1.0 + abs(phi)) or reg >= o.inner_stall_reg:
                 inner_stalled = True  # the merit no longer moves for these multipliers
             traj, phi = accepted
+            if any(y is not None for y in bw.eq_y):
+                # path_equality="qp": the equality rows' multipliers follow the QP step (SQP); merit with them
+                for i, y in enumerate(bw.eq_y):
+                    if y is not None:
+                        mult.eq[i] = bw.lam_hat.eq[i] - (1.0 - alpha) * y
+                phi = merit(traj, mult, mus)
             # Levenberg-Marquardt schedule: trust the quadratic model more after full steps, less after
             # strongly damped ones (the AL's active set changed along the step)
             if alpha >= 0.5:
