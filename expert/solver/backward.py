@@ -18,10 +18,12 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-
 # reassociation/contraction let LLVM vectorise the small dense loops (~2x measured); NaN/inf semantics
 # are kept (no "nnan"/"ninf"), so the positive-definiteness tests still catch NaN.
-@nb.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+_FM = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@nb.njit(cache=True, error_model="numpy", fastmath=_FM)
 def backward_phase(
     fz,
     Lz,
@@ -275,7 +277,7 @@ def backward_phase(
     return -1, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
 def _eq_curvature(Qu, Qyy, Quu, Quy, G, Gzz, lhe, Ls, ye):
     """Add ``lam . g_zz`` to the Q Hessians with the least-squares multiplier
     ``lam = lhe - (G_u G_u^T)^-1 G_u Q_u`` (``lhe`` if ``G_u G_u^T`` is numerically singular)."""
@@ -336,7 +338,7 @@ def _eq_curvature(Qu, Qyy, Quu, Quy, G, Gzz, lhe, Ls, ye):
                 Quy[b, j] += w * Gzz[a, ny + b, j]
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
 def _eq_qp(Quu, Qu, Quy, reg, G, gval, k, K, y, L, tmp, Xh, Ls, ye, wv):
     """min 1/2 du^T (Quu + reg I) du + (Qu + Quy dy)^T du  s.t.  g + G_y dy + G_u du = 0 (range space).
 
@@ -654,9 +656,6 @@ def al_stage_terms(
         hza = hz * ((v > -margin) / mu_h)[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz)
     return Lz, Lzz, lh_eq, lh_in
-
-
-_FM = {"reassoc", "contract", "nsz", "arcp"}
 
 
 @nb.njit(cache=True, error_model="numpy", fastmath=_FM)
