@@ -694,14 +694,27 @@ class FTCDDP:
             feas = max(eq_v, in_v)
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
-            if constrained and feas <= o.tol_feasibility and kkt > o.tol_stationarity:
+            J = traj.cost()
+            # (only where it can matter: the stopping test, an outer update that the complementarity
+            # would trigger, the last iteration; the iterates are the same, history[i].kkt may be the
+            # estimate's value elsewhere)
+            inner_done_now = (
+                bw.grad_max <= max(omega, o.tol_stationarity)
+                or inner_its >= o.max_inner_iterations
+                or inner_stalled
+            )
+            held_matters = (
+                abs(J - J_prev) < o.tol_cost
+                or (inner_done_now and comp > o.tol_stationarity)
+                or it >= o.max_iterations
+            )
+            if constrained and feas <= o.tol_feasibility and kkt > o.tol_stationarity and held_matters:
                 # the estimate lam + c/mu carries c/mu of round-off at a small mu: the multipliers held
                 # may certify the KKT conditions where the estimate cannot (either pair is a certificate)
                 comp_held = complementarity(traj, mult.ineq)
                 kkt_held = max(lagrangian_gradient(problem, traj, mult, box), comp_held)
                 if kkt_held < kkt:
                     kkt, comp = kkt_held, comp_held
-            J = traj.cost()
             history.append(
                 IterationRecord(
                     it,
