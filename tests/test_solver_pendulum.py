@@ -64,3 +64,19 @@ def test_bounds_as_al_constraints_same_optimum():
     assert box.converged and al.converged, al.message
     assert al.max_ineq_violation <= 1e-6
     assert abs(box.cost - al.cost) <= 1e-5 * abs(box.cost)
+
+
+@pytest.mark.parametrize("path_equality", ["al", "qp"])
+def test_both_path_equality_treatments_reach_ipopts_optimum(path_equality):
+    # "qp" (default) solves the linearised equality exactly in the knot QP and projects the rollout
+    # onto g = 0; "al" keeps it as an augmented-Lagrangian row. Same optimum, "qp" in fewer iterations.
+    problem = pendulum_problem(N=N, power_eq=True)
+    solver = FTCDDP(SolverOptions(max_iterations=500, path_equality=path_equality))
+    res = solver.solve(problem)
+    ref = _ipopt(problem, solver)
+    assert res.converged, res.message
+    assert res.max_eq_violation <= 1e-6
+    assert abs(res.cost - ref.cost) <= 1e-5 * abs(ref.cost), (res.cost, ref.cost)
+    if path_equality == "qp":
+        al = FTCDDP(SolverOptions(max_iterations=500, path_equality="al")).solve(problem)
+        assert res.iterations < al.iterations, (res.iterations, al.iterations)
