@@ -7,6 +7,7 @@ import pickle
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -156,3 +157,25 @@ def test_cli_eval_json_and_compare(run_dir: Path, tmp_path: Path, capsys: pytest
     labels = [r["label"] for r in out["rows"]]
     assert labels == ["expert alone", "residual SAC"]
     assert "residual SAC" in (tmp_path / "cmp" / "table.md").read_text()
+
+
+def test_cli_train_passes_env_kwargs_and_the_residual_penalty_to_training_and_evaluation(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "sparse"
+    argv = ["train", "--env", ENV, "--residual", "--base", "spin_match", "--steps", "80", "--seed", "5",
+            "--out", str(out), "--no-progress-bar", "--env-kwarg", "reward_type=sparse",
+            "--set", "residual.action_penalty=0.25", "--set", "eval.freq=0", "--set", "checkpoint.freq=0",
+            "--set", "learning_starts=64", "--set", "residual.hyperparams.learning_starts=64"]
+    assert main(argv) == 0
+    meta = read_run(out)
+    assert meta["env_kwargs"] == {"reward_type": "sparse"} and meta["residual"]["action_penalty"] == 0.25
+    model, venv, _ = load_trained(out, ENV)
+    assert venv.envs[0].unwrapped.reward_type == "sparse"
+    venv.reset()
+    _, reward, _, infos = venv.step(np.full((1, 3), 0.5, np.float32))
+    # sparse env reward (0 before success) minus 0.25 · |0.5·1|² · 3 for the residual
+    assert infos[0]["residual_penalty"] == pytest.approx(0.25 * 3 * 0.25)
+    assert reward[0] == pytest.approx(-0.1875)
+    with pytest.raises(SystemExit, match="--env-kwarg expects KEY=VALUE"):
+        main(["train", "--env", ENV, "--out", str(tmp_path / "x"), "--env-kwarg", "reward_type"])

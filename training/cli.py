@@ -35,12 +35,12 @@ def _randomization(s: str) -> Any:
     return val
 
 
-def _set(items: list[str]) -> dict[str, Any]:
+def _set(items: list[str], flag: str = "--set") -> dict[str, Any]:
     """``KEY=VALUE`` pairs (dotted keys nest, values parsed as YAML) → a nested overrides dict."""
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"--set expects KEY=VALUE, got {item!r}")
+            raise SystemExit(f"{flag} expects KEY=VALUE, got {item!r}")
         key, val = item.split("=", 1)
         d = out
         parts = key.split(".")
@@ -76,6 +76,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         resume=args.resume is not None,
         progress_bar=not args.no_progress_bar,
         label=args.label,
+        env_kwargs=_set(args.env_kwarg, flag="--env-kwarg") or None,
     )
     return 0 if meta["status"] == "done" else 1
 
@@ -158,6 +159,13 @@ def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="override a config value, e.g. --set residual.scale=0.5 --set eval.freq=2000",
+    )
+    p.add_argument(
+        "--env-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="gym.make kwarg of the training and evaluation envs, e.g. --env-kwarg reward_type=sparse",
     )
     p.add_argument("--bc-dataset", help="Minari dataset id for a behaviour-cloning warm start")
     p.add_argument("--bc-epochs", type=int, default=50)
