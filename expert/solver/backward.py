@@ -109,6 +109,10 @@ def backward_phase(
     Ls = np.zeros((ng, ng))
     ye = np.zeros(ng)
     wv = np.zeros(nu)
+    st = np.zeros(nu, dtype=np.int64)
+    du = np.zeros(nu)
+    gr = np.zeros(nu)
+    ee = np.zeros(ng)
     dV1 = 0.0
     dV2 = 0.0
     gmax = 0.0
@@ -199,7 +203,7 @@ def backward_phase(
                             Quu[b, c] += w * fzz[n, i, ny + b, ny + c]
                         for c in range(ny):
                             Quy[b, c] += w * fzz[n, i, ny + b, c]
-        if use_gzz and has_eq and not has_box and ng <= nu:
+        if use_gzz and has_eq and ng <= nu:
             _eq_curvature(Qu, Qyy, Quu, Quy, gz[n], gzz[n], lhe[n], Ls, ye)
         # Eq. (14-15) for the controls: box-constrained QP in k (projected Newton), gains on the free set
         if nu == 1:  # scalar fast path (same result as _box_qp)
@@ -219,6 +223,40 @@ def backward_phase(
         elif has_eq and not has_box and ng <= nu:  # equality rows exact in the QP (range space)
             if _eq_qp(Quu, Qu, Quy, reg, gz[n], gv[n], k[n], K[n], Y[n], Lc, tmp, Xh, Ls, ye, wv) != 0:
                 return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
+        elif has_eq and ng <= nu:  # equality rows exact in the QP, controls in their box (active set)
+            code = _eq_box_qp(
+                Quu,
+                Qu,
+                Quy,
+                reg,
+                gz[n],
+                gv[n],
+                lo[n],
+                hi[n],
+                k[n],
+                K[n],
+                Y[n],
+                st,
+                idx,
+                Lc,
+                Ls,
+                Xh,
+                du,
+                gr,
+                kn,
+                wv,
+                ee,
+                ye,
+            )
+            if code == 1:
+                return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
+            if code == 2:  # no exact solution at this knot: the rows stay AL terms only here
+                for r in range(ng):
+                    Y[n, r] = 0.0
+                if not _box_qp(
+                    Quu, Qu, Quy, reg, lo[n], hi[n], has_box, k[n], K[n], Lc, free, idx, tmp, dk, kn
+                ):
+                    return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
         elif not has_box:  # unconstrained controls: Cholesky of Quu + reg I, solves inline
             for b in range(nu):
                 for c in range(b + 1):
@@ -461,6 +499,206 @@ def _eq_qp(Quu, Qu, Quy, reg, G, gval, k, K, y, L, tmp, Xh, Ls, ye, wv):
             for a in range(ng):
                 y[a] = ye[a] - rho * gval[a] if hard else 0.0
     return 0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _eq_box_qp(Quu, Qu, Quy, reg, G, gval, lo, hi, k, K, y, st, idx, L, Ls, Xh, du, gr, qf, wv, ee, ye):
+    """min 1/2 du^T (Quu + reg I) du + Qu^T du  s.t.  g + G_u du = 0,  lo <= du <= hi.
+
+    Primal-dual active set on the bounds (Hintermueller-Ito-Kunisch): a clamped control sits at its bound,
+    the equality is solved exactly on the free ones (range space, as :func:`_eq_qp`), a clamped control is
+    released when its bound multiplier has the wrong sign, a free one is clamped when it leaves its box;
+    repeated until the set is unchanged.  Feedback gains on the final free set (zero rows on clamped
+    controls, whose step stays at the bound to first order).  ``G`` (ng, ny + nu) rows ``[G_y, G_u]``.
+    Fills ``k``, ``K`` and the multiplier ``y`` of the feedforward.  Returns 0 on success, 1 if the reduced
+    Hessian is not positive definite (raise the regularisation), 2 if the equality cannot be solved exactly
+    (``G_u`` rank deficient on the free controls, or the active set did not settle): the caller then
+    treats the rows as AL terms only at this knot."""
+    nu = Quu.shape[0]
+    ny = Quy.shape[1]
+    ng = G.shape[0]
+    qmax = 0.0
+    for b in range(nu):
+        qmax = max(qmax, abs(Quu[b, b]))
+        st[b] = 0
+    settled = False
+    nf = nu
+    rho = 0.0
+    for _it in range(30):
+        nf = 0
+        for b in range(nu):
+            if st[b] == 0:
+                idx[nf] = b
+                nf += 1
+            du[b] = lo[b] if st[b] < 0 else (hi[b] if st[b] > 0 else 0.0)
+        if nf < ng:
+            return 2
+        f = _eq_free_factor(Quu, reg, G, ny, nf, idx, L, Ls, Xh, qmax, qf, wv)
+        if f[0] != 0:
+            return f[0]
+        rho = f[1]
+        # reduced data with the clamped controls at their bounds: qf = Qu_F + H_FC du_C, e = g + G_C du_C
+        for a in range(nf):
+            b = idx[a]
+            s = Qu[b]
+            for c in range(nu):
+                if st[c] != 0:
+                    s += Quu[b, c] * du[c]
+            qf[a] = s
+        for r in range(ng):
+            s = gval[r]
+            for c in range(nu):
+                if st[c] != 0:
+                    s += G[r, ny + c] * du[c]
+            ee[r] = s
+        _eq_free_solve(L, Ls, Xh, G, ny, nf, ng, idx, qf, ee, wv, ye)
+        for a in range(nf):
+            du[idx[a]] = wv[a]
+        for r in range(ng):
+            y[r] = ye[r] - rho * ee[r]
+        # gradient of the Lagrangian (bounds excluded): the bound multipliers of the clamped controls
+        for b in range(nu):
+            s = Qu[b] + reg * du[b]
+            for c in range(nu):
+                s += Quu[b, c] * du[c]
+            for r in range(ng):
+                s += G[r, ny + b] * y[r]
+            gr[b] = s
+        changed = False
+        for b in range(nu):
+            if st[b] == 0:
+                if du[b] < lo[b]:
+                    st[b] = -1
+                    changed = True
+                elif du[b] > hi[b]:
+                    st[b] = 1
+                    changed = True
+            elif st[b] < 0 and gr[b] < 0.0:
+                st[b] = 0
+                changed = True
+            elif st[b] > 0 and gr[b] > 0.0:
+                st[b] = 0
+                changed = True
+        if not changed:
+            settled = True
+            break
+    if not settled:
+        return 2
+    for b in range(nu):
+        k[b] = du[b]
+        for c in range(ny):
+            K[b, c] = 0.0
+    for col in range(ny):
+        for a in range(nf):
+            qf[a] = Quy[idx[a], col]
+        for r in range(ng):
+            ee[r] = G[r, col]
+        _eq_free_solve(L, Ls, Xh, G, ny, nf, ng, idx, qf, ee, wv, ye)
+        for a in range(nf):
+            K[idx[a], col] = wv[a]
+    return 0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _eq_free_factor(Quu, reg, G, ny, nf, idx, L, Ls, Xh, qmax, tmp, out):
+    """Factor the equality QP on the free controls ``idx[:nf]``: ``L`` Cholesky of ``H_FF = Quu_FF + reg I
+    (+ rho G_F^T G_F`` if needed, the reduced Hessian being what must be positive definite), ``Xh = H_FF^-1
+    G_F^T`` and ``Ls`` Cholesky of ``G_F Xh``.  Returns ``(status, rho)``: 0, 1 (not PD), 2 (``G_F`` rank
+    deficient)."""
+    ng = G.shape[0]
+    dmax = 0.0
+    for r in range(ng):
+        t = 0.0
+        for a in range(nf):
+            t += G[r, ny + idx[a]] ** 2
+        dmax = max(dmax, t)
+    if not (dmax > 1e-300):
+        return 2, 0.0
+    for r in range(ng):  # rank test on G_F G_F^T
+        for c in range(r + 1):
+            s = 0.0
+            for a in range(nf):
+                s += G[r, ny + idx[a]] * G[c, ny + idx[a]]
+            for m in range(c):
+                s -= Ls[r, m] * Ls[c, m]
+            if r == c:
+                if not (s > 1e-10 * dmax):
+                    return 2, 0.0
+                Ls[r, r] = np.sqrt(s)
+            else:
+                Ls[r, c] = s / Ls[c, c]
+    rho = 0.0
+    for attempt in range(2):
+        ok = True
+        for a in range(nf):
+            for c in range(a + 1):
+                s = Quu[idx[a], idx[c]] + (reg if a == c else 0.0)
+                if rho > 0.0:
+                    for r in range(ng):
+                        s += rho * G[r, ny + idx[a]] * G[r, ny + idx[c]]
+                for m in range(c):
+                    s -= L[a, m] * L[c, m]
+                if a == c:
+                    if not (s > 1e-14):
+                        ok = False
+                        break
+                    L[a, a] = np.sqrt(s)
+                else:
+                    L[a, c] = s / L[c, c]
+            if not ok:
+                break
+        if ok:
+            break
+        if attempt == 1:
+            return 1, rho
+        rho = 1e3 * (1.0 + qmax + reg) / dmax
+    for r in range(ng):
+        for a in range(nf):
+            tmp[a] = G[r, ny + idx[a]]
+        _chol_solve(L, nf, tmp, out)
+        for a in range(nf):
+            Xh[a, r] = out[a]
+    for r in range(ng):
+        for c in range(r + 1):
+            s = 0.0
+            for a in range(nf):
+                s += G[r, ny + idx[a]] * Xh[a, c]
+            for m in range(c):
+                s -= Ls[r, m] * Ls[c, m]
+            if r == c:
+                if not (s > 0.0):
+                    return 2, rho
+                Ls[r, r] = np.sqrt(s)
+            else:
+                Ls[r, c] = s / Ls[c, c]
+    return 0, rho
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _eq_free_solve(L, Ls, Xh, G, ny, nf, ng, idx, qf, e, out, ye):
+    """With the factors of :func:`_eq_free_factor`: ``du_F = -(w + Xh y)``, ``y = S^-1 (e - G_F w)``,
+    ``w = H_FF^-1 qf``; ``out[:nf] = du_F`` and ``ye`` = the multiplier (of the regularised system)."""
+    _chol_solve(L, nf, qf, out)
+    for r in range(ng):
+        s = e[r]
+        for a in range(nf):
+            s -= G[r, ny + idx[a]] * out[a]
+        ye[r] = s
+    for r in range(ng):
+        s = ye[r]
+        for m in range(r):
+            s -= Ls[r, m] * ye[m]
+        ye[r] = s / Ls[r, r]
+    for r in range(ng - 1, -1, -1):
+        s = ye[r]
+        for m in range(r + 1, ng):
+            s -= Ls[m, r] * ye[m]
+        ye[r] = s / Ls[r, r]
+    for a in range(nf):
+        s = out[a]
+        for r in range(ng):
+            s += Xh[a, r] * ye[r]
+        out[a] = -s
 
 
 @nb.njit(cache=True, error_model="numpy")

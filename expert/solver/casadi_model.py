@@ -195,18 +195,24 @@ class CasadiActionModel(ActionModel):
         # the same step with the control projected onto g(x, u) = 0 (two Gauss-Newton steps of minimal norm,
         # u <- u - g_u^T (g_u g_u^T + eps)^-1 g; exact in one step for g affine in u): the rollout of the
         # solver's path_equality="qp", a second-order correction of the linearised equality
+        # (controls clipped to a bound by the feedback law stay there: the steps move the others only, and
+        # the result is clipped to the box again)
         up = uk
+        gtarget = ca.SX.sym("gtarget", self.ng)  # the value the projection drives g to (0: the equality)
         if self.ng:
             gfun = ca.Function("gq", [x, u, dt], [g, ca.jacobian(g, u)])
+            D = ca.diag(ca.logic_and(uk > ulb, uk < uub))
             for _ in range(2):
                 gq, Gq = gfun(xk, up, dt)
-                M = Gq @ Gq.T
+                GD = Gq @ D
+                M = GD @ Gq.T
                 eps = 1e-14 * (1.0 + ca.trace(M))
-                up = up - Gq.T @ ca.solve(M + eps * ca.SX.eye(self.ng), gq)
+                up = up - GD.T @ ca.solve(M + eps * ca.SX.eye(self.ng), gq - gtarget)
+            up = ca.fmin(ca.fmax(up, ulb), uub)
         fp, lp, gp, hp = sub(xk, up, dt)
         self._step_proj = ca.Function(
             f"{name}_stepp",
-            [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub],
+            [xk, xbar, ubar, kff, Kf, alpha, dT, dt, ulb, uub, gtarget],
             [dense(fp), dense(up), dense(lp), dense(gp), dense(hp)],
         )
         fn, ln, gn, hn = sub(xk, uk, dt)
@@ -313,15 +319,21 @@ class CasadiActionModel(ActionModel):
         tey = v[o + nte : o + nte + nte * ny].reshape(ny, nte).T.copy()
         return TerminalDerivatives(lf=float(v[0]), lfy=v[1 : 1 + ny].copy(), lfyy=H, te=te, tey=tey)
 
-    def rollout(self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub, gap=None, project=False):
+    def rollout(
+        self, x0, Xbar, Ubar, k, K, alpha, dT, dt, u_lb, u_ub, gap=None, project=False, g_target=None
+    ):
         """``gap`` (N, nx), multiple shooting: ``x_{n+1} = f(x_n, u_n) - gap_n`` (the kept part of the
         defects, already scaled by ``1 - alpha``).  ``project`` (no gap): each control is projected onto
-        the path equality ``g(x, u) = 0`` after the feedback law (minimal-norm Gauss-Newton steps)."""
+        the path equality ``g(x, u) = 0`` after the feedback law (minimal-norm Gauss-Newton steps; controls
+        at a bound stay there), or onto ``g = g_target`` (N, ng) if given."""
         n = Ubar.shape[0]
         Kf = np.transpose(K, (0, 2, 1))  # per knot: column-major vec of the (nu, ny) gain
         args = (x0, Xbar[:n], Ubar, k, Kf, alpha, dT, dt, u_lb, u_ub)
-        if gap is None:
-            Xn, Uo, lo, go, ho, lf_te = self._mapped("rollp" if project and self.ng else "roll", n)(*args)
+        if gap is None and project and self.ng:
+            gt = np.zeros((n, self.ng)) if g_target is None else np.ascontiguousarray(g_target)
+            Xn, Uo, lo, go, ho, lf_te = self._mapped("rollp", n)(*args, gt)
+        elif gap is None:
+            Xn, Uo, lo, go, ho, lf_te = self._mapped("roll", n)(*args)
         else:
             Xn, Uo, lo, go, ho, lf_te = self._mapped("rollg", n)(*args, gap)
         X = np.empty((n + 1, self.nx))

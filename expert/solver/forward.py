@@ -82,11 +82,13 @@ def rollout(
     box: bool = True,
     gaps: list[np.ndarray] | None = None,
     project: list[bool] | None = None,
+    g_target: list[np.ndarray] | None = None,
 ) -> Trajectory | None:
     """Roll all phases out through the reset maps; ``None`` if the rollout leaves the finite numbers.
 
     ``gaps`` (multiple shooting): the current defects, kept scaled by ``1 - alpha`` (none at ``alpha=1``).
-    ``project[i]``: phase ``i``'s controls are projected onto its path equality (``path_equality="qp"``).
+    ``project[i]``: phase ``i``'s controls are projected onto its path equality (``path_equality="qp"``),
+    or onto ``g = g_target[i]`` if given.
     """
     X, U, ls, gs, hs, lfs, tes, bv = [], [], [], [], [], [], [], []
     T = Tbar.copy()
@@ -109,7 +111,7 @@ def rollout(
         if keep:
             ro = ph.model.rollout(*args, gap=keep * gaps[i][1:])
         elif project is not None and project[i]:
-            ro = ph.model.rollout(*args, project=True)
+            ro = ph.model.rollout(*args, project=True, g_target=None if g_target is None else g_target[i])
         else:
             ro = ph.model.rollout(*args)
         if not math.isfinite(float(ro.X.sum()) + float(ro.U.sum())):  # NaN/inf propagate into the sums

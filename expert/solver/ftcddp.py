@@ -127,6 +127,25 @@ class SolverOptions:
     # exactly (Eq. 14-15 with a zero dual block for these rows) and the rows' multipliers take the QP's
     # multiplier at every accepted step (SQP-like); the AL terms stay in the merit.  Nonlinear rollout only.
     path_equality: str = "qp"
+    # path_equality="qp" in phases with box bounds (control_bounds="box"): the knot QP keeps the equality
+    # exact and the controls in their box by a primal-dual active set (knots where it has no exact solution
+    # keep the rows as AL terms only); False (default): such phases keep the AL treatment (measured on the
+    # Table I OCPs: the linkage rows then hold exactly, but the cold starts end no better)
+    path_equality_box: bool = False
+    # path_equality="qp": the rollout's projection drives each row to "zero" (g = 0) or, "linear", to what the
+    # linearised step of length alpha leaves, (1 - alpha) gbar (a second-order correction that keeps the
+    # line search's short steps short; "zero" restores all of the equality at any alpha)
+    project_target: str = "zero"
+    # AL restart (powell schedule): once the iterate is feasible (tol_feasibility) while some row's penalty
+    # has reached 1/restart_mu, the multipliers are reset to zero and every penalty to 1/mu0, and the inner
+    # and outer loops start again from the current iterate (at most max_restarts times).  At penalties of
+    # 1e8-1e9 the estimates lam + c/mu are round-off and the inner problems are too ill-conditioned to
+    # certify stationarity; from a feasible point a fresh schedule builds the multipliers up at moderate
+    # penalties.  None: off.
+    restart_mu: float | None = None
+    max_restarts: int = 3
+    restart_mu0: float | None = None  # the AL parameter of every row after a restart (None: mu0)
+    restart_keep_multipliers: bool = False  # keep the multipliers held (True) instead of zeroing them
     l1_rho: float = 0.1
     l1_nu0: float = 0.0
     verbose: bool = False
@@ -138,6 +157,8 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.al_schedule: 'bcl' or 'powell', got {self.al_schedule!r}")
         if self.path_equality not in ("al", "qp"):
             raise ValueError(f"SolverOptions.path_equality: 'al' or 'qp', got {self.path_equality!r}")
+        if self.project_target not in ("zero", "linear"):
+            raise ValueError(f"SolverOptions.project_target: 'zero' or 'linear', got {self.project_target!r}")
         if self.rollout not in ("nonlinear", "linear"):
             raise ValueError(f"SolverOptions.rollout: 'nonlinear' or 'linear', got {self.rollout!r}")
         if self.rollout == "linear" and self.multiple_shooting:
@@ -245,14 +266,15 @@ class FTCDDP:
         self.options = options or SolverOptions()
 
     def _hard_eq(self, phase) -> bool:
-        """``path_equality="qp"`` applies to this phase: equality rows, no more than controls, no box."""
+        """``path_equality="qp"`` applies to this phase: equality rows, no more than controls (and no box,
+        unless ``path_equality_box``)."""
         o = self.options
         box = phase.nb > 0 and o.control_bounds == "box"
         return (
             o.path_equality == "qp"
             and o.rollout == "nonlinear"
             and 0 < phase.model.ng <= phase.nu
-            and not box
+            and (not box or o.path_equality_box)
         )
 
     def _nb_al(self, phase) -> int:
@@ -659,6 +681,7 @@ class FTCDDP:
         nu_l1 = o.l1_nu0  # l1 weight of the defects in the merit of the linear rollout
         phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
         stalled_updates = 0
+        restarts = 0
         inner_its = 0
         inner_stalled = False
         viol_outer = None
@@ -757,9 +780,44 @@ class FTCDDP:
             # the outer (AL) schedule judges the path constraints; the defects of the linear rollout are
             # the inner loop's (exact l1 penalty), so they neither trigger an update nor raise 1/mu
             feas_al = max(violations(traj, False)) if linear else feas
-            if constrained and inner_done and (feas_al > o.tol_feasibility or comp > o.tol_stationarity):
+            if constrained and inner_done and o.restart_mu is not None and o.al_schedule == "powell":
+                mu_rows = min([float(a.min()) for a in mus.eq + mus.ineq + mus.te if a.size] or [mu])
+                restart = (
+                    restarts < o.max_restarts and feas_al <= o.tol_feasibility and mu_rows <= o.restart_mu
+                )
+            else:
+                restart = False
+            if (
+                constrained
+                and inner_done
+                and (feas_al > o.tol_feasibility or comp > o.tol_stationarity or restart)
+            ):
                 inner_its = 0
                 inner_stalled = False
+                if restart:
+                    # AL restart from the (feasible) iterate: zero multipliers, every penalty back at 1/mu0
+                    restarts += 1
+                    mu = o.mu0 if o.restart_mu0 is None else o.restart_mu0
+                    if not o.restart_keep_multipliers:
+                        mult = Multipliers(
+                            [np.zeros_like(a) for a in mult.eq],
+                            [np.zeros_like(a) for a in mult.ineq],
+                            [np.zeros_like(a) for a in mult.te],
+                        )
+                    mus = _full_mu(mult, mu)
+                    viol_outer = None
+                    stalled_updates = 0
+                    omega = o.omega0 * mu
+                    reg = o.reg0
+                    phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
+                    if o.verbose:
+                        print(
+                            f"AL restart {restarts} at it {it}: feasibility {feas_al:.1e}, "
+                            f"1/mu {1 / mu_rows:.0e}"
+                        )
+                    it += 1
+                    alpha = 0.0
+                    continue
                 if o.al_schedule == "powell":
                     # Hestenes-Powell, row by row (as ALTRO): always take the first-order multiplier
                     # update; a row whose violation fell by less than powell_decrease since the previous
@@ -832,7 +890,10 @@ class FTCDDP:
             if linear:
                 accepted, alpha, nu_l1, phi = self._linear_search(problem, traj, bw, mult, mus, nu_l1, phi)
             while not linear and alpha >= o.ls_min_step:
-                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps, project)
+                gt = None
+                if project is not None and o.project_target == "linear":
+                    gt = [(1.0 - alpha) * g for g in traj.g]
+                cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps, project, gt)
                 if cand is not None:
                     phi_c = merit(cand, mult, mus)
                     expected = _expected_change(bw, traj, cand, alpha)
