@@ -1,0 +1,90 @@
+"""How much action noise the expert's successes survive (why residual RL sees no successes, issue 6).
+
+The expert acts in the env with i.i.d. Gaussian noise of standard deviation ``sd`` (in action units,
+the range is [-1, 1]) added to every action component, clipped to the action space — the same kind
+of perturbation a residual learner's exploration adds. For scale, a residual SAC with
+``residual.scale`` s and ``residual.log_std_init`` l explores with about s · e^l in action units at its
+start (0.3 · e^-1.5 ≈ 0.067 for ``training/configs/sac.yaml``). Episodes are the residual benchmark's
+test seeds (``training.envs.eval_test_seed``), so the ``sd = 0`` column is its "expert alone" row.
+
+    python benchmarks/expert_noise_sensitivity.py --env dyngrasp/CatchLow-v0 --randomization hard
+
+Prints a table and one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import dyngrasp_env  # noqa: F401  (registers the env ids)
+from dyngrasp_env.envs.base import FAILURES
+from expert.policy import ExpertPolicy
+from expert.rollout import wilson_interval
+from training.envs import eval_test_seed
+
+
+def success_under_noise(
+    env_id: str, randomization: str, sd: float, episodes: int, noise_seed: int
+) -> tuple[int, Counter]:
+    """Successes and failure modes of the expert over ``episodes`` test-seed episodes with N(0, sd²)
+    action noise."""
+    env = gym.make(env_id, randomization=randomization)
+    policy = ExpertPolicy(env)
+    rng = np.random.default_rng(noise_seed)
+    low, high = env.action_space.low, env.action_space.high
+    wins, failures = 0, Counter()
+    for k in tqdm(range(episodes), desc=f"sd {sd:g}", unit="ep", leave=False):
+        obs, info = env.reset(seed=eval_test_seed(k))
+        policy.reset(obs, info)
+        while True:
+            a = policy.act(obs, info)
+            a = np.clip(a + sd * rng.standard_normal(a.shape), low, high).astype(a.dtype)
+            obs, _, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                break
+        wins += bool(info["is_success"])
+        if not info["is_success"]:
+            failures[FAILURES[info["failure"]]] += 1
+    env.close()
+    return wins, failures
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="dyngrasp/CatchLow-v0")
+    p.add_argument("--randomization", default="hard")
+    p.add_argument("--sd", type=float, nargs="+", default=[0.0, 0.002, 0.005, 0.01, 0.02, 0.05])
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--noise-seed", type=int, default=0)
+    args = p.parse_args(argv)
+    if any(not np.isfinite(s) or s < 0 for s in args.sd):
+        p.error(f"--sd values must be finite and >= 0, got {args.sd}")
+    t0 = time.perf_counter()
+    rows = []
+    for sd in args.sd:
+        wins, failures = success_under_noise(args.env, args.randomization, sd, args.episodes, args.noise_seed)
+        lo, hi = wilson_interval(wins, args.episodes)
+        rows.append({"sd": sd, "successes": wins, "episodes": args.episodes, "ci95": [lo, hi],
+                     "failures": dict(failures.most_common())})
+    print(f"\n{args.env}, randomization={args.randomization!r}, expert + N(0, sd²) action noise")
+    print("| noise sd (action units) | success | Wilson 95 % | failures |")
+    print("|---:|---:|---|---|")
+    for r in rows:
+        fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items())
+        print(f"| {r['sd']:g} | {r['successes']}/{r['episodes']} | {r['ci95'][0]:.0%}–{r['ci95'][1]:.0%} "
+              f"| {fails} |")
+    out = {"benchmark": "expert_noise_sensitivity", "env": args.env, "randomization": args.randomization,
+           "noise_seed": args.noise_seed, "rows": rows, "wall_s": time.perf_counter() - t0}
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
