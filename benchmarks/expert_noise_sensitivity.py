@@ -31,21 +31,27 @@ from training.envs import eval_test_seed
 
 
 def success_under_noise(
-    env_id: str, randomization: str, sd: float, episodes: int, noise_seed: int
+    env_id: str, randomization: str, sd: float, episodes: int, noise_seed: int, channel: int | None = None
 ) -> tuple[int, Counter]:
     """Successes and failure modes of the expert over ``episodes`` test-seed episodes with N(0, sd²)
-    action noise."""
+    action noise (on every component, or only on component ``channel``)."""
     env = gym.make(env_id, randomization=randomization)
     policy = ExpertPolicy(env)
     rng = np.random.default_rng(noise_seed)
     low, high = env.action_space.low, env.action_space.high
+    mask = np.ones(env.action_space.shape)
+    if channel is not None:
+        if not 0 <= channel < mask.size:
+            raise ValueError(f"--channel {channel}: the action has components 0..{mask.size - 1}")
+        mask = np.zeros_like(mask)
+        mask[channel] = 1.0
     wins, failures = 0, Counter()
     for k in tqdm(range(episodes), desc=f"sd {sd:g}", unit="ep", leave=False):
         obs, info = env.reset(seed=eval_test_seed(k))
         policy.reset(obs, info)
         while True:
             a = policy.act(obs, info)
-            a = np.clip(a + sd * rng.standard_normal(a.shape), low, high).astype(a.dtype)
+            a = np.clip(a + sd * mask * rng.standard_normal(a.shape), low, high).astype(a.dtype)
             obs, _, terminated, truncated, info = env.step(a)
             if terminated or truncated:
                 break
@@ -63,17 +69,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sd", type=float, nargs="+", default=[0.0, 0.002, 0.005, 0.01, 0.02, 0.05])
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--noise-seed", type=int, default=0)
+    p.add_argument("--channel", type=int, default=None, help="noise on this action component only (0 = v_x)")
     args = p.parse_args(argv)
     if any(not np.isfinite(s) or s < 0 for s in args.sd):
         p.error(f"--sd values must be finite and >= 0, got {args.sd}")
     t0 = time.perf_counter()
     rows = []
     for sd in args.sd:
-        wins, failures = success_under_noise(args.env, args.randomization, sd, args.episodes, args.noise_seed)
+        wins, failures = success_under_noise(
+            args.env, args.randomization, sd, args.episodes, args.noise_seed, args.channel
+        )
         lo, hi = wilson_interval(wins, args.episodes)
         rows.append({"sd": sd, "successes": wins, "episodes": args.episodes, "ci95": [lo, hi],
                      "failures": dict(failures.most_common())})
-    print(f"\n{args.env}, randomization={args.randomization!r}, expert + N(0, sd²) action noise")
+    where = "every component" if args.channel is None else f"component {args.channel}"
+    print(f"\n{args.env}, randomization={args.randomization!r}, expert + N(0, sd²) noise on {where}")
     print("| noise sd (action units) | success | Wilson 95 % | failures |")
     print("|---:|---:|---|---|")
     for r in rows:
@@ -81,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['sd']:g} | {r['successes']}/{r['episodes']} | {r['ci95'][0]:.0%}–{r['ci95'][1]:.0%} "
               f"| {fails} |")
     out = {"benchmark": "expert_noise_sensitivity", "env": args.env, "randomization": args.randomization,
-           "noise_seed": args.noise_seed, "rows": rows, "wall_s": time.perf_counter() - t0}
+           "noise_seed": args.noise_seed, "channel": args.channel, "rows": rows,
+           "wall_s": time.perf_counter() - t0}
     print(json.dumps(out))
     return 0
 
