@@ -8,7 +8,9 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
 
 * approach — the plan's x(t), but *flat and skimming* (z = ``skim_height``, γ_r = 0): the plan's
   tilt at impact gives a weak strike after which the object falls back (DESIGN.md); late strike:
-  keep the planned impact velocity until contact;
+  keep the planned impact velocity until contact; the palm's observed start height and tilt are
+  blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within one control step drives
+  the rear, 20 cm behind the hinge, into the table);
 * roll (from the first contact) — palm spin ω_r = ω_o + c(φ), the observed object spin plus a
   closing speed of the relative angle φ = γ_o − γ_r: c = √(2 a (φ − φ₀)) below a knee (constant
   relative deceleration a = ``closing_decel``, so |φ̇| ≈ 1.4 rad/s where the env measures the landing
@@ -77,7 +79,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "closing_gain": 30.0, "max_closing_spin": 20.0, "max_upward_spin": 15.0, "max_tilt": 1.0,
     "skim_height": 0.001, "roll_height": 0.003, "slide_gain": 3.0, "slide_target": 0.1,
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
-    "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5,
+    "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -287,6 +289,7 @@ class ExpertPolicy:
         self._land_offset = np.zeros(3)
         self._dx = 0.0
         self._start_offset = np.zeros(3)
+        self._start_pose = np.zeros(3)
         self._last_t = -1.0
         self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what we commanded)
         self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
@@ -308,6 +311,7 @@ class ExpertPolicy:
         self._reset_state()
         self._dx = float(obs[6]) - self.plan.object_x0
         self._start_offset = np.asarray(obs[0:3], float) - (self.plan.palm_start + [self._dx, 0.0, 0.0])
+        self._start_pose = np.asarray(obs[0:3], float).copy()
         self._last_t = float(obs[24]) * self.t_max
         if info and "object_length" in info:  # privileged: the episode's true object size (env info)
             self._obj_len, self._obj_th = float(info["object_length"]), float(info["object_thickness"])
@@ -370,6 +374,9 @@ class ExpertPolicy:
             pose = pose + shift + blend * self._start_offset
             # strike flat, skimming: the plan's tilt at impact gives a weak strike in MuJoCo (DESIGN.md)
             pose[1], pose[2] = self.skim_height, 0.0
+            if self.start_blend > 0.0:  # from the observed start height and tilt over start_blend s
+                b = max(0.0, 1.0 - t_next / self.start_blend)
+                pose[1:] += b * (self._start_pose[1:] - pose[1:])
             return pose
         if self._mode == 1:
             return self._roll_target(obs, phi, t_next)

@@ -12,7 +12,8 @@ import gymnasium as gym
 import pytest
 
 import dyngrasp_env  # noqa: F401
-from expert.policy import ExpertPolicy
+from dyngrasp_env.envs.base import FAILURES
+from expert.policy import DEFAULT_GAINS, ExpertPolicy
 from expert.rollout import run_episode
 
 
@@ -74,3 +75,30 @@ def test_mpc_option_keeps_the_nominal_catch_low_episode(catch_low):
     res = run_episode(catch_low, pol, seed=0)
     assert res.success, res
     assert ExpertPolicy(catch_low)._mpc is None
+
+
+def _approach_table_hits(start_blend: float) -> list[int]:
+    """Seeds among hard-randomisation episodes 0..29 whose palm hits the table before first contact."""
+    env = gym.make("dyngrasp/CatchLow-v0", randomization="hard")
+    policy = ExpertPolicy(env, start_blend=start_blend)
+    hits = []
+    for seed in range(30):
+        obs, info = env.reset(seed=seed)
+        policy.reset(obs, info)
+        while True:
+            obs, _, term, trunc, info = env.step(policy.act(obs, info))
+            if term or trunc:
+                break
+        if FAILURES[info["failure"]] == "palm_hit_table" and info["phase"] == 0:
+            hits.append(seed)
+    env.close()
+    return hits
+
+
+def test_the_approach_blends_out_the_start_tilt_instead_of_slamming_the_rear_into_the_table():
+    # the palm starts with its rear raised by up to 0.05 rad (hard); levelling it within one control
+    # step drives the rear 200 mm behind the hinge into the table (a third of the hard episodes)
+    snapped = _approach_table_hits(start_blend=0.0)
+    blended = _approach_table_hits(start_blend=DEFAULT_GAINS["start_blend"])
+    assert len(snapped) >= 8, snapped
+    assert len(blended) <= 1, blended
