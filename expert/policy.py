@@ -124,7 +124,8 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
 }
 """Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (catch-low rounded
 to 3 decimals and re-validated, the others at full precision); keyword arguments of
-:class:`ExpertPolicy` override both."""
+:class:`ExpertPolicy` override both. The success figures in the comments were measured before
+``start_blend`` existed (the palm's start tilt levelled in one step); README has the current ones."""
 
 
 @dataclass(frozen=True)
