@@ -102,3 +102,28 @@ def test_the_approach_blends_out_the_start_tilt_instead_of_slamming_the_rear_int
     blended = _approach_table_hits(start_blend=DEFAULT_GAINS["start_blend"])
     assert len(snapped) >= 8, snapped
     assert len(blended) <= 1, blended
+
+
+def test_dense_reward_ranks_the_experts_attempts_above_never_striking():
+    # measured defect until 2026-12-13: the attitude cost only counted after contact, so a palm that
+    # never strikes (a timeout) outscored the expert's attempts on average (−5.1 vs −6.0, hard)
+    import numpy as np
+
+    env = gym.make("dyngrasp/CatchLow-v0", randomization="hard")
+    expert = ExpertPolicy(env)
+    returns = {"expert": [], "still": []}
+    for seed in range(10):
+        for name, total in returns.items():
+            obs, info = env.reset(seed=1_000_000_000 + seed)
+            expert.reset(obs, info)
+            ret = 0.0
+            while True:
+                a = expert.act(obs, info) if name == "expert" else np.zeros(3, np.float32)
+                obs, r, term, trunc, info = env.step(a)
+                ret += r
+                if term or trunc:
+                    break
+            total.append(ret)
+    assert max(returns["still"]) < -8.0  # −5 for the timeout, 1.5 s of the object standing
+    assert np.mean(returns["expert"]) > np.mean(returns["still"]) + 1.0, returns
+    env.close()

@@ -536,14 +536,15 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             return 1.0 if self._success else 0.0
         sn = self._snap
         pr, vr, po, vo = sn["pr"], sn["vr"], sn["po"], sn["vo"]
+        # the attitude terms count in every phase: with them only after contact (until 2026-12-13),
+        # striking raised the per-step cost ~15x and never striking outscored the expert's attempts
+        g = self.target_attitude
+        cost = abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(sn["rel_p"][2])
         if self._phase == APPROACH:
             face_x = po[0] + self.params.object.thickness / 2.0
-            cost = abs(pr[0] - face_x) + abs(pr[1] - self.params.palm.clearance)
-        else:
-            g = self.target_attitude
-            cost = abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(sn["rel_p"][2])
-            if self._phase == HOLD:
-                cost += 0.5 * (math.hypot(vr[0], vr[1]) + math.hypot(vo[0], vo[1]))
+            cost += abs(pr[0] - face_x) + abs(pr[1] - self.params.palm.clearance)
+        elif self._phase == HOLD:
+            cost += 0.5 * (math.hypot(vr[0], vr[1]) + math.hypot(vo[0], vo[1]))
         reward = -cost * self._dt
         if self._success:
             reward += 10.0

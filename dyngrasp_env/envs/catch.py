@@ -73,11 +73,14 @@ class CatchEnv(DynGraspEnv):
     ``max_episode_seconds`` = 1.5 s).
 
     **Rewards.** ``reward_type="sparse"``: 1 on the success step, else 0. ``"dense"``: per step
-    ``−dt · c`` with ``c`` = |x_r − x_face| + |z_r − clearance| before contact, then
-    |γ_o − γ*| + |γ_r − γ*| + 0.5 |γ_o − γ_r| (+ 0.5 (|v_r| + |v_o|) once landed), γ* the final
-    attitude of Table I; +10 on success, −5 on any failure, the timeout included (until 2026-12-13 a
-    timeout went unpenalised, so never striking, ≈ −1.2, outscored the expert's attempts, ≈ −4.1, and
-    SAC learned not to strike).
+    ``−dt · c`` with ``c`` = |γ_o − γ*| + |γ_r − γ*| + 0.5 |γ_o − γ_r| in every phase, γ* the final
+    attitude of Table I, plus |x_r − x_face| + |z_r − clearance| before contact and
+    0.5 (|v_r| + |v_o|) once landed; +10 on success, −5 on any failure, the timeout included. Two
+    measured defects were fixed on 2026-12-13: a timeout went unpenalised (never striking, ≈ −1.2,
+    outscored the expert's attempts, ≈ −4.1, and SAC learned not to strike), and with the timeout
+    penalised the attitude terms still counted only after contact, so striking raised the per-step cost
+    and never striking (−5.1) still outscored the expert's attempts (−6.0, CatchLow ``hard``); now
+    −8.6 against −5.5.
 
     **Randomisation** ``randomization="none" | "default" | "hard" | dict``: ranges in
     :mod:`dyngrasp_env.randomization`, drawn from the ``reset(seed=...)`` generator. ``info`` carries
