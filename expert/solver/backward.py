@@ -475,16 +475,7 @@ def _eq_qp(Quu, Qu, Quy, reg, G, gval, k, K, y, L, tmp, Xh, Ls, ye, wv):
                 for b in range(nu):
                     s -= G[a, ny + b] * wv[b]
                 ye[a] = s
-            for a in range(ng):
-                s = ye[a]
-                for m in range(a):
-                    s -= Ls[a, m] * ye[m]
-                ye[a] = s / Ls[a, a]
-            for a in range(ng - 1, -1, -1):
-                s = ye[a]
-                for m in range(a + 1, ng):
-                    s -= Ls[m, a] * ye[m]
-                ye[a] = s / Ls[a, a]
+            _chol_solve(Ls, ng, ye, ye)  # in place: each entry is read before it is written
             for b in range(nu):
                 s = wv[b]
                 for a in range(ng):
@@ -684,16 +675,7 @@ def _eq_free_solve(L, Ls, Xh, G, ny, nf, ng, idx, qf, e, out, ye):
         for a in range(nf):
             s -= G[r, ny + idx[a]] * out[a]
         ye[r] = s
-    for r in range(ng):
-        s = ye[r]
-        for m in range(r):
-            s -= Ls[r, m] * ye[m]
-        ye[r] = s / Ls[r, r]
-    for r in range(ng - 1, -1, -1):
-        s = ye[r]
-        for m in range(r + 1, ng):
-            s -= Ls[m, r] * ye[m]
-        ye[r] = s / Ls[r, r]
+    _chol_solve(Ls, ng, ye, ye)  # in place: each entry is read before it is written
     for a in range(nf):
         s = out[a]
         for r in range(ng):
