@@ -12,10 +12,18 @@ class Fast:
     Arguments are written column-major into preallocated buffers; a per-knot (N, m) C-ordered numpy
     array is exactly the column-major (m, N) casadi matrix.  Arguments smaller than the buffer are
     broadcast over knots (scalars, per-phase vectors).  Returns views of the output buffers.
+
+    ``memo=True``: a call whose arguments equal those of the previous call returns the previous outputs
+    without evaluating (casadi functions are pure; the outputs must then not be modified by the caller).
+    The solver re-evaluates its derivatives at an unchanged iterate after a rejected line search or an
+    outer AL update; this makes those calls free.
     """
 
-    def __init__(self, fun: ca.Function) -> None:
+    def __init__(self, fun: ca.Function, memo: bool = False) -> None:
         self.fun = fun
+        self.memo = memo
+        self._valid = False  # the output buffers hold the function's value at the input buffers
+        self.evaluations = 0  # calls that evaluated the function (memo hits do not count)
         self._buf, self._eval = fun.buffer()
         self._ins = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
         self._outs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
@@ -27,13 +35,19 @@ class Fast:
             self._buf.set_res(i, memoryview(a))
 
     def __call__(self, *args) -> list[np.ndarray]:
+        same = self.memo and self._valid
         for a, v in zip(self._ins, args, strict=True):
             if a.size == 0:
                 continue
             v = np.asarray(v, dtype=float).reshape(-1)
-            if v.size == a.size:
-                a[:] = v
-            else:
-                a.reshape(-1, v.size)[:] = v
-        self._eval()
+            dst = a if v.size == a.size else a.reshape(-1, v.size)
+            if same and not (dst == v).all():  # (NaN never compares equal: evaluated again)
+                same = False
+            if not same:
+                dst[:] = v
+        if not same:
+            self._valid = False  # (if the evaluation raises, the buffers are not trusted again)
+            self._eval()
+            self.evaluations += 1
+            self._valid = True
         return self._outs

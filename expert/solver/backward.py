@@ -917,7 +917,7 @@ def assemble_stage(
     fz = np.empty((N, nx, nz))
     Lz = np.empty((N, nz))
     Lzz = np.empty((N, nz, nz))
-    fzz = np.zeros((N if with_fzz else 1, nx, nz, nz))
+    fzz = np.empty((N, nx, nz, nz)) if with_fzz else np.zeros((1, nx, nz, nz))  # (every entry written)
     lh_eq = np.empty((N, ng))
     lh_in = np.empty((N, nh_all))
     gzo = np.empty((N, ng, nz))

@@ -143,6 +143,9 @@ class CasadiActionModel(ActionModel):
         self._deriv1 = ca.Function(
             f"{name}_d1", [x, u, dt, wg, wh], [dense(ca.vertcat(*[ca.vec(e) for e in exprs]))]
         )
+        # the multiplier weights enter the outputs only through the constraint curvature in lzz; without
+        # it (affine constraints) they are replaced by zeros, so the output does not change with them
+        self._w_matters = bool(ca.depends_on(lzz, ca.vertcat(wg, wh))) if self.ng + self.nh else False
         fzz = ca.jacobian(ca.vec(fz), z)  # (nx*nz, nz): [i + nx*j, m] = d2 f_i / dz_j dz_m
         # structurally affine dynamics (in x, dt, u jointly): the second-order dynamics term is exactly
         # zero, so "second order" derivatives skip the (zero) tensor -- exact, only cheaper
@@ -272,7 +275,8 @@ class CasadiActionModel(ActionModel):
                 f = base.map(n)
             if self.expand and not jit:
                 f = f.expand()
-            fun = self._maps[key] = _Fast(f)
+            # derivatives: a repeated evaluation at the same point (rejected step, outer AL update) is free
+            fun = self._maps[key] = _Fast(f, memo=kind in ("d1", "d2", "d1g", "d2g"))
         return fun
 
     # ------------------------------------------------------------------ ActionModel interface
@@ -302,6 +306,8 @@ class CasadiActionModel(ActionModel):
         n = U.shape[0]
         tensor = second_order and not self.dynamics_affine
         kind = ("d2" if tensor else "d1") + ("g" if eq_hessian else "")
+        if not self._w_matters:  # (bit-identical output; lets an unchanged point hit the memo)
+            w_eq, w_ineq = 0.0, 0.0
         (out,) = self._mapped(kind, n)(X[:n], U, dt, w_eq, w_ineq)
         offs = self._offsets2 if tensor else self._offsets1
         if eq_hessian:

@@ -20,7 +20,7 @@ whatever the nonlinear dynamics leave (:func:`gapped_trajectory`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
@@ -44,12 +44,16 @@ class Trajectory:
     # multiple shooting: per phase (N+1, nx) defects, row 0 the phase-start gap, row n+1 the gap
     # f(x_n, u_n) - x_{n+1}; None = a dynamically consistent (single-shooting) trajectory
     gaps: list[np.ndarray] | None = None
+    _cost: float | None = field(default=None, repr=False, compare=False)  # cache of cost()
 
     def max_gap(self) -> float:
         return max((float(np.max(np.abs(G))) for G in self.gaps if G.size), default=0.0) if self.gaps else 0.0
 
     def cost(self) -> float:
-        return float(sum(float(np.sum(li)) for li in self.l) + float(np.sum(self.lf)))
+        """Total cost (running + terminal); computed once (an iterate's costs are never modified)."""
+        if self._cost is None:
+            self._cost = float(sum(float(np.sum(li)) for li in self.l) + float(np.sum(self.lf)))
+        return self._cost
 
 
 @dataclass
@@ -239,16 +243,35 @@ def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
     ``lam = 6e5, mu = 1e-4``: ``1.7e7``) buries the merit change of a converging step in round-off.
     """
     n = len(traj.g)
-    mus = mu if isinstance(mu, Multipliers) else Multipliers([mu] * n, [mu] * n, [mu] * n)
+    if not isinstance(mu, Multipliers):
+        mu = Multipliers(
+            [np.full(a.shape, float(mu)) for a in mult.eq],
+            [np.full(a.shape, float(mu)) for a in mult.ineq],
+            [np.full(a.shape, float(mu)) for a in mult.te],
+        )
     m = traj.cost()
-    for g, lam, mg in zip(traj.g + traj.te, mult.eq + mult.te, mus.eq + mus.te, strict=False):
+    for i in range(n):
+        g, h, te = traj.g[i], traj.h[i], traj.te[i]
         if g.size:
-            m += float(np.sum(lam * g)) + float(np.sum(g * g / (2.0 * mg)))
-    for h, lam, mh in zip(traj.h, mult.ineq, mus.ineq, strict=False):
+            m += _al_rows(g.reshape(-1), mult.eq[i].reshape(-1), mu.eq[i].reshape(-1), False)
+        if te.size:
+            m += _al_rows(te.reshape(-1), mult.te[i].reshape(-1), mu.te[i].reshape(-1), False)
         if h.size:
-            act = lam + h / mh > 0.0
-            m += float(np.sum(np.where(act, lam * h + h * h / (2.0 * mh), -0.5 * mh * lam * lam)))
+            m += _al_rows(h.reshape(-1), mult.ineq[i].reshape(-1), mu.ineq[i].reshape(-1), True)
     return m
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _al_rows(c, lam, mu, ineq):
+    """AL terms of :func:`merit` summed over the rows ``c`` (flat): ``lam c + c^2 / (2 mu)``, and for an
+    inequality row with ``lam + c/mu <= 0`` the constant ``-mu lam^2 / 2``."""
+    s = 0.0
+    for r in range(c.shape[0]):
+        if ineq and not lam[r] + c[r] / mu[r] > 0.0:
+            s -= 0.5 * mu[r] * lam[r] * lam[r]
+        else:
+            s += lam[r] * c[r] + c[r] * c[r] / (2.0 * mu[r])
+    return s
 
 
 def violations(traj: Trajectory, with_gaps: bool = True) -> tuple[float, float]:

@@ -186,6 +186,17 @@ _G0 = np.zeros((1, 0))
 _GZZ0 = np.zeros((1, 0, 1, 1))
 
 
+_HZ_NONE: dict[int, np.ndarray] = {}
+
+
+def _hz_none(nz: int) -> np.ndarray:
+    """An empty (0, nz) Jacobian of AL control-bound rows (shared, never written)."""
+    a = _HZ_NONE.get(nz)
+    if a is None:
+        a = _HZ_NONE[nz] = np.zeros((0, nz))
+    return a
+
+
 @dataclass
 class _Backward:
     gains: Gains
@@ -405,7 +416,7 @@ class FTCDDP:
             nb_al = self._nb_al(ph)
             if hasattr(m, "calc_diff_raw"):  # compiled path: AL terms and dt -> T scaling in one pass
                 raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second, eq_h)
-                hz_extra = ph.bound_jacobian() if nb_al else np.zeros((0, nx + 1 + m.nu))
+                hz_extra = ph.bound_jacobian() if nb_al else _hz_none(nx + 1 + m.nu)
                 fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i], gzs, gzzs = assemble_stage(
                     raw,
                     *off[:5],
@@ -493,9 +504,10 @@ class FTCDDP:
                 Vxx0 if has_next else _EYE0,
                 px0 if has_next else _V0,
             )
-            tg = td.lfy + td.tey.T @ lh_te[i]
-            tg[nx] *= s
-            fzs[i], Lzs[i], tgs[i] = fz, Lz, tg
+            if self.options.rollout == "linear":  # (only the linear rollout reads these)
+                tg = td.lfy + td.tey.T @ lh_te[i]
+                tg[nx] *= s
+                fzs[i], Lzs[i], tgs[i] = fz, Lz, tg
             k = np.zeros((N, m.nu))
             K = np.zeros((N, m.nu, ny))
             if hard:
