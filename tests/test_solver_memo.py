@@ -72,3 +72,23 @@ def test_solve_is_unchanged_by_the_memo() -> None:
     for a, b in zip(res.us + res.xs, ref.us + ref.xs, strict=True):
         np.testing.assert_array_equal(a, b)
     assert with_memo < without
+
+
+def test_gauss_newton_redo_reads_the_second_order_evaluation() -> None:
+    """The first-order kernel's outputs are the leading columns of the second-order ones: after a
+    second-order evaluation at a point, a first-order request there (the Gauss-Newton redo of an
+    iteration) is served from it, equal to its own evaluation."""
+    m = ex.pendulum_problem(N=20, power_eq=True).phases[0].model
+    rng = np.random.default_rng(1)
+    X, U = rng.normal(size=(21, 2)), rng.normal(size=(20, m.nu))
+    wg, wh = np.zeros((20, m.ng)), np.zeros((20, m.nh))
+    raw2, off2 = m.calc_diff_raw(X, U, 0.05, wg, wh, True, True)
+    raw1, off1 = m.calc_diff_raw(X, U, 0.05, wg, wh, False)
+    assert ("d1", 20) not in m._maps  # no first-order evaluation was needed
+    ref = np.array(m._deriv1.map(20)(X[:20].T, U.T, 0.05, wg.T, wh.T)).T
+    np.testing.assert_array_equal(off1[:5], off2[:5])
+    np.testing.assert_allclose(raw1[:, : ref.shape[1]], ref, rtol=1e-13, atol=1e-13)
+    raw1b, _ = m.calc_diff_raw(X, U, 0.05, wg + 1.0, wh, False)  # other weights: evaluated itself
+    assert ("d1", 20) in m._maps
+    ref_b = np.array(m._deriv1.map(20)(X[:20].T, U.T, 0.05, (wg + 1.0).T, wh.T)).T
+    np.testing.assert_allclose(raw1b, ref_b, rtol=1e-13, atol=1e-13)

@@ -34,6 +34,19 @@ class Fast:
         for i, a in enumerate(self._outs):
             self._buf.set_res(i, memoryview(a))
 
+    def holds(self, *args) -> bool:
+        """Whether the output buffers hold the function's value at exactly these arguments."""
+        if not self._valid:
+            return False
+        for a, v in zip(self._ins, args, strict=True):
+            if a.size == 0:
+                continue
+            v = np.asarray(v, dtype=float).reshape(-1)
+            dst = a if v.size == a.size else a.reshape(-1, v.size)
+            if not (dst == v).all():
+                return False
+        return True
+
     def __call__(self, *args) -> list[np.ndarray]:
         same = self.memo and self._valid
         for a, v in zip(self._ins, args, strict=True):

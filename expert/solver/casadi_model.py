@@ -308,7 +308,15 @@ class CasadiActionModel(ActionModel):
         kind = ("d2" if tensor else "d1") + ("g" if eq_hessian else "")
         if not self._w_matters:  # (bit-identical output; lets an unchanged point hit the memo)
             w_eq, w_ineq = 0.0, 0.0
-        (out,) = self._mapped(kind, n)(X[:n], U, dt, w_eq, w_ineq)
+        args = (X[:n], U, dt, w_eq, w_ineq)
+        if kind == "d1":
+            # the first-order outputs are the leading columns of every other derivative kernel (same
+            # offsets): the Gauss-Newton redo of an iteration reads them from the second-order evaluation
+            for other in ("d2", "d2g", "d1g"):
+                f = self._maps.get((other, n))
+                if f is not None and f.holds(*args):
+                    return f._outs[0].reshape(n, -1), self._offsets1
+        (out,) = self._mapped(kind, n)(*args)
         offs = self._offsets2 if tensor else self._offsets1
         if eq_hessian:
             offs = offs + (self._gzz_offset2 if tensor else self._gzz_offset1,)
