@@ -8,6 +8,10 @@ start (0.3 · e^-1.5 ≈ 0.067 for ``training/configs/sac.yaml``). Episodes are 
 test seeds (``training.envs.eval_test_seed``), so the ``sd = 0`` column is its "expert alone" row.
 
     python benchmarks/expert_noise_sensitivity.py --env dyngrasp/CatchLow-v0 --randomization hard
+    python benchmarks/expert_noise_sensitivity.py --phases 1 2 --sd 0.01 0.03   # noise in collide/roll only
+
+``--phases`` adds the noise only while the env's ``info["phase"]`` (0 approach, 1 collide, 2 roll,
+3 catch/hold) is one of those given: what a residual gated by ``residual.phases`` explores with.
 
 Prints a table and one JSON line.
 """
@@ -31,10 +35,12 @@ from training.envs import eval_test_seed
 
 
 def success_under_noise(
-    env_id: str, randomization: str, sd: float, episodes: int, noise_seed: int, channel: int | None = None
+    env_id: str, randomization: str, sd: float, episodes: int, noise_seed: int, channel: int | None = None,
+    phases: list[int] | None = None,
 ) -> tuple[int, Counter]:
     """Successes and failure modes of the expert over ``episodes`` test-seed episodes with N(0, sd²)
-    action noise (on every component, or only on component ``channel``)."""
+    action noise (on every component, or only on component ``channel``; in every phase, or only in
+    ``phases``)."""
     env = gym.make(env_id, randomization=randomization)
     policy = ExpertPolicy(env)
     rng = np.random.default_rng(noise_seed)
@@ -51,7 +57,10 @@ def success_under_noise(
         policy.reset(obs, info)
         while True:
             a = policy.act(obs, info)
-            a = np.clip(a + sd * mask * rng.standard_normal(a.shape), low, high).astype(a.dtype)
+            noise = sd * mask * rng.standard_normal(a.shape)  # drawn every step: same stream for any phases
+            if phases is None or info["phase"] in phases:
+                a = a + noise
+            a = np.clip(a, low, high).astype(a.dtype)
             obs, _, terminated, truncated, info = env.step(a)
             if terminated or truncated:
                 break
@@ -70,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--noise-seed", type=int, default=0)
     p.add_argument("--channel", type=int, default=None, help="noise on this action component only (0 = v_x)")
+    p.add_argument("--phases", type=int, nargs="+", default=None,
+                   help="noise only in these env phases (0 approach, 1 collide, 2 roll, 3 catch/hold)")
     args = p.parse_args(argv)
     if any(not np.isfinite(s) or s < 0 for s in args.sd):
         p.error(f"--sd values must be finite and >= 0, got {args.sd}")
@@ -77,13 +88,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for sd in args.sd:
         wins, failures = success_under_noise(
-            args.env, args.randomization, sd, args.episodes, args.noise_seed, args.channel
+            args.env, args.randomization, sd, args.episodes, args.noise_seed, args.channel, args.phases
         )
         lo, hi = wilson_interval(wins, args.episodes)
         rows.append({"sd": sd, "successes": wins, "episodes": args.episodes, "ci95": [lo, hi],
                      "failures": dict(failures.most_common())})
     where = "every component" if args.channel is None else f"component {args.channel}"
-    print(f"\n{args.env}, randomization={args.randomization!r}, expert + N(0, sd²) noise on {where}")
+    when = "every phase" if args.phases is None else f"phases {args.phases}"
+    print(f"\n{args.env}, randomization={args.randomization!r}, expert + N(0, sd²) noise on {where}, {when}")
     print("| noise sd (action units) | success | Wilson 95 % | failures |")
     print("|---:|---:|---|---|")
     for r in rows:
@@ -91,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['sd']:g} | {r['successes']}/{r['episodes']} | {r['ci95'][0]:.0%}–{r['ci95'][1]:.0%} "
               f"| {fails} |")
     out = {"benchmark": "expert_noise_sensitivity", "env": args.env, "randomization": args.randomization,
-           "noise_seed": args.noise_seed, "channel": args.channel, "rows": rows,
+           "noise_seed": args.noise_seed, "channel": args.channel, "phases": args.phases, "rows": rows,
            "wall_s": time.perf_counter() - t0}
     print(json.dumps(out))
     return 0

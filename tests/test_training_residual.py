@@ -114,6 +114,49 @@ def test_action_penalty_subtracts_the_residual_effort_from_the_env_reward() -> N
         ResidualActionWrapper(gym.make(ENV), Still(), action_penalty=float("nan"))
 
 
+def test_phase_gate_applies_the_residual_only_in_the_given_phases() -> None:
+    """Outside ``phases`` the env receives the base action bit for bit and no penalty is charged; the
+    gate the next step acts under is the last element of obs'; the trajectory until the gate first
+    opens equals the base policy's alone."""
+    from expert.policy import ExpertPolicy
+
+    base_env, gated_env = gym.make(ENV), gym.make(ENV)
+    ref = ExpertPolicy(base_env)
+    env = ResidualActionWrapper(gated_env, ExpertPolicy(gated_env), scale=0.3, action_penalty=0.1,
+                                phases=[1, 2])
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (29,) and env.observation_space.shape == (29,)
+    ref_obs, ref_info = base_env.reset(seed=0)
+    ref.reset(ref_obs, ref_info)
+    residual = np.array([1.0, -1.0, 1.0], np.float32)  # a large residual: visible wherever it acts
+    seen = {True: set(), False: set()}
+    opened = False
+    while True:
+        gate = bool(obs[-1])
+        assert gate == env.residual_active == (info["phase"] in (1, 2))
+        obs, _, terminated, truncated, info = env.step(residual)
+        seen[gate].add(int(info["phase"]) if not gate else 1)
+        if gate:
+            opened = True
+            assert not np.array_equal(info["applied_action"], info["base_action"])
+            assert info["residual_penalty"] == pytest.approx(0.1 * 3.0)
+        else:
+            assert np.array_equal(info["applied_action"], info["base_action"])
+            assert info["residual_penalty"] == 0.0
+        if not opened:  # still the expert's own trajectory
+            ref_a = ref.act(ref_obs, ref_info)
+            assert np.array_equal(info["applied_action"], ref_a)
+            ref_obs, _, _, _, ref_info = base_env.step(ref_a)
+            assert np.array_equal(obs[:25], ref_obs)
+        if terminated or truncated:
+            break
+    assert opened and seen[False]  # the gate was on in the rolling phase and off in the approach
+    with pytest.raises(ValueError, match="phases"):
+        ResidualActionWrapper(gym.make(ENV), ExpertPolicy(gym.make(ENV)), phases=[])
+    with pytest.raises(ValueError, match="phases"):
+        ResidualActionWrapper(gym.make(ENV), ExpertPolicy(gym.make(ENV)), phases=["roll"])
+
+
 def test_critic_burn_in_freezes_the_actor_exactly_then_releases_it() -> None:
     venv = _residual_venv()
     cfg = load_config(

@@ -165,11 +165,13 @@ def test_cli_train_passes_env_kwargs_and_the_residual_penalty_to_training_and_ev
     out = tmp_path / "sparse"
     argv = ["train", "--env", ENV, "--residual", "--base", "spin_match", "--steps", "80", "--seed", "5",
             "--out", str(out), "--no-progress-bar", "--env-kwarg", "reward_type=sparse",
-            "--set", "residual.action_penalty=0.25", "--set", "eval.freq=0", "--set", "checkpoint.freq=0",
+            "--set", "residual.action_penalty=0.25", "--set", "residual.phases=null",  # on from step 0
+            "--set", "eval.freq=0", "--set", "checkpoint.freq=0",
             "--set", "learning_starts=64", "--set", "residual.hyperparams.learning_starts=64"]
     assert main(argv) == 0
     meta = read_run(out)
     assert meta["env_kwargs"] == {"reward_type": "sparse"} and meta["residual"]["action_penalty"] == 0.25
+    assert meta["residual"]["phases"] is None
     model, venv, _ = load_trained(out, ENV)
     assert venv.envs[0].unwrapped.reward_type == "sparse"
     venv.reset()

@@ -90,8 +90,9 @@ def make_env(
 ) -> gym.Env:
     """``gym.make`` → (ResidualActionWrapper) → EpisodeSeedWrapper → Monitor (logs ``is_success``).
 
-    ``residual`` (``{"scale": ..., "include_base_action": ..., "action_penalty": ...}``) turns the
-    residual wrapper on, with the base policy ``base``; ``None`` gives the plain env (from scratch).
+    ``residual`` (``{"scale": ..., "include_base_action": ..., "action_penalty": ..., "phases": ...}``)
+    turns the residual wrapper on, with the base policy ``base``; ``None`` gives the plain env (from
+    scratch).
     """
     env = gym.make(env_id, randomization=randomization, **(env_kwargs or {}))
     if residual is not None:
@@ -102,6 +103,7 @@ def make_env(
             scale=residual.get("scale", 0.3),
             include_base_action=residual.get("include_base_action", True),
             action_penalty=residual.get("action_penalty", 0.0),
+            phases=residual.get("phases"),
         )
     env = EpisodeSeedWrapper(env, seed_fn, episode=episode)
     return Monitor(env, info_keywords=("is_success",))

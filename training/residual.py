@@ -4,6 +4,7 @@
     a = clip(a_base(obs) + scale · a_residual(obs'),  env.action_space)
     obs' = [obs, a_base(obs)]            (include_base_action=True, the default)  or  obs
     r' = r − action_penalty · |a_residual|²                   (action_penalty = 0, the default)
+    a_residual ≡ 0 outside ``phases``; obs' += [gate]         (phases = None, the default: always on)
 
 :class:`ResidualActionWrapper` runs the base policy inside the env: the learner sees obs' and acts in a
 residual space ``Box(-1, 1)`` of the env's action shape; the wrapper adds the base action it computed
@@ -13,6 +14,14 @@ for bit. Observation normalisation (VecNormalize) sits outside this wrapper, so 
 sees raw observations. ``action_penalty`` > 0 is a control-effort cost on the residual (the learner's
 raw action in [-1, 1]): a critic learns it exactly, so the actor leaves the base action only where the
 task return pays for it (``info["residual_penalty"]`` is what was subtracted).
+
+``phases`` (a set of the env's ``info["phase"]`` values: 0 approach, 1 collide, 2 roll, 3 catch/hold)
+gates the residual: in any other phase the base action is applied unchanged, obs' ends with the gate
+(1.0 on, 0.0 off) so a critic can tell inert steps apart, and no penalty is charged. Measured on
+``CatchLow-v0`` ``hard`` (README, *Training*): the expert's successes survive i.i.d. action noise of
+sd 0.01 only if it is kept out of the approach (a 1 mm skim over the table) and the hold (the env's
+at-rest test, |ω_r| < 0.3 rad/s for 0.2 s): with noise in every phase 0/100, only in collide/roll
+10/100, against 14/100 without noise.
 """
 
 from __future__ import annotations
@@ -40,6 +49,7 @@ class ResidualActionWrapper(gym.Wrapper):
         scale: float | list[float] = 0.3,
         include_base_action: bool = True,
         action_penalty: float = 0.0,
+        phases: list[int] | tuple[int, ...] | None = None,
     ) -> None:
         super().__init__(env)
         space = env.action_space
@@ -53,18 +63,29 @@ class ResidualActionWrapper(gym.Wrapper):
                 f"residual action_penalty must be finite and non-negative, got {action_penalty!r}"
             )
         self.action_penalty = float(action_penalty)
+        if phases is not None:
+            phases = list(phases)
+            if not phases or not all(isinstance(p, int | np.integer) and not isinstance(p, bool)
+                                     for p in phases):
+                raise ValueError(f"residual phases must be a non-empty list of integers, got {phases!r}")
+        self.phases = None if phases is None else frozenset(int(p) for p in phases)
+        self._active = True
         self.base_policy = base_policy
         self.scale = scale_a
         self.include_base_action = bool(include_base_action)
         self._low, self._high = space.low.astype(np.float64), space.high.astype(np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=space.shape, dtype=np.float32)
         obs_space = env.observation_space
+        low, high = [obs_space.low], [obs_space.high]
         if self.include_base_action:
-            self.observation_space = gym.spaces.Box(
-                np.concatenate([obs_space.low, space.low.astype(obs_space.dtype)]),
-                np.concatenate([obs_space.high, space.high.astype(obs_space.dtype)]),
-                dtype=obs_space.dtype,
-            )
+            low.append(space.low.astype(obs_space.dtype))
+            high.append(space.high.astype(obs_space.dtype))
+        if self.phases is not None:
+            low.append(np.zeros(1, obs_space.dtype))
+            high.append(np.ones(1, obs_space.dtype))
+        if len(low) > 1:
+            self.observation_space = gym.spaces.Box(np.concatenate(low), np.concatenate(high),
+                                                    dtype=obs_space.dtype)
         self._base_action = np.zeros(space.shape, space.dtype)
 
     def _base(self, obs: np.ndarray, info: dict) -> np.ndarray:
@@ -75,10 +96,26 @@ class ResidualActionWrapper(gym.Wrapper):
             )
         return a
 
+    def _gate(self, info: dict) -> bool:
+        """Is the residual applied in the phase ``info`` reports (the phase the next action acts in)?"""
+        if self.phases is None:
+            return True
+        if "phase" not in info:
+            raise KeyError("residual phases need the env's info['phase']; this env does not report it")
+        return int(info["phase"]) in self.phases
+
     def _augment(self, obs: np.ndarray) -> np.ndarray:
-        if not self.include_base_action:
-            return obs
-        return np.concatenate([obs, self._base_action.astype(obs.dtype)])
+        parts = [obs]
+        if self.include_base_action:
+            parts.append(self._base_action.astype(obs.dtype))
+        if self.phases is not None:
+            parts.append(np.array([float(self._active)], obs.dtype))
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    @property
+    def residual_active(self) -> bool:
+        """Whether the next :meth:`step` applies the residual (``phases`` gate)."""
+        return self._active
 
     @property
     def base_action(self) -> np.ndarray:
@@ -86,8 +123,11 @@ class ResidualActionWrapper(gym.Wrapper):
         return self._base_action.copy()
 
     def compose(self, residual: np.ndarray) -> np.ndarray:
-        """``clip(a_base + scale · residual)`` in the env's action dtype."""
+        """``clip(a_base + scale · residual)`` in the env's action dtype (the base action alone while
+        the ``phases`` gate is off)."""
         r = np.asarray(residual, dtype=np.float64).reshape(self._base_action.shape)
+        if not self._active:
+            return self._base_action.copy()
         a = np.clip(self._base_action.astype(np.float64) + self.scale * r, self._low, self._high)
         return a.astype(self.env.action_space.dtype)
 
@@ -95,6 +135,7 @@ class ResidualActionWrapper(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self.base_policy.reset(obs, info)
         self._base_action = self._base(obs, info)
+        self._active = self._gate(info)
         return self._augment(obs), info
 
     def step(self, action: np.ndarray):
@@ -103,16 +144,18 @@ class ResidualActionWrapper(gym.Wrapper):
             raise ValueError(f"residual action contains non-finite values: {residual}")
         residual = np.clip(residual, -1.0, 1.0)
         applied = self.compose(residual)
-        base = self._base_action
+        base, active = self._base_action, self._active
         obs, reward, terminated, truncated, info = self.env.step(applied)
-        penalty = self.action_penalty * float(residual @ residual)
+        penalty = self.action_penalty * float(residual @ residual) if active else 0.0
         info = dict(
             info,
             base_action=base,
             residual_action=residual.astype(np.float32),
             applied_action=applied,
             residual_penalty=penalty,
+            residual_active=active,
         )
         # the base action for the next step (also on the terminal obs, for the critic's bootstrap)
         self._base_action = self._base(obs, info)
+        self._active = self._gate(info)
         return self._augment(obs), float(reward) - penalty, terminated, truncated, info

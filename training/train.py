@@ -204,6 +204,7 @@ def train(
                     "scale": res_cfg.get("scale", 0.3),
                     "include_base_action": res_cfg.get("include_base_action", True),
                     "action_penalty": res_cfg.get("action_penalty", 0.0),
+                    "phases": res_cfg.get("phases"),
                 }
                 if residual
                 else None

@@ -17,12 +17,17 @@ default:
   eval: {freq: 5000, episodes: 20}         # validation seeds (training.envs), every `freq` env steps
   checkpoint: {freq: 10000}
   residual:
-    scale: 0.3                 # a = clip(a_base + scale * a_residual)
+    # measured on CatchLow-v0 `hard` (README, Training): the expert's successes survive exploration of
+    # ~0.01 action units in the collide/roll phases only (approach: a 1 mm skim; hold: the at-rest test)
+    scale: 0.1                 # a = clip(a_base + scale * a_residual)
+    phases: [1, 2]             # residual on in collide and roll only (env info["phase"]); obs' += [gate]
     include_base_action: true  # obs' = [obs, a_base]
     burn_in_steps: 3000        # actor frozen, critic learns the base policy's value
-    log_std_init: -1.5         # exploration std of the untrained residual, e^-1.5 ~ 0.22 before tanh
+    log_std_init: -2.3         # e^-2.3 ~ 0.1 before tanh: ~0.01 action units of exploration
+    action_penalty: 1.0        # r -= 1.0 |a_residual|^2 while on: pulls the actor back to the expert
     hyperparams:
       learning_starts: 256     # warm-up with the (zero-mean) residual policy, not uniform noise
+      ent_coef: auto_0.01      # SB3's auto starts at 1.0, which swamps rewards of ~0.1 per step
 dyngrasp/CatchLow-v0: {}
 dyngrasp/CatchHigh-v0: {}
 dyngrasp/GraspLow-v0: {}
