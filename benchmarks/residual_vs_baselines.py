@@ -93,7 +93,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-episodes", type=int, default=None, help="validation episodes (default: config)")
     p.add_argument("--base", default="expert")
     p.add_argument("--randomization", default="hard")
-    p.add_argument("--demos", nargs="*", default=None, help="Minari dataset id per env (BC baselines)")
+    p.add_argument("--demos", nargs="*", default=None,
+                   help="Minari dataset id per env (BC baselines); '-' for an env without them")
+    p.add_argument("--bc-seeds", type=int, default=None,
+                   help="BC and BC + SAC for the first K seeds of each env only (default: every seed)")
     p.add_argument(
         "--make-demos",
         type=int,
@@ -134,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         env_res: dict[str, Any] = {"base_success": base_res["success_rate"], "runs": []}
         demos = None
         if args.demos:
-            demos = args.demos[i]
+            demos = None if args.demos[i] == "-" else args.demos[i]
         elif args.make_demos:
             from training.bc import collect_demos
 
@@ -150,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         for seed in range(seeds[i]):
             plan = [("residual_sac", dict(residual=True)), ("sac_scratch", dict(residual=False))]
-            if demos:
+            if demos and (args.bc_seeds is None or seed < args.bc_seeds):
                 plan += [("bc", dict(bc_dataset=demos, steps=0)), ("bc_sac", dict(bc_dataset=demos))]
             for method, extra in plan:
                 out = root / f"{method}_seed{seed}"
