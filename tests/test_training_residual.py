@@ -129,13 +129,12 @@ def test_phase_gate_applies_the_residual_only_in_the_given_phases() -> None:
     ref_obs, ref_info = base_env.reset(seed=0)
     ref.reset(ref_obs, ref_info)
     residual = np.array([1.0, -1.0, 1.0], np.float32)  # a large residual: visible wherever it acts
-    seen = {True: set(), False: set()}
-    opened = False
+    opened = closed = False
     while True:
         gate = bool(obs[-1])
         assert gate == env.residual_active == (info["phase"] in (1, 2))
         obs, _, terminated, truncated, info = env.step(residual)
-        seen[gate].add(int(info["phase"]) if not gate else 1)
+        closed |= not gate
         if gate:
             opened = True
             assert not np.array_equal(info["applied_action"], info["base_action"])
@@ -150,7 +149,7 @@ def test_phase_gate_applies_the_residual_only_in_the_given_phases() -> None:
             assert np.array_equal(obs[:25], ref_obs)
         if terminated or truncated:
             break
-    assert opened and seen[False]  # the gate was on in the rolling phase and off in the approach
+    assert opened and closed  # the gate was on in the rolling phase and off in the approach
     with pytest.raises(ValueError, match="phases"):
         ResidualActionWrapper(gym.make(ENV), ExpertPolicy(gym.make(ENV)), phases=[])
     with pytest.raises(ValueError, match="phases"):
