@@ -852,12 +852,16 @@ def al_stage_terms(
     mu_eq,
     mu_in,
     margin: float = 0.0,
+    act: np.ndarray | None = None,
 ):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
     ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +
     h_z^T lam_hat_I`` and generalised Hessian ``l_zz + g_z^T g_z / mu + [h_z]_A^T [h_z]_A / mu`` (the
     constraint curvature weighted by ``lam_hat`` is already inside ``lzz`` when full DDP is used).
+    ``act`` (0/1 per inequality row, optional): the quadratic piece of the penalty to expand instead of the
+    current one (``inner_model="active_set"``): gradient ``h_z^T v`` and curvature ``h_z^T h_z / mu`` for the
+    rows with ``act = 1`` (``v = lam + h/mu`` of either sign), nothing for the others.
     Returns ``(Lz, Lzz, lam_hat_eq, lam_hat_in)``.
     """
     Lz = lz.copy()
@@ -871,7 +875,10 @@ def al_stage_terms(
     v = lam_in + h / mu_h
     act = v > 0.0
     lh_in = np.where(act, v, 0.0)
-    if h.shape[1]:
+    if h.shape[1] and act is not None:
+        Lz += np.einsum("nc,ncz->nz", v * act, hz)
+        Lzz += np.einsum("ncz,ncw->nzw", hz * (act / mu_h)[:, :, None], hz)
+    elif h.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_in, hz)
         hza = hz * ((v > -margin) / mu_h)[:, :, None]
         Lzz += np.einsum("ncz,ncw->nzw", hza, hz)
@@ -900,8 +907,10 @@ def assemble_stage(
     mu_in,
     s,
     with_fzz,
-    margin=0.0,
-    o_gzz=-1,
+    margin,
+    o_gzz,
+    act,
+    use_act,
 ):
     """Compiled :func:`al_stage_terms` + the ``dt -> T`` change of variables, read straight from the packed
     per-knot casadi output ``raw`` (N, total) of column-major blocks at the given offsets.
@@ -909,7 +918,8 @@ def assemble_stage(
     Rows ``nh..`` of ``h`` (AL control bounds) use the constant Jacobian ``hz_extra``.  Returns ``fz``,
     ``Lz``, ``Lzz``, ``fzz`` (w.r.t. ``z = (x, T, u)``), the multiplier estimates ``lam_hat``, the equality
     Jacobian ``g_z`` and, if ``o_gzz >= 0``, the equality Hessians ``g_zz`` (w.r.t. ``z``, for the rows solved
-    exactly in the QP).
+    exactly in the QP), and the inequality Jacobian ``h_z`` (w.r.t. ``z``; only if ``use_act``, else a
+    dummy).  ``use_act``: expand the penalty piece ``act`` (N, nh_all) of 0/1 instead (see :func:`al_stage_terms`).
     """
     N = raw.shape[0]
     nz = nx + 1 + nu
@@ -922,6 +932,7 @@ def assemble_stage(
     lh_in = np.empty((N, nh_all))
     gzo = np.empty((N, ng, nz))
     gzz = np.zeros((N if o_gzz >= 0 else 1, ng, nz, nz))
+    hzo = np.zeros((N if use_act else 1, nh_all, nz))
     sc = np.ones(nz)
     sc[nx] = s
     row = np.empty(nz)
@@ -949,7 +960,18 @@ def assemble_stage(
             mu = mu_in[n, c]
             v = lam_in[n, c] + h[n, c] / mu
             lh_in[n, c] = v if v > 0.0 else 0.0
-            if v > -margin:  # active (v > 0), or near-active: curvature of the penalty in the model
+            if use_act:  # the given piece: h_z^T v and h_z^T h_z / mu where act, else nothing
+                for j in range(nz):
+                    row[j] = raw[n, o_hz + c + nh * j] if c < nh else hz_extra[c - nh, j]
+                    hzo[n, c, j] = row[j] * sc[j]
+                if act[n, c] > 0.0:
+                    for j in range(nz):
+                        Lz[n, j] += v * row[j]
+                    for a in range(nz):
+                        ra = row[a] / mu
+                        for b in range(nz):
+                            Lzz[n, a, b] += ra * row[b]
+            elif v > -margin:  # active (v > 0), or near-active: curvature of the penalty in the model
                 for j in range(nz):
                     row[j] = raw[n, o_hz + c + nh * j] if c < nh else hz_extra[c - nh, j]
                     if v > 0.0:
@@ -972,7 +994,7 @@ def assemble_stage(
                 for j in range(nz):
                     for m in range(nz):
                         gzz[n, c, j, m] = raw[n, o_gzz + c + ng * j + ng * nz * m] * sc[j] * sc[m]
-    return fz, Lz, Lzz, fzz, lh_eq, lh_in, gzo, gzz
+    return fz, Lz, Lzz, fzz, lh_eq, lh_in, gzo, gzz, hzo
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -148,6 +148,15 @@ class SolverOptions:
     restart_keep_multipliers: bool = False  # keep the multipliers held (True) instead of zeroing them
     l1_rho: float = 0.1
     l1_nu0: float = 0.0
+    # inner model of the inequality rows: "al" (default): the generalised Hessian of the AL merit at the
+    # current point (the rows with lam + h/mu > 0 are held like equalities for one step); "active_set": the
+    # step minimises the piecewise-quadratic model sum mu/2 [lam + (h + h_z dz)/mu]_+^2 of the penalty
+    # exactly, by a primal-dual active-set loop on the LQ subproblem (semismooth Newton on the model:
+    # Riccati sweep on one piece, linear prediction of h, re-identified piece, until it repeats; at most
+    # active_set_max sweeps per iteration, no new derivatives), so the step already knows which rows it
+    # will activate or release
+    inner_model: str = "al"
+    active_set_max: int = 30
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -159,6 +168,8 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.path_equality: 'al' or 'qp', got {self.path_equality!r}")
         if self.project_target not in ("zero", "linear"):
             raise ValueError(f"SolverOptions.project_target: 'zero' or 'linear', got {self.project_target!r}")
+        if self.inner_model not in ("al", "active_set"):
+            raise ValueError(f"SolverOptions.inner_model: 'al' or 'active_set', got {self.inner_model!r}")
         if self.rollout not in ("nonlinear", "linear"):
             raise ValueError(f"SolverOptions.rollout: 'nonlinear' or 'linear', got {self.rollout!r}")
         if self.rollout == "linear" and self.multiple_shooting:
@@ -184,6 +195,7 @@ _W0 = np.zeros((1, 1, 1))
 _GZ0 = np.zeros((1, 0, 1))
 _G0 = np.zeros((1, 0))
 _GZZ0 = np.zeros((1, 0, 1, 1))
+_ACT0 = np.zeros((1, 1))
 
 
 _HZ_NONE: dict[int, np.ndarray] = {}
@@ -217,6 +229,10 @@ class _Backward:
     J: list[np.ndarray | None] | None = None
     # path_equality="qp": per phase the QP multiplier correction of the equality rows (None: AL rows)
     eq_y: list[np.ndarray | None] | None = None
+    # inner_model="active_set": per phase the inequality Jacobians h_z (w.r.t. (x, T, u)) and the penalty
+    # piece (0/1 per row) the model was expanded on
+    hz: list[np.ndarray] | None = None
+    act: list[np.ndarray] | None = None
 
 
 def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
@@ -380,8 +396,10 @@ class FTCDDP:
         mus: Multipliers,
         reg: float,
         second: bool,
+        act: list[np.ndarray] | None = None,
     ) -> _Backward | None:
-        """``mus``: the AL parameter of every constraint row (shaped like the multipliers)."""
+        """``mus``: the AL parameter of every constraint row (shaped like the multipliers); ``act``: per phase
+        the quadratic piece (0/1 per inequality row) of the penalty to expand (None: the current one)."""
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -395,6 +413,7 @@ class FTCDDP:
         sg = sq = 0.0
         fzs, Lzs, tgs, Jrs = [None] * n, [None] * n, [None] * n, [None] * n
         eq_y = [None] * n
+        hzs = [None] * n
         for i in range(n - 1, -1, -1):
             ph = problem.phases[i]
             m = ph.model
@@ -417,7 +436,7 @@ class FTCDDP:
             if hasattr(m, "calc_diff_raw"):  # compiled path: AL terms and dt -> T scaling in one pass
                 raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second, eq_h)
                 hz_extra = ph.bound_jacobian() if nb_al else _hz_none(nx + 1 + m.nu)
-                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i], gzs, gzzs = assemble_stage(
+                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i], gzs, gzzs, hzs[i] = assemble_stage(
                     raw,
                     *off[:5],
                     max(off[5], 0),
@@ -436,6 +455,8 @@ class FTCDDP:
                     off[5] >= 0,
                     self.options.active_margin,
                     off[6] if eq_h else -1,
+                    act[i] if act is not None else _ACT0,
+                    act is not None,
                 )
                 use_fzz = second and off[5] >= 0
             else:  # any ActionModel: the same terms in numpy
@@ -457,7 +478,11 @@ class FTCDDP:
                     mu_eq,
                     mu_in,
                     self.options.active_margin,
+                    act[i] if act is not None else None,
                 )
+                if act is not None:
+                    hzs[i] = hz.copy()
+                    hzs[i][:, :, nx] *= s
                 # derivatives w.r.t. dt -> w.r.t. the duration T (dt = T / N)
                 fz = d.fz
                 fz[:, :, nx] *= s
@@ -504,6 +529,8 @@ class FTCDDP:
                 Vxx0 if has_next else _EYE0,
                 px0 if has_next else _V0,
             )
+            if act is not None:
+                fzs[i] = fz
             if self.options.rollout == "linear":  # (only the linear rollout reads these)
                 tg = td.lfy + td.tey.T @ lh_te[i]
                 tg[nx] *= s
@@ -596,7 +623,70 @@ class FTCDDP:
             tgs,
             Jrs,
             eq_y,
+            hzs if act is not None else None,
+            act,
         )
+
+    # ------------------------------------------------------------------ active-set inner model
+    @staticmethod
+    def _piece(traj: Trajectory, mult: Multipliers, mus: Multipliers, H: list[np.ndarray]) -> list[np.ndarray]:
+        """The penalty piece (1.0 where ``lam + h/mu > 0``, else 0.0) for inequality values ``H``."""
+        return [
+            np.ascontiguousarray(mult.ineq[i] + H[i] / mus.ineq[i] > 0.0, dtype=float) for i in range(len(H))
+        ]
+
+    def _predict_h(self, problem: Problem, traj: Trajectory, bw: _Backward) -> list[np.ndarray]:
+        """``h + h_z dz`` along the full step of ``bw`` (linearised dynamics, the feedback law, clipping)."""
+        box = self.options.control_bounds == "box"
+        g = bw.gains
+        out = []
+        dxN = None
+        for i, ph in enumerate(problem.phases):
+            nx, N = ph.nx, ph.n_knots
+            dx0 = np.zeros(nx) if i == 0 else bw.J[i - 1] @ dxN
+            dT = 0.0
+            if ph.free:
+                dT = min(max(traj.T[i] + g.kT[i] + float(g.KTx[i] @ dx0), ph.t_min), ph.t_max) - traj.T[i]
+            fz = bw.fz[i]
+            dX, dU, _ = linear_phase(
+                fz,
+                g.k[i],
+                g.K[i],
+                traj.U[i],
+                ph.u_lb,
+                ph.u_ub,
+                box and ph.nb > 0,
+                np.ascontiguousarray(dx0),
+                dT,
+                1.0,
+                np.zeros((N + 1, nx)),
+                np.zeros((N, fz.shape[2])),
+                np.zeros(nx + 1),
+            )
+            dxN = dX[-1]
+            dz = np.concatenate([dX[:-1], np.full((N, 1), dT), dU], axis=1)
+            out.append(traj.h[i] + np.einsum("ncz,nz->nc", bw.hz[i], dz))
+        return out
+
+    def _active_set_step(self, problem, traj, mult, mus, reg, second, bw: _Backward) -> _Backward:
+        """Primal-dual active set on the LQ subproblem (``inner_model="active_set"``).
+
+        ``bw`` is the sweep on the current piece; re-sweep on the piece the linear prediction of the step
+        activates until it repeats (or ``active_set_max`` sweeps).  The stopping measures and multiplier
+        estimates stay those of the current point (``bw``); gains and model change are the last sweep's."""
+        act = bw.act
+        cur = bw
+        for _ in range(self.options.active_set_max):
+            new = self._piece(traj, mult, mus, self._predict_h(problem, traj, cur))
+            if all(np.array_equal(a, b) for a, b in zip(new, act, strict=True)):
+                break
+            nxt = self._backward(problem, traj, mult, mus, reg, second, new)
+            if nxt is None:
+                break
+            cur, act = nxt, new
+        if cur is not bw:
+            cur.grad_max, cur.lam_hat = bw.grad_max, bw.lam_hat
+        return cur
 
     # ------------------------------------------------------------------ linear rollout (SQP step)
     def _linear_trial(self, problem: Problem, traj: Trajectory, bw: _Backward, alpha: float):
@@ -690,6 +780,11 @@ class FTCDDP:
         J_prev = np.inf
         mus = _full_mu(mult, mu)
         linear = o.rollout == "linear"
+        use_as = (
+            o.inner_model == "active_set"
+            and not linear
+            and any(p.model.nh + self._nb_al(p) for p in problem.phases)
+        )
         nu_l1 = o.l1_nu0  # l1 weight of the defects in the merit of the linear rollout
         phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
         stalled_updates = 0
@@ -712,12 +807,13 @@ class FTCDDP:
             # (full DDP falls back to its Gauss-Newton part for this iteration when the second-order
             # terms make some Q_uu indefinite; recorded in the history as second_order=False)
             bw = None
+            act = self._piece(traj, mult, mus, traj.h) if use_as and traj.gaps is None else None
             while bw is None:
                 second = o.hessian == "exact"
-                bw = self._backward(problem, traj, mult, mus, reg, second)
+                bw = self._backward(problem, traj, mult, mus, reg, second, act)
                 if bw is None and second:
                     second = False
-                    bw = self._backward(problem, traj, mult, mus, reg, second)
+                    bw = self._backward(problem, traj, mult, mus, reg, second, act)
                 if bw is None:
                     reg = max(reg * o.reg_factor, o.reg_bump)
                     if reg > o.reg_max:
@@ -895,6 +991,11 @@ class FTCDDP:
                 it += 1
                 alpha = 0.0
                 continue
+            plain = None
+            if act is not None:  # the step minimises the piecewise-quadratic model of the penalty exactly
+                bw_as = self._active_set_step(problem, traj, mult, mus, reg, second, bw)
+                if bw_as is not bw:  # tried at the full step only; if rejected there, the plain step
+                    plain, bw = bw, bw_as
             # forward pass: backtracking line search on the AL merit (step scales the durations too)
             alpha = 1.0
             accepted = None
@@ -916,6 +1017,9 @@ class FTCDDP:
                     if np.isfinite(phi_c) and (ok or abs(phi_c - phi) <= 1e-14 * (1 + abs(phi))):
                         accepted = (cand, phi_c)
                         break
+                if plain is not None:
+                    bw, plain = plain, None
+                    continue
                 alpha *= o.ls_factor
             it += 1
             if accepted is None:
