@@ -852,16 +852,16 @@ def al_stage_terms(
     mu_eq,
     mu_in,
     margin: float = 0.0,
-    act: np.ndarray | None = None,
+    wts: tuple[np.ndarray, np.ndarray] | None = None,
 ):
     """Gradient and Hessian of the stage merit of Eq. (11-13) with the dual variables eliminated.
 
     ``l + mu/2 ||lam' + g/mu||^2 + mu/2 ||[lam' + h/mu]_+||^2``: gradient ``l_z + g_z^T lam_hat_E +
     h_z^T lam_hat_I`` and generalised Hessian ``l_zz + g_z^T g_z / mu + [h_z]_A^T [h_z]_A / mu`` (the
     constraint curvature weighted by ``lam_hat`` is already inside ``lzz`` when full DDP is used).
-    ``act`` (0/1 per inequality row, optional): the quadratic piece of the penalty to expand instead of the
-    current one (``inner_model="active_set"``): gradient ``h_z^T v`` and curvature ``h_z^T h_z / mu`` for the
-    rows with ``act = 1`` (``v = lam + h/mu`` of either sign), nothing for the others.
+    ``wts = (gw, hw)`` (per inequality row, optional): the model of the penalty is ``h_z^T gw`` and
+    ``h_z^T diag(hw) h_z`` instead (``inner_model="active_set"``: one quadratic piece, ``gw = act v``,
+    ``hw = act / mu``; ``"smooth"``: the derivatives of the smoothed penalty).
     Returns ``(Lz, Lzz, lam_hat_eq, lam_hat_in)``.
     """
     Lz = lz.copy()
@@ -875,9 +875,9 @@ def al_stage_terms(
     v = lam_in + h / mu_h
     act = v > 0.0
     lh_in = np.where(act, v, 0.0)
-    if h.shape[1] and act is not None:
-        Lz += np.einsum("nc,ncz->nz", v * act, hz)
-        Lzz += np.einsum("ncz,ncw->nzw", hz * (act / mu_h)[:, :, None], hz)
+    if h.shape[1] and wts is not None:
+        Lz += np.einsum("nc,ncz->nz", wts[0], hz)
+        Lzz += np.einsum("ncz,ncw->nzw", hz * wts[1][:, :, None], hz)
     elif h.shape[1]:
         Lz += np.einsum("nc,ncz->nz", lh_in, hz)
         hza = hz * ((v > -margin) / mu_h)[:, :, None]
@@ -909,8 +909,9 @@ def assemble_stage(
     with_fzz,
     margin,
     o_gzz,
-    act,
-    use_act,
+    gw,
+    hw,
+    use_w,
 ):
     """Compiled :func:`al_stage_terms` + the ``dt -> T`` change of variables, read straight from the packed
     per-knot casadi output ``raw`` (N, total) of column-major blocks at the given offsets.
@@ -918,8 +919,8 @@ def assemble_stage(
     Rows ``nh..`` of ``h`` (AL control bounds) use the constant Jacobian ``hz_extra``.  Returns ``fz``,
     ``Lz``, ``Lzz``, ``fzz`` (w.r.t. ``z = (x, T, u)``), the multiplier estimates ``lam_hat``, the equality
     Jacobian ``g_z`` and, if ``o_gzz >= 0``, the equality Hessians ``g_zz`` (w.r.t. ``z``, for the rows solved
-    exactly in the QP), and the inequality Jacobian ``h_z`` (w.r.t. ``z``; only if ``use_act``, else a
-    dummy).  ``use_act``: expand the penalty piece ``act`` (N, nh_all) of 0/1 instead (see :func:`al_stage_terms`).
+    exactly in the QP), and the inequality Jacobian ``h_z`` (w.r.t. ``z``; only if ``use_w``, else a
+    dummy).  ``use_w``: the penalty model is ``h_z^T gw``, ``h_z^T diag(hw) h_z`` (:func:`al_stage_terms`).
     """
     N = raw.shape[0]
     nz = nx + 1 + nu
@@ -932,7 +933,7 @@ def assemble_stage(
     lh_in = np.empty((N, nh_all))
     gzo = np.empty((N, ng, nz))
     gzz = np.zeros((N if o_gzz >= 0 else 1, ng, nz, nz))
-    hzo = np.zeros((N if use_act else 1, nh_all, nz))
+    hzo = np.zeros((N if use_w else 1, nh_all, nz))
     sc = np.ones(nz)
     sc[nx] = s
     row = np.empty(nz)
@@ -960,15 +961,14 @@ def assemble_stage(
             mu = mu_in[n, c]
             v = lam_in[n, c] + h[n, c] / mu
             lh_in[n, c] = v if v > 0.0 else 0.0
-            if use_act:  # the given piece: h_z^T v and h_z^T h_z / mu where act, else nothing
+            if use_w:  # the given model of the penalty: h_z^T gw and h_z^T hw h_z
                 for j in range(nz):
                     row[j] = raw[n, o_hz + c + nh * j] if c < nh else hz_extra[c - nh, j]
                     hzo[n, c, j] = row[j] * sc[j]
-                if act[n, c] > 0.0:
-                    for j in range(nz):
-                        Lz[n, j] += v * row[j]
+                    Lz[n, j] += gw[n, c] * row[j]
+                if hw[n, c] != 0.0:
                     for a in range(nz):
-                        ra = row[a] / mu
+                        ra = row[a] * hw[n, c]
                         for b in range(nz):
                             Lzz[n, a, b] += ra * row[b]
             elif v > -margin:  # active (v > 0), or near-active: curvature of the penalty in the model
