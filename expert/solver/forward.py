@@ -233,39 +233,7 @@ def l1_gaps(traj: Trajectory) -> float:
     return float(sum(float(np.sum(np.abs(G))) for G in traj.gaps)) if traj.gaps else 0.0
 
 
-def smooth_rows(h: np.ndarray, lam: np.ndarray, mu: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """Smoothed AL penalty of inequality rows (``inner_model="smooth"``): derivatives of
-    ``psi(h) = min_{s > 0} lam (h + s) + (h + s)^2 / (2 mu) - tau log s``.
-
-    The AL of the slack equality ``h + s = 0`` with a log barrier on ``s`` (a primal-dual interior-point
-    term), the slack eliminated in closed form: with ``a = h + mu lam`` and ``D = a^2 + 4 tau mu``,
-    ``s = (sqrt D - a) / 2``, ``psi' = tau / s = (sqrt D + a) / (2 mu)`` (the multiplier estimate, > 0 on
-    every row) and ``psi'' = psi' / sqrt D``.  As ``tau -> 0``, ``psi`` is the AL term of Eq. (11-13),
-    ``mu/2 ([lam + h/mu]_+^2 - lam^2)``, with its kink at ``lam + h/mu = 0`` rounded over a width
-    ``~sqrt(tau mu)``: rows near the active set have curvature in the model before they become active.
-    Returns ``(psi', psi'')`` (arrays like ``h``).
-    """
-    a = h + mu * lam
-    r = np.sqrt(a * a + 4.0 * tau * mu)
-    d1 = (r + a) / (2.0 * mu)
-    return np.ascontiguousarray(d1), np.ascontiguousarray(d1 / r)
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _smooth_sum(c, lam, mu, tau):
-    """``sum psi(h)`` of :func:`smooth_rows` over the flat rows ``c`` (``s`` in the cancellation-free form
-    ``2 tau mu / (sqrt D + a)`` where ``a > 0``)."""
-    t = 0.0
-    for r in range(c.shape[0]):
-        a = c[r] + mu[r] * lam[r]
-        q = np.sqrt(a * a + 4.0 * tau * mu[r])
-        s = 2.0 * tau * mu[r] / (q + a) if a > 0.0 else 0.5 * (q - a)
-        e = c[r] + s
-        t += lam[r] * e + e * e / (2.0 * mu[r]) - tau * np.log(s)
-    return t
-
-
-def merit(traj: Trajectory, mult: Multipliers, mu, tau: float = 0.0) -> float:
+def merit(traj: Trajectory, mult: Multipliers, mu) -> float:
     """Augmented-Lagrangian merit (Eq. 11-13 with the dual variables at their minimiser).  ``mu``: one
     AL parameter, or per-row parameters shaped like the multipliers (a :class:`Multipliers`).
 
@@ -273,7 +241,6 @@ def merit(traj: Trajectory, mult: Multipliers, mu, tau: float = 0.0) -> float:
     inequality row with ``lam + h/mu <= 0``, as ``-mu lam^2 / 2``): the same number without the
     cancellation of two ``mu lam^2 / 2`` terms, which with large multipliers and a small ``mu`` (e.g.
     ``lam = 6e5, mu = 1e-4``: ``1.7e7``) buries the merit change of a converging step in round-off.
-    ``tau > 0``: the inequality rows take the smoothed penalty of :func:`smooth_rows` instead.
     """
     n = len(traj.g)
     if not isinstance(mu, Multipliers):
@@ -289,9 +256,7 @@ def merit(traj: Trajectory, mult: Multipliers, mu, tau: float = 0.0) -> float:
             m += _al_rows(g.reshape(-1), mult.eq[i].reshape(-1), mu.eq[i].reshape(-1), False)
         if te.size:
             m += _al_rows(te.reshape(-1), mult.te[i].reshape(-1), mu.te[i].reshape(-1), False)
-        if h.size and tau > 0.0:
-            m += _smooth_sum(h.reshape(-1), mult.ineq[i].reshape(-1), mu.ineq[i].reshape(-1), tau)
-        elif h.size:
+        if h.size:
             m += _al_rows(h.reshape(-1), mult.ineq[i].reshape(-1), mu.ineq[i].reshape(-1), True)
     return m
 

@@ -61,7 +61,6 @@ from .forward import (
     linear_phase,
     merit,
     rollout,
-    smooth_rows,
     violations,
 )
 from .problem import Problem
@@ -156,16 +155,8 @@ class SolverOptions:
     # Riccati sweep on one piece, linear prediction of h, re-identified piece, until it repeats; at most
     # active_set_max sweeps per iteration, no new derivatives), so the step already knows which rows it
     # will activate or release
-    # "smooth": the inequality rows' penalty is the AL of h + s = 0 with a log barrier tau on the slack s, s
-    # eliminated in closed form (forward.smooth_rows): a smooth merit whose model has curvature on the rows
-    # near the active set too (primal-dual interior-point weights tau / s^2); tau starts at smooth_tau0 and
-    # is multiplied by smooth_tau_factor at every outer update (down to smooth_tau_min), so the subproblems
-    # tend to those of "al"
     inner_model: str = "al"
-    active_set_max: int = 30
-    smooth_tau0: float = 1e-2
-    smooth_tau_factor: float = 0.1
-    smooth_tau_min: float = 1e-12
+    active_set_max: int = 3
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -177,10 +168,8 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.path_equality: 'al' or 'qp', got {self.path_equality!r}")
         if self.project_target not in ("zero", "linear"):
             raise ValueError(f"SolverOptions.project_target: 'zero' or 'linear', got {self.project_target!r}")
-        if self.inner_model not in ("al", "active_set", "smooth"):
-            raise ValueError(
-                f"SolverOptions.inner_model: 'al', 'active_set' or 'smooth', got {self.inner_model!r}"
-            )
+        if self.inner_model not in ("al", "active_set"):
+            raise ValueError(f"SolverOptions.inner_model: 'al' or 'active_set', got {self.inner_model!r}")
         if self.rollout not in ("nonlinear", "linear"):
             raise ValueError(f"SolverOptions.rollout: 'nonlinear' or 'linear', got {self.rollout!r}")
         if self.rollout == "linear" and self.multiple_shooting:
@@ -408,11 +397,9 @@ class FTCDDP:
         reg: float,
         second: bool,
         act: list[np.ndarray] | None = None,
-        tau: float = 0.0,
     ) -> _Backward | None:
         """``mus``: the AL parameter of every constraint row (shaped like the multipliers); ``act``: per phase
-        the quadratic piece (0/1 per inequality row) of the penalty to expand (None: the current one);
-        ``tau > 0``: the inequality rows take the smoothed penalty of :func:`.forward.smooth_rows`."""
+        the quadratic piece (0/1 per inequality row) of the penalty to expand (None: the current one)."""
         n = problem.n_phases
         ks, Ks, KTxs = [None] * n, [None] * n, [None] * n
         kT = np.zeros(n)
@@ -435,16 +422,10 @@ class FTCDDP:
             dt = traj.T[i] / N
             mu_eq, mu_in, mu_te = mus.eq[i], mus.ineq[i], mus.te[i]
             v_in = mult.ineq[i] + traj.h[i] / mu_in
+            w_in = np.maximum(v_in[:, :nh], 0.0)
             wts = None
-            if tau > 0.0:  # smoothed penalty: multiplier estimate and curvature of every row
-                lam_s, curv = smooth_rows(traj.h[i], mult.ineq[i], mu_in, tau)
-                wts = (lam_s, curv)
-                w_in = lam_s[:, :nh].copy()
-            elif act is not None:
+            if act is not None:  # one quadratic piece of the penalty: gradient act v, curvature act / mu
                 wts = (np.ascontiguousarray(act[i] * v_in), np.ascontiguousarray(act[i] / mu_in))
-                w_in = np.maximum(v_in[:, :nh], 0.0)
-            else:
-                w_in = np.maximum(v_in[:, :nh], 0.0)
             has_box = ph.nb > 0 and self.options.control_bounds == "box"
             hard = self._hard_eq(ph)
             w_eq = mult.eq[i] + traj.g[i] / mu_eq
@@ -552,8 +533,6 @@ class FTCDDP:
                 Vxx0 if has_next else _EYE0,
                 px0 if has_next else _V0,
             )
-            if tau > 0.0:
-                lh_in[i] = wts[0]  # the smoothed estimate tau / s (> 0 on every row)
             if act is not None:
                 fzs[i] = fz
             if self.options.rollout == "linear":  # (only the linear rollout reads these)
@@ -807,10 +786,8 @@ class FTCDDP:
         linear = o.rollout == "linear"
         has_in = not linear and any(p.model.nh + self._nb_al(p) for p in problem.phases)
         use_as = o.inner_model == "active_set" and has_in
-        use_sm = o.inner_model == "smooth" and has_in
-        tau = o.smooth_tau0 if use_sm else 0.0
         nu_l1 = o.l1_nu0  # l1 weight of the defects in the merit of the linear rollout
-        phi = merit(traj, mult, mus, tau) + nu_l1 * l1_gaps(traj)
+        phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
         stalled_updates = 0
         restarts = 0
         inner_its = 0
@@ -834,10 +811,10 @@ class FTCDDP:
             act = self._piece(traj, mult, mus, traj.h) if use_as and traj.gaps is None else None
             while bw is None:
                 second = o.hessian == "exact"
-                bw = self._backward(problem, traj, mult, mus, reg, second, act, tau)
+                bw = self._backward(problem, traj, mult, mus, reg, second, act)
                 if bw is None and second:
                     second = False
-                    bw = self._backward(problem, traj, mult, mus, reg, second, act, tau)
+                    bw = self._backward(problem, traj, mult, mus, reg, second, act)
                 if bw is None:
                     reg = max(reg * o.reg_factor, o.reg_bump)
                     if reg > o.reg_max:
@@ -848,7 +825,6 @@ class FTCDDP:
             eq_v, in_v = violations(traj)
             feas = max(eq_v, in_v)
             comp = complementarity(traj, bw.lam_hat.ineq)
-            comp_est = comp  # (inner_model="smooth": the smoothing tau, not the iterate, sets this one)
             kkt = max(bw.grad_max, comp)
             J = traj.cost()
             # (only where it can matter: the stopping test, an outer update that the complementarity
@@ -923,11 +899,7 @@ class FTCDDP:
             if (
                 constrained
                 and inner_done
-                and (
-                    feas_al > o.tol_feasibility
-                    or (comp_est if use_sm else comp) > o.tol_stationarity
-                    or restart
-                )
+                and (feas_al > o.tol_feasibility or comp > o.tol_stationarity or restart)
             ):
                 inner_its = 0
                 inner_stalled = False
@@ -946,7 +918,7 @@ class FTCDDP:
                     stalled_updates = 0
                     omega = o.omega0 * mu
                     reg = o.reg0
-                    phi = merit(traj, mult, mus, tau) + nu_l1 * l1_gaps(traj)
+                    phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
                     if o.verbose:
                         print(
                             f"AL restart {restarts} at it {it}: feasibility {feas_al:.1e}, "
@@ -1016,9 +988,7 @@ class FTCDDP:
                     mus = _full_mu(mult, mu)
                 elif o.outer_reset_reg:
                     reg = o.reg0  # a new merit: the damping earned on the old one does not carry over
-                if use_sm:
-                    tau = max(tau * o.smooth_tau_factor, o.smooth_tau_min)
-                phi = merit(traj, mult, mus, tau) + nu_l1 * l1_gaps(traj)
+                phi = merit(traj, mult, mus) + nu_l1 * l1_gaps(traj)
                 it += 1
                 alpha = 0.0
                 continue
@@ -1039,7 +1009,7 @@ class FTCDDP:
                     gt = [(1.0 - alpha) * g for g in traj.g]
                 cand = rollout(problem, traj.X, traj.U, traj.T, bw.gains, alpha, box, traj.gaps, project, gt)
                 if cand is not None:
-                    phi_c = merit(cand, mult, mus, tau)
+                    phi_c = merit(cand, mult, mus)
                     expected = _expected_change(bw, traj, cand, alpha)
                     if traj.gaps is None or expected < 0.0:
                         ok = phi_c - phi <= o.ls_c1 * min(expected, 0.0)
@@ -1071,7 +1041,7 @@ class FTCDDP:
                 for i, y in enumerate(bw.eq_y):
                     if y is not None:
                         mult.eq[i] = bw.lam_hat.eq[i] - (1.0 - alpha) * y
-                phi = merit(traj, mult, mus, tau)
+                phi = merit(traj, mult, mus)
             # Levenberg-Marquardt schedule: trust the quadratic model more after full steps, less after
             # strongly damped ones (the AL's active set changed along the step)
             if alpha >= 0.5:
