@@ -12,13 +12,15 @@ shifted guess.
 FT-CDDP's derivative kernels are casadi-jit compiled (C, -O3) by default, its rollout runs on casadi's
 VM, its backward pass in numba; ``--no-jit`` puts the derivatives on the VM too.  IPOPT's NLP functions
 run on casadi's VM (jit-compiling them took 21 s per problem and saved 13% on ``impact_3phase``).
-Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 7] [--knots 300] [--no-jit]``
+Usage: ``PYTHONPATH=. python benchmarks/ddp_vs_ipopt.py [--repeat 7] [--knots 300] [--no-jit]
+[--set inner_model='"active_set"' ...]`` (``--set``: extra ``SolverOptions`` as name=value, Python literals).
 Prints a table and, last, one JSON line ``{"benchmark": "ddp_vs_ipopt", ...}``.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import platform
 import time
@@ -67,9 +69,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--knots", type=int, default=300)
     ap.add_argument("--no-jit", action="store_true", help="DDP derivative kernels on casadi's VM, not jit")
+    ap.add_argument("--set", nargs="*", default=[], help="extra SolverOptions as name=value")
     args = ap.parse_args()
     ex.JIT = not args.no_jit
-    opts = SolverOptions(max_iterations=500, tol_cost=1e-9, tol_feasibility=TOL, tol_stationarity=TOL)
+    extra = {k: ast.literal_eval(v) for k, v in (s.split("=", 1) for s in args.set)}
+    opts = SolverOptions(
+        max_iterations=500, tol_cost=1e-9, tol_feasibility=TOL, tol_stationarity=TOL, **extra
+    )
     solver = FTCDDP(opts)
     rows = []
     hdr = (
@@ -136,6 +142,7 @@ def main() -> None:
         "repeat": args.repeat,
         "machine": platform.processor() or platform.machine(),
         "jit": ex.JIT,
+        "options": extra,
         "min_ratio": min(ratios),
         "geomean_ratio": float(np.exp(np.mean(np.log(ratios)))),
         "all_3x_faster": all(r >= 3.0 for r in ratios),
