@@ -154,7 +154,8 @@ class SolverOptions:
     # exactly, by a primal-dual active-set loop on the LQ subproblem (semismooth Newton on the model:
     # Riccati sweep on one piece, linear prediction of h, re-identified piece, until it repeats; at most
     # active_set_max sweeps per iteration, no new derivatives), so the step already knows which rows it
-    # will activate or release
+    # will activate or release; tried at the full step, the default step if the merit rejects it there
+    # (replaces active_margin; measured: fewer iterations, not less time -- README "Solver: FT-CDDP")
     inner_model: str = "al"
     active_set_max: int = 3
     verbose: bool = False
