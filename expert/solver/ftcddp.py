@@ -48,7 +48,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .backward import al_stage_terms, assemble_stage, backward_phase, eliminate_duration, phase_end_value
+from .backward import (
+    al_stage_terms,
+    assemble_stage,
+    backward_phase,
+    eliminate_duration,
+    phase_end_value,
+    size_tag,
+)
 from .casadi_model import CasadiActionModel
 from .forward import (
     Gains,
@@ -444,8 +451,8 @@ class FTCDDP:
                     raw,
                     *off[:5],
                     max(off[5], 0),
-                    nx,
-                    m.nu,
+                    size_tag(nx),
+                    size_tag(m.nu),
                     m.ng,
                     nh,
                     traj.g[i],
@@ -571,7 +578,8 @@ class FTCDDP:
                 np.ascontiguousarray(Vyy),
                 p,
                 reg,
-                m.nu,
+                size_tag(nx),
+                size_tag(m.nu),
                 k,
                 K,
                 lo,
