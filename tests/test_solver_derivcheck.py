@@ -96,3 +96,39 @@ def test_jit_kernels_match_vm():
     a, b = vm.calc_diff(X, U, 0.05, w_eq, w_in, True), jm.calc_diff(X, U, 0.05, w_eq, w_in, True)
     for key in ("f", "fz", "l", "lz", "lzz", "h", "hz", "fzz"):
         np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12)
+
+
+def test_jit_rollout_bit_identical_to_vm():
+    """The compiled closed-loop rollouts (plain, with gaps, projected onto the path equality) and the
+    evaluation round exactly as casadi's VM (compiled without FMA contraction): same iterates."""
+    import expert.solver.examples as ex
+
+    def models():
+        return [
+            ex.impact_problem((8, 8)).phases[1].model,
+            ex.pendulum_problem(N=8, power_eq=True).phases[0].model,
+        ]
+
+    vms = models()
+    ex.JIT = True
+    try:
+        jms = models()
+    finally:
+        ex.JIT = False
+    rng = np.random.default_rng(5)
+    for vm, jm in zip(vms, jms, strict=True):
+        assert jm.jit and not vm.jit
+        nx, nu, n = vm.nx, vm.nu, 8
+        X, U = rng.normal(size=(n + 1, nx)), rng.normal(size=(n, nu))
+        k, K = rng.normal(size=(n, nu)), 0.3 * rng.normal(size=(n, nu, nx + 1))
+        args = (rng.normal(size=nx), X, U, k, K, 0.7, 0.01, 0.05, -np.ones(nu), np.ones(nu))
+        variants = [{}, {"gap": 0.1 * rng.normal(size=(n, nx))}]
+        if vm.ng:
+            variants.append({"project": True})
+        for kw in variants:
+            a, b = vm.rollout(*args, **kw), jm.rollout(*args, **kw)
+            for key in ("X", "U", "l", "g", "h", "te"):
+                assert np.array_equal(getattr(a, key), getattr(b, key)), (vm.name, kw, key)
+            assert a.lf == b.lf
+        for a, b in zip(vm.evaluate(X, U, 0.05), jm.evaluate(X, U, 0.05), strict=True):
+            assert np.array_equal(a, b)

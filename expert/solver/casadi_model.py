@@ -54,6 +54,12 @@ def _unpack(arr: np.ndarray, plan) -> dict[str, np.ndarray]:
 
 
 JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O3", "-march=native"]}}
+# rollout / evaluation: no FMA contraction, so the compiled code rounds exactly as casadi's VM does
+ROLLOUT_JIT_OPTIONS = {
+    "jit": True,
+    "compiler": "shell",
+    "jit_options": {"flags": ["-O3", "-march=native", "-ffp-contract=off"]},
+}
 
 
 class CasadiActionModel(ActionModel):
@@ -63,9 +69,11 @@ class CasadiActionModel(ActionModel):
     ``x_next``, ``running_cost`` (per knot, multiply by ``dt`` yourself for an integral),
     ``terminal_cost(x, dt)``, ``eq`` (``g = 0``), ``ineq`` (``h <= 0``), ``terminal_eq(x, dt) = 0``.
     ``expand=True`` expands mapped functions to SX (faster evaluation, slower construction);
-    ``jit=True`` compiles the per-knot derivative functions to C with the system compiler (casadi
-    ``jit``, ``-O3 -march=native``) on first use: ~2-3x faster derivative evaluation for ~0.3-1 s of
-    compilation per function (the rollout stays on casadi's VM, which measured faster for it).
+    ``jit=True`` compiles each mapped function (derivatives over all knots of a phase, the closed-loop
+    rollout, the evaluation) to C with the system compiler (casadi ``jit``, ``-O3 -march=native``) on
+    first use, ~0.1-0.4 s per function and phase length (measured on the pendulum at 300 knots:
+    second-order derivatives 61 -> 15 us against a casadi map over a compiled per-knot kernel, rollout
+    33 -> 16 us against casadi's VM, to which it is bit-identical: compiled without FMA contraction).
     """
 
     def __init__(
@@ -233,7 +241,6 @@ class CasadiActionModel(ActionModel):
         )
         self.jit = jit
         self._maps: dict[tuple[str, int], _Fast] = {}
-        self._jit_base: dict[str, ca.Function] = {}
 
     # ------------------------------------------------------------------ mapped functions
     def _mapped(self, kind: str, n: int) -> _Fast:
@@ -250,30 +257,23 @@ class CasadiActionModel(ActionModel):
                 "rollg": self._step_gap,
                 "rollp": self._step_proj,
             }[kind]
-            jit = self.jit and kind in (
-                "d1",
-                "d2",
-                "d1g",
-                "d2g",
-            )  # measured: a mapaccum over a jitted step is slower
-            if jit:  # compiled on first use, then mapped (the map calls the compiled kernel per knot)
-                if kind not in self._jit_base:
-                    self._jit_base[kind] = ca.Function(
-                        f"{base.name()}_jit", base.sx_in(), base.call(base.sx_in()), JIT_OPTIONS
-                    )
-                base = self._jit_base[kind]
-            if kind in (
-                "roll",
-                "rollg",
-                "rollp",
-            ):  # closed-loop rollout + terminal values of its last state, one call
+            if kind in ("roll", "rollg", "rollp"):  # closed-loop rollout + terminal values of its last state
                 acc = base.mapaccum(f"{self.name}_acc{n}", n)
                 ins = acc.mx_in()
                 outs = acc.call(ins)
                 f = ca.Function(f"{self.name}_roll{n}", ins, [*outs, self._tval_f(outs[0][:, -1], ins[7][0])])
             else:
                 f = base.map(n)
-            if self.expand and not jit:
+            if self.jit:
+                # the whole mapped function is compiled (one C loop over the knots): measured 2-4x faster
+                # than casadi's Map / Mapaccum calling a compiled per-knot kernel.  The derivative kernels
+                # keep JIT_OPTIONS; the rollout and evaluation are compiled without FMA contraction
+                # (ROLLOUT_JIT_OPTIONS), so they are bit-identical to casadi's VM
+                deriv = kind in ("d1", "d2", "d1g", "d2g")
+                ins = f.mx_in()
+                opts = JIT_OPTIONS if deriv else ROLLOUT_JIT_OPTIONS
+                f = ca.Function(f"{f.name()}_jit", ins, f.call(ins), opts)
+            elif self.expand:
                 f = f.expand()
             # derivatives: a repeated evaluation at the same point (rejected step, outer AL update) is free
             fun = self._maps[key] = _Fast(f, memo=kind in ("d1", "d2", "d1g", "d2g"))
