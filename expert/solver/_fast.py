@@ -27,6 +27,7 @@ class Fast:
         self._buf, self._eval = fun.buffer()
         self._ins = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
         self._outs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        self._scalar: list[float | None] = [None] * fun.n_in()  # the Python scalar an input was filled with
         for i, a in enumerate(self._ins):
             if fun.nnz_in(i) != fun.numel_in(i):
                 raise ValueError(f"casadi function {fun.name()}: input {i} must be dense")
@@ -38,26 +39,40 @@ class Fast:
         """Whether the output buffers hold the function's value at exactly these arguments."""
         if not self._valid:
             return False
-        for a, v in zip(self._ins, args, strict=True):
-            if a.size == 0:
-                continue
-            v = np.asarray(v, dtype=float).reshape(-1)
-            dst = a if v.size == a.size else a.reshape(-1, v.size)
-            if not (dst == v).all():
+        for i, (a, v) in enumerate(zip(self._ins, args, strict=True)):
+            if a.size and not self._equal(i, a, v):
                 return False
         return True
 
+    def _equal(self, i: int, a: np.ndarray, v) -> bool:
+        """Whether input buffer ``a`` (number ``i``) holds the argument ``v`` (broadcast as in a call)."""
+        if isinstance(v, (float, int)):
+            s = self._scalar[i]
+            return s is not None and s == v  # (the buffer was last filled with the scalar s)
+        v = np.asarray(v, dtype=float).reshape(-1)
+        dst = a if v.size == a.size else a.reshape(-1, v.size)
+        return bool((dst == v).all())
+
     def __call__(self, *args) -> list[np.ndarray]:
         same = self.memo and self._valid
-        for a, v in zip(self._ins, args, strict=True):
+        scalar = self._scalar
+        for i, (a, v) in enumerate(zip(self._ins, args, strict=True)):
             if a.size == 0:
                 continue
-            v = np.asarray(v, dtype=float).reshape(-1)
-            dst = a if v.size == a.size else a.reshape(-1, v.size)
-            if same and not (dst == v).all():  # (NaN never compares equal: evaluated again)
+            if same and not self._equal(i, a, v):  # (NaN never compares equal: evaluated again)
                 same = False
-            if not same:
-                dst[:] = v
+            if same:
+                continue
+            if isinstance(v, (float, int)):  # a scalar (np.float64 too): fill (broadcast over knots)
+                a.fill(v)
+                scalar[i] = v
+                continue
+            v = np.asarray(v, dtype=float).reshape(-1)
+            if v.size == a.size:
+                a[:] = v
+            else:
+                a.reshape(-1, v.size)[:] = v
+            scalar[i] = None
         if not same:
             self._valid = False  # (if the evaluation raises, the buffers are not trusted again)
             self._eval()
