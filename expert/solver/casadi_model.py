@@ -257,13 +257,18 @@ class CasadiActionModel(ActionModel):
                 "rollg": self._step_gap,
                 "rollp": self._step_proj,
             }[kind]
-            if kind in ("roll", "rollg", "rollp"):  # closed-loop rollout + terminal values of its last state
-                acc = base.mapaccum(f"{self.name}_acc{n}", n)
-                ins = acc.mx_in()
-                outs = acc.call(ins)
-                f = ca.Function(f"{self.name}_roll{n}", ins, [*outs, self._tval_f(outs[0][:, -1], ins[7][0])])
-            else:
-                f = base.map(n)
+            # inputs that are the same at every knot (dt; the step size, duration change and control
+            # bounds of the rollout) are single columns, broadcast inside the function: the caller copies
+            # nu or 1 numbers instead of n of them (the same values reach every knot)
+            roll = kind in ("roll", "rollg", "rollp")
+            mapped = base.mapaccum(f"{self.name}_acc{n}", n) if roll else base.map(n)
+            ins = mapped.mx_in()
+            for j in (5, 6, 7, 8, 9) if roll else (2,):
+                ins[j] = ca.MX.sym(mapped.name_in(j), mapped.size1_in(j), 1)
+            outs = mapped.call(ins)
+            if roll:  # closed-loop rollout + terminal values of its last state, one call
+                outs = [*outs, self._tval_f(outs[0][:, -1], ins[7])]
+            f = ca.Function(f"{self.name}_{kind}{n}", ins, outs)
             if self.jit:
                 # the whole mapped function is compiled (one C loop over the knots): measured 2-4x faster
                 # than casadi's Map / Mapaccum calling a compiled per-knot kernel.  The derivative kernels
