@@ -48,6 +48,7 @@ def backward_phase(
     reg,
     tx,
     tu,
+    tg,
     k,
     K,
     lo,
@@ -71,7 +72,8 @@ def backward_phase(
     ``Vyy_in`` the value at the phase end, ``p_in`` the adjoint (exact gradient) at the phase end.
     ``lo``, ``hi`` (N, nu): box of the control step ``u_lb - ubar <= k <= u_ub - ubar`` (if ``has_box``);
     the reported control gradient is projected on that box (zero where a bound is active).
-    ``tx``, ``tu``: :func:`size_tag` of ``nx`` and ``nu`` (the kernel is compiled per size).
+    ``tx``, ``tu``, ``tg``: :func:`size_tag` of ``nx``, ``nu`` and of ``ng`` if ``has_eq`` else 0 (the
+    kernel is compiled per size).
     Fills ``k`` (N, nu), ``K`` (N, nu, ny); returns ``(fail_knot, Vy0, Vyy0, p0, dV1, dV2, grad_u_max,
     sg, sq)``.
 
@@ -119,7 +121,7 @@ def backward_phase(
     kn = np.zeros(nu)
     pn = np.zeros(ny)
     Vc = np.zeros(ny)
-    ng = gz.shape[1] if has_eq else 0
+    ng = len(tg)  # (gz.shape[1] if has_eq else 0)
     Xh = np.zeros((nu, ng))
     Ls = np.zeros((ng, ng))
     ye = np.zeros(ng)
@@ -219,7 +221,7 @@ def backward_phase(
                         for c in range(ny):
                             Quy[b, c] += w * fzz[n, i, ny + b, c]
         if use_gzz and has_eq and ng <= nu:
-            _eq_curvature(Qu, Qyy, Quu, Quy, gz[n], gzz[n], lhe[n], Ls, ye)
+            _eq_curvature(Qu, Qyy, Quu, Quy, gz[n], gzz[n], lhe[n], Ls, ye, nu, ny, ng)
         # Eq. (14-15) for the controls: box-constrained QP in k (projected Newton), gains on the free set
         if nu == 1:  # scalar fast path (same result as _box_qp)
             q = Quu[0, 0] + reg
@@ -236,7 +238,8 @@ def backward_phase(
             for c in range(ny):
                 K[n, 0, c] = 0.0 if clamped else -Quy[0, c] / q
         elif has_eq and not has_box and ng <= nu:  # equality rows exact in the QP (range space)
-            if _eq_qp(Quu, Qu, Quy, reg, gz[n], gv[n], k[n], K[n], Y[n], Lc, tmp, Xh, Ls, ye, wv) != 0:
+            G, gvn = gz[n], gv[n]
+            if _eq_qp(Quu, Qu, Quy, reg, G, gvn, k[n], K[n], Y[n], Lc, tmp, Xh, Ls, ye, wv, nu, ny, ng) != 0:
                 return n, Vy, Vyy, p, dV1, dV2, gmax, sg, sq
         elif has_eq and ng <= nu:  # equality rows exact in the QP, controls in their box (active set)
             code = _eq_box_qp(
@@ -331,12 +334,10 @@ def backward_phase(
 
 
 @nb.njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
-def _eq_curvature(Qu, Qyy, Quu, Quy, G, Gzz, lhe, Ls, ye):
+def _eq_curvature(Qu, Qyy, Quu, Quy, G, Gzz, lhe, Ls, ye, nu, ny, ng):
     """Add ``lam . g_zz`` to the Q Hessians with the least-squares multiplier
     ``lam = lhe - (G_u G_u^T)^-1 G_u Q_u`` (``lhe`` if ``G_u G_u^T`` is numerically singular)."""
-    nu = Quu.shape[0]
-    ny = Qyy.shape[0]
-    ng = G.shape[0]
+    # (nu, ny, ng: the sizes of Quu, Qyy and the rows of G, passed as the caller's compile-time constants)
     dmax = 0.0
     for a in range(ng):
         t = 0.0
@@ -392,15 +393,13 @@ def _eq_curvature(Qu, Qyy, Quu, Quy, G, Gzz, lhe, Ls, ye):
 
 
 @nb.njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
-def _eq_qp(Quu, Qu, Quy, reg, G, gval, k, K, y, L, tmp, Xh, Ls, ye, wv):
+def _eq_qp(Quu, Qu, Quy, reg, G, gval, k, K, y, L, tmp, Xh, Ls, ye, wv, nu, ny, ng):
     """min 1/2 du^T (Quu + reg I) du + (Qu + Quy dy)^T du  s.t.  g + G_y dy + G_u du = 0 (range space).
 
     ``G`` (ng, ny + nu) rows ``[G_y, G_u]``.  Fills ``k``, ``K`` and the multiplier ``y`` of the
     feedforward; returns 1 if ``Quu + reg I`` is not positive definite.  If ``G_u G_u^T`` is numerically
     singular (rank-deficient ``g_u``) the unconstrained step is taken and ``y = 0``."""
-    nu = Quu.shape[0]
-    ny = Quy.shape[1]
-    ng = G.shape[0]
+    # (nu, ny, ng: the sizes of Quu, Quy's columns and the rows of G, the caller's compile-time constants)
     # rank test on G_u G_u^T (Cholesky with a relative pivot threshold)
     hard = ng > 0
     dmax = 0.0

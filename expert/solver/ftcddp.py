@@ -580,6 +580,7 @@ class FTCDDP:
                 reg,
                 size_tag(nx),
                 size_tag(m.nu),
+                size_tag(m.ng if hard else 0),
                 k,
                 K,
                 lo,
