@@ -274,19 +274,61 @@ def _al_rows(c, lam, mu, ineq):
     return s
 
 
+@nb.njit(cache=True)
+def _absmax(a):
+    """``np.max(np.abs(a))`` of a non-empty flat array (NaN if any entry is NaN), without temporaries."""
+    m = 0.0
+    for v in a:
+        v = abs(v)
+        if v > m:
+            m = v
+        elif v != v:
+            return v
+    return m
+
+
+@nb.njit(cache=True)
+def _maxval(a):
+    """``np.max(a)`` of a non-empty flat array (NaN if any entry is NaN)."""
+    m = -np.inf
+    for v in a:
+        if v > m:
+            m = v
+        elif v != v:
+            return v
+    return m
+
+
+@nb.njit(cache=True)
+def _comp_max(h, lh):
+    """``np.max(np.abs(np.minimum(-h, lh)))`` of non-empty flat arrays (NaN if any entry is NaN)."""
+    m = 0.0
+    for r in range(h.shape[0]):
+        a, b = -h[r], lh[r]
+        v = a if a < b or a != a else b  # (np.minimum propagates NaN from either side)
+        v = abs(v)
+        if v > m:
+            m = v
+        elif v != v:
+            return v
+    return m
+
+
 def violations(traj: Trajectory, with_gaps: bool = True) -> tuple[float, float]:
     """``(max |g|, max [h]_+)`` over path and terminal equalities (and the gaps of a multiple-shooting
     iterate unless ``with_gaps=False``), path inequalities and control bounds."""
     gap = [traj.max_gap()] if with_gaps else []
-    eq = max([float(np.max(np.abs(g))) for g in traj.g + traj.te if g.size] + gap or [0.0])
-    ineq = max([float(np.max(h)) for h in traj.h if h.size] + traj.bviol + [0.0])
+    eq = max([float(_absmax(g.reshape(-1))) for g in traj.g + traj.te if g.size] + gap or [0.0])
+    ineq = max([float(_maxval(h.reshape(-1))) for h in traj.h if h.size] + traj.bviol + [0.0])
     return eq, max(ineq, 0.0)
 
 
 def complementarity(traj: Trajectory, lam_hat_in: list[np.ndarray]) -> float:
     """``max |min(-h, lam_hat)|``: zero iff ``h <= 0``, ``lam_hat >= 0`` and ``lam_hat h = 0``."""
     vals = [
-        float(np.max(np.abs(np.minimum(-h, lh)))) for h, lh in zip(traj.h, lam_hat_in, strict=False) if h.size
+        float(_comp_max(h.reshape(-1), lh.reshape(-1)))
+        for h, lh in zip(traj.h, lam_hat_in, strict=False)
+        if h.size
     ]
     return max(vals or [0.0])
 
