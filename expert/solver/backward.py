@@ -1059,3 +1059,128 @@ def phase_end_value(lfy, lfyy, te, tey, lam_te, mu_te, s, has_next, J, H, use_H,
                         acc += Vx0[j] * H[j, a, b]
                 Vyy[a, b] += acc
     return Vy, Vyy, p, lh
+
+
+@nb.njit(cache=True, error_model="numpy")
+def phase_sweep(
+    raw,
+    off,
+    tx,
+    tu,
+    tg,
+    ng,
+    nh,
+    g,
+    h,
+    hz_extra,
+    lam_eq,
+    lam_in,
+    mu_eq,
+    mu_in,
+    s,
+    margin,
+    eq_h,
+    gw,
+    hw,
+    use_w,
+    lfy,
+    lfyy,
+    te,
+    tey,
+    lam_te,
+    mu_te,
+    has_next,
+    J,
+    H,
+    use_H,
+    Vx0,
+    Vxx0,
+    px0,
+    exact,
+    reg,
+    k,
+    K,
+    lo,
+    hi,
+    has_box,
+    gap,
+    has_gap,
+    W,
+    hard,
+    Y,
+    T,
+    t_min,
+    t_max,
+    free,
+):
+    """One phase of the backward pass in one compiled call: :func:`assemble_stage` on the packed casadi
+    output ``raw`` (column offsets ``off``: fz, lz, lzz, gz, hz, fzz or -1, gzz or -1), the phase-end value
+    :func:`phase_end_value`, the sweep :func:`backward_phase` and :func:`eliminate_duration`, with the
+    same arguments as those (``exact``: full DDP, used where the dynamics tensor is given).  Returns
+    ``(fail, fz, Lz, lam_hat_eq, lam_hat_in, h_z, lam_hat_te, p0, dV1, dV2, grad_u_max, sg, sq, kT, KTx,
+    Vx0, Vxx0, dV1_T, dV2_T)``; after a failure (``fail >= 0``) the duration terms are zeros."""
+    with_fzz = off[5] >= 0
+    fz, Lz, Lzz, fzz, lh_eq, lh_in, gz, gzz, hz = assemble_stage(
+        raw,
+        off[0],
+        off[1],
+        off[2],
+        off[3],
+        off[4],
+        max(off[5], 0),
+        tx,
+        tu,
+        ng,
+        nh,
+        g,
+        h,
+        hz_extra,
+        lam_eq,
+        lam_in,
+        mu_eq,
+        mu_in,
+        s,
+        with_fzz,
+        margin,
+        off[6] if eq_h else -1,
+        gw,
+        hw,
+        use_w,
+    )
+    Vy, Vyy, p, lh_te = phase_end_value(
+        lfy, lfyy, te, tey, lam_te, mu_te, s, has_next, J, H, use_H, Vx0, Vxx0, px0
+    )
+    fail, Vy0, Vyy0, p0, d1, d2, gm, sg, sq = backward_phase(
+        fz,
+        Lz,
+        Lzz,
+        fzz,
+        exact and with_fzz,
+        Vy,
+        Vyy,
+        p,
+        reg,
+        tx,
+        tu,
+        tg,
+        k,
+        K,
+        lo,
+        hi,
+        has_box,
+        gap,
+        has_gap,
+        W,
+        gz,
+        g,
+        hard,
+        Y,
+        gzz,
+        eq_h,
+        lh_eq,
+    )
+    nx = len(tx)
+    kT, KTx, Vxn, Vxxn, d1T, d2T = 0.0, np.zeros(nx), np.zeros(nx), np.zeros((nx, nx)), 0.0, 0.0
+    if fail < 0:
+        kT, KTx, Vxn, Vxxn, d1T, d2T = eliminate_duration(Vy0, Vyy0, T, t_min, t_max, free, reg)
+    return fail, fz, Lz, lh_eq, lh_in, hz, lh_te, p0, d1, d2, gm, sg, sq, kT, KTx, Vxn, Vxxn, d1T, d2T

@@ -50,10 +50,10 @@ import numpy as np
 
 from .backward import (
     al_stage_terms,
-    assemble_stage,
     backward_phase,
     eliminate_duration,
     phase_end_value,
+    phase_sweep,
     size_tag,
 )
 from .casadi_model import CasadiActionModel
@@ -444,15 +444,62 @@ class FTCDDP:
                 w_eq, w_in = np.zeros_like(w_eq), np.zeros_like(w_in)
             s = 1.0 / N
             nb_al = self._nb_al(ph)
-            if hasattr(m, "calc_diff_raw"):  # compiled path: AL terms and dt -> T scaling in one pass
+            # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
+            lam_te_w = mult.te[i] + traj.te[i] / mu_te
+            td = m.terminal_diff(traj.X[i][-1], dt, lam_te_w if second else np.zeros_like(lam_te_w))
+            has_next = i < n - 1
+            J = H = _EYE0
+            use_H = False
+            if has_next:
+                r = problem.resets[i]
+                if r is None:
+                    J = np.eye(nx)
+                else:
+                    _, J, Hr = r.diff(traj.X[i][-1], second)
+                    if second:
+                        H, use_H = Hr, True
+            Jrs[i] = J if has_next else None
+            k = np.zeros((N, m.nu))
+            K = np.zeros((N, m.nu, ny))
+            Y = np.zeros((N, m.ng)) if hard else _G0  # the QP multiplier corrections (path_equality="qp")
+            if has_box:
+                lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
+            else:
+                lo = hi = np.zeros((1, 1))
+            if has_gap:
+                gap_i = np.ascontiguousarray(gaps[i][1:])
+                W = np.zeros((N + 1, nx, ny))
+            else:
+                gap_i, W = _GAP0, _W0
+            if hasattr(m, "calc_diff_raw"):  # compiled path: the whole phase in one call (phase_sweep)
                 raw, off = m.calc_diff_raw(traj.X[i], traj.U[i], dt, w_eq, w_in, second, eq_h)
                 hz_extra = ph.bound_jacobian() if nb_al else _hz_none(nx + 1 + m.nu)
-                fz, Lz, Lzz, fzz, lh_eq[i], lh_in[i], gzs, gzzs, hzs[i] = assemble_stage(
+                (
+                    fail,
+                    fz,
+                    Lz,
+                    lh_eq[i],
+                    lh_in[i],
+                    hzs[i],
+                    lh_te[i],
+                    p0,
+                    d1,
+                    d2,
+                    gm,
+                    sg_i,
+                    sq_i,
+                    kTi,
+                    KTx,
+                    Vx0,
+                    Vxx0,
+                    d1T,
+                    d2T,
+                ) = phase_sweep(
                     raw,
-                    *off[:5],
-                    max(off[5], 0),
+                    off if len(off) == 7 else (*off, -1),
                     size_tag(nx),
                     size_tag(m.nu),
+                    size_tag(m.ng if hard else 0),
                     m.ng,
                     nh,
                     traj.g[i],
@@ -463,14 +510,43 @@ class FTCDDP:
                     mu_eq,
                     mu_in,
                     s,
-                    off[5] >= 0,
                     self.options.active_margin,
-                    off[6] if eq_h else -1,
+                    eq_h,
                     wts[0] if wts is not None else _ACT0,
                     wts[1] if wts is not None else _ACT0,
                     wts is not None,
+                    td.lfy,
+                    td.lfyy,
+                    td.te,
+                    td.tey,
+                    mult.te[i],
+                    mu_te,
+                    has_next,
+                    J,
+                    H if use_H else _H0,
+                    use_H,
+                    Vx0 if has_next else _V0,
+                    Vxx0 if has_next else _EYE0,
+                    px0 if has_next else _V0,
+                    second,
+                    reg,
+                    k,
+                    K,
+                    lo,
+                    hi,
+                    has_box,
+                    gap_i,
+                    has_gap,
+                    W,
+                    hard,
+                    Y,
+                    traj.T[i],
+                    ph.t_min,
+                    ph.t_max,
+                    ph.free,
                 )
-                use_fzz = second and off[5] >= 0
+                if fail >= 0:
+                    return None
             else:  # any ActionModel: the same terms in numpy
                 d = m.calc_diff(traj.X[i], traj.U[i], dt, w_eq, w_in, second)
                 hz = d.hz
@@ -510,101 +586,70 @@ class FTCDDP:
                     fzz[:, :, :, nx] *= s
                 else:
                     fzz = np.zeros((1, 1, 1, 1))
-            # terminal value of the phase: terminal cost + terminal-equality AL + next phase through reset
-            lam_te_w = mult.te[i] + traj.te[i] / mu_te
-            td = m.terminal_diff(traj.X[i][-1], dt, lam_te_w if second else np.zeros_like(lam_te_w))
-            has_next = i < n - 1
-            J = H = _EYE0
-            use_H = False
-            if has_next:
-                r = problem.resets[i]
-                if r is None:
-                    J = np.eye(nx)
+                Vy, Vyy, p, lh_te[i] = phase_end_value(
+                    td.lfy,
+                    td.lfyy,
+                    td.te,
+                    td.tey,
+                    mult.te[i],
+                    mu_te,
+                    s,
+                    has_next,
+                    J,
+                    H if use_H else _H0,
+                    use_H,
+                    Vx0 if has_next else _V0,
+                    Vxx0 if has_next else _EYE0,
+                    px0 if has_next else _V0,
+                )
+                if hard:
+                    gz_i, gv_i, lhe_i = np.ascontiguousarray(gzs), np.ascontiguousarray(traj.g[i]), lh_eq[i]
                 else:
-                    _, J, Hr = r.diff(traj.X[i][-1], second)
-                    if second:
-                        H, use_H = Hr, True
-            Jrs[i] = J if has_next else None
-            Vy, Vyy, p, lh_te[i] = phase_end_value(
-                td.lfy,
-                td.lfyy,
-                td.te,
-                td.tey,
-                mult.te[i],
-                mu_te,
-                s,
-                has_next,
-                J,
-                H if use_H else _H0,
-                use_H,
-                Vx0 if has_next else _V0,
-                Vxx0 if has_next else _EYE0,
-                px0 if has_next else _V0,
-            )
+                    gz_i, gv_i, lhe_i = _GZ0, _G0, _G0
+                gzz_i = gzzs if eq_h else _GZZ0
+                fail, Vy0, Vyy0, p0, d1, d2, gm, sg_i, sq_i = backward_phase(
+                    np.ascontiguousarray(fz),
+                    Lz,
+                    np.ascontiguousarray(Lzz),
+                    np.ascontiguousarray(fzz),
+                    use_fzz,
+                    Vy,
+                    np.ascontiguousarray(Vyy),
+                    p,
+                    reg,
+                    size_tag(nx),
+                    size_tag(m.nu),
+                    size_tag(m.ng if hard else 0),
+                    k,
+                    K,
+                    lo,
+                    hi,
+                    has_box,
+                    gap_i,
+                    has_gap,
+                    W,
+                    gz_i,
+                    gv_i,
+                    hard,
+                    Y,
+                    gzz_i,
+                    eq_h,
+                    lhe_i,
+                )
+                if fail >= 0:
+                    return None
+                kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(
+                    Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max, ph.free, reg
+                )
             if act is not None:
                 fzs[i] = fz
             if self.options.rollout == "linear":  # (only the linear rollout reads these)
                 tg = td.lfy + td.tey.T @ lh_te[i]
                 tg[nx] *= s
                 fzs[i], Lzs[i], tgs[i] = fz, Lz, tg
-            k = np.zeros((N, m.nu))
-            K = np.zeros((N, m.nu, ny))
-            if hard:
-                gz_i, gv_i, Y = (
-                    np.ascontiguousarray(gzs),
-                    np.ascontiguousarray(traj.g[i]),
-                    np.zeros((N, m.ng)),
-                )
-                lhe_i = lh_eq[i]
-            else:
-                gz_i, gv_i, Y, lhe_i = _GZ0, _G0, _G0, _G0
-            gzz_i = gzzs if eq_h else _GZZ0
-            if has_box:
-                lo, hi = ph.u_lb - traj.U[i], ph.u_ub - traj.U[i]
-            else:
-                lo = hi = np.zeros((1, 1))
-            if has_gap:
-                gap_i = np.ascontiguousarray(gaps[i][1:])
-                W = np.zeros((N + 1, nx, ny))
-            else:
-                gap_i, W = _GAP0, _W0
-            fail, Vy0, Vyy0, p0, d1, d2, gm, sg_i, sq_i = backward_phase(
-                np.ascontiguousarray(fz),
-                Lz,
-                np.ascontiguousarray(Lzz),
-                np.ascontiguousarray(fzz),
-                use_fzz,
-                Vy,
-                np.ascontiguousarray(Vyy),
-                p,
-                reg,
-                size_tag(nx),
-                size_tag(m.nu),
-                size_tag(m.ng if hard else 0),
-                k,
-                K,
-                lo,
-                hi,
-                has_box,
-                gap_i,
-                has_gap,
-                W,
-                gz_i,
-                gv_i,
-                hard,
-                Y,
-                gzz_i,
-                eq_h,
-                lhe_i,
-            )
-            if fail >= 0:
-                return None
             if hard:  # the QP's multiplier of the rows: the estimate lam + g/mu plus the QP's correction
                 lh_eq[i] = lh_eq[i] + Y
                 eq_y[i] = Y
-            kTi, KTx, Vx0, Vxx0, d1T, d2T = eliminate_duration(
-                Vy0, Vyy0, traj.T[i], ph.t_min, ph.t_max, ph.free, reg
-            )
             if has_gap:  # the phase-start gap: the previous phase (or x0) sees V at the reached state
                 g0 = gaps[i][0]
                 W[0, :, :nx] = Vxx0
