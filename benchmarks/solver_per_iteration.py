@@ -120,6 +120,11 @@ def _ab(tree_a: str, tree_b: str, rounds: int) -> None:
         f"all solves: {its} iterations, A {1e3 * ta / its:.3f} ms/it, B {1e3 * tb / its:.3f} ms/it, "
         f"A/B {ta / tb:.2f}"
     )
+    print(json.dumps({
+        "benchmark": "solver_per_iteration", "tree_a": tree_a, "tree_b": tree_b, "rounds": rounds,
+        "iterations": its, "a_ms_per_it": 1e3 * ta / its, "b_ms_per_it": 1e3 * tb / its, "a_over_b": ta / tb,
+        "rows": {k: {"iterations": ita[k], "a_s": best["a"][k], "b_s": best["b"][k]} for k in ita},
+    }))
 
 
 def _instructions() -> None:
