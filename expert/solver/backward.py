@@ -18,9 +18,11 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-# reassociation/contraction let LLVM vectorise the small dense loops (~2x measured); NaN/inf semantics
-# are kept (no "nnan"/"ninf"), so the positive-definiteness tests still catch NaN.
-_FM = {"reassoc", "contract", "nsz", "arcp"}
+# strict IEEE arithmetic (no fastmath flags): with the size-specialised kernels below, "reassoc"/"contract"
+# made a kernel compiled in this process round differently from the same kernel loaded from numba's cache
+# (measured 2026-12-13: grasp-low's FT-CDDP plan 705 vs 884 iterations, cold vs warm cache); without them the
+# results do not depend on the cache, and the benchmark ratios are unchanged (ddp_vs_ipopt, min 3.02).
+_FM: set[str] = set()
 
 _TAGS: dict[int, tuple[int, ...]] = {}
 
