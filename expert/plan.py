@@ -158,6 +158,9 @@ def plan(
             active_margin=1.0,
             max_inner_iterations=50,
             outer_reset_reg=True,
+            # Newton-KKT polish of a nearly feasible end point on its active set (grasp-high converges
+            # through it; the other tasks' end points are not near a KKT point: README "Planning")
+            polish=True,
         )
         r = FTCDDP(opts).solve(prob, init=(Xs, Us))
         xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)

@@ -44,7 +44,7 @@ controls and the free durations (projected on the duration bounds) and the compl
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -165,6 +165,13 @@ class SolverOptions:
     # (replaces active_margin; measured: fewer iterations, not less time -- README "Solver: FT-CDDP")
     inner_model: str = "al"
     active_set_max: int = 3
+    # Newton-KKT polish (:mod:`.polish`, ALTRO's second stage): when the loop above stops without
+    # converging at a violation <= polish_feasibility, Newton's method on the KKT conditions of the
+    # multiple-shooting transcription on the identified active set; its KKT point (stationarity checked
+    # again by the solver's adjoint) replaces the AL iterate and the status becomes CONVERGED, otherwise
+    # the AL iterate is returned and the message says why the polish failed
+    polish: bool = False
+    polish_feasibility: float = 1e-5
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -241,6 +248,11 @@ class _Backward:
     # piece (0/1 per row) the model was expanded on
     hz: list[np.ndarray] | None = None
     act: list[np.ndarray] | None = None
+
+    @staticmethod
+    def with_multipliers(bw: _Backward, mult: Multipliers) -> _Backward:
+        """``bw`` reporting ``mult`` as its multiplier estimates (the result after a Newton-KKT polish)."""
+        return replace(bw, lam_hat=mult)
 
 
 def _full_mu(mult: Multipliers, mu: float) -> Multipliers:
@@ -1107,6 +1119,39 @@ class FTCDDP:
                 # without the bump, INFEASIBLE at 1/mu = 1e9 with it)
                 reg = min(max(reg * o.reg_factor, o.reg_bump), o.reg_max)
         eq_v, in_v = violations(traj)
+        if (
+            o.polish
+            and status != SolverStatus.CONVERGED
+            and constrained
+            and max(eq_v, in_v) <= o.polish_feasibility
+        ):
+            from .polish import newton_polish
+
+            base = bw.lam_hat if bw is not None else mult
+            pr = newton_polish(
+                problem,
+                traj.X,
+                traj.U,
+                traj.T,
+                base,
+                tol_feasibility=o.tol_feasibility,
+                tol_stationarity=o.tol_stationarity,
+                verbose=o.verbose,
+            )
+            note = (
+                f"Newton-KKT polish: {pr.message} ({pr.iterations} Newton steps, {pr.active_changes} "
+                f"active-set changes, feasibility {pr.feasibility:.1e}, KKT {pr.stationarity:.1e})"
+            )
+            if pr.converged:
+                status, message = SolverStatus.CONVERGED, f"after {message}: {note}"
+                traj, kkt, mult = pr.traj, pr.stationarity, pr.mult
+                # the feedback gains of a Gauss-Newton backward pass at the polished point (the AL's if
+                # that pass finds some Q_uu indefinite); the multipliers are the polish's
+                bw_p = self._backward(problem, traj, mult, mus, max(reg, o.reg_min), False, None)
+                bw = _Backward.with_multipliers(bw_p or bw, mult)
+                eq_v, in_v = violations(traj)
+            else:
+                message = f"{message}; {note}"
         gains = bw.gains if bw is not None else None
         n = problem.n_phases
         return (
