@@ -240,7 +240,6 @@ class _KKT:
         self.m = m
         self.c = np.concatenate(c_parts)
         self.grad = grad
-        self.cost = None
         self.A = sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m, n)
         )
