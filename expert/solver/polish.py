@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .forward import Multipliers, Trajectory, lagrangian_gradient, violations
+from .forward import Multipliers, Trajectory, gapped_trajectory, lagrangian_gradient, violations
 from .problem import Problem
 
 
@@ -256,30 +256,6 @@ class _KKT:
         return np.zeros(0)
 
 
-def _trajectory(problem: Problem, X, U, T) -> Trajectory:
-    """The iterate as the solver's :class:`Trajectory` (defects kept as gaps)."""
-    ls, gs, hs, lfs, tes, gaps = [], [], [], [], [], []
-    for i, ph in enumerate(problem.phases):
-        md, N = ph.model, ph.n_knots
-        dt = T[i] / N
-        f, lc, g, h = md.evaluate(X[i], U[i], dt)
-        td = md.terminal_diff(X[i][-1], dt, np.zeros(md.nte))
-        ls.append(lc)
-        gs.append(g)
-        hs.append(h)
-        lfs.append(td.lf)
-        tes.append(td.te)
-        G = np.zeros((N + 1, ph.nx))
-        if i == 0:
-            G[0] = problem.x0 - X[0][0]
-        else:
-            r = problem.resets[i - 1]
-            G[0] = (X[i - 1][-1] if r is None else r(X[i - 1][-1])) - X[i][0]
-        G[1:] = f - X[i][1:]
-        gaps.append(G)
-    return Trajectory(X, U, np.asarray(T, float), ls, gs, hs, np.array(lfs), tes, [0.0] * len(X), gaps)
-
-
 def newton_polish(
     problem: Problem,
     X: list[np.ndarray],
@@ -328,8 +304,10 @@ def newton_polish(
     it = changes = 0
     msg = "iteration limit"
     converged = False
+    K_next = None  # the accepted trial's KKT data: the next iterate's, not built twice
     while it < max_iterations:
-        K = _KKT(problem, lay, w, T, act, y, exact and y is not None)
+        K = K_next if K_next is not None else _KKT(problem, lay, w, T, act, y, exact and y is not None)
+        K_next = None
         if y is None or y.size != K.m:
             y = _initial_duals(K)
             K = _KKT(problem, lay, w, T, act, y, exact)
@@ -411,11 +389,11 @@ def newton_polish(
         if not accepted:
             msg = f"no decrease of the KKT residual along the Newton step (residual {res0:.1e})"
             break
-        w, y = w_c, y_c
+        w, y, K_next = w_c, y_c, Kc
         it += 1
     Xo, Uo, To = lay.unpack(w, T)
     K = _KKT(problem, lay, w, To, act, y, False) if y is not None else None
-    traj = _trajectory(problem, Xo, Uo, To)
+    traj = gapped_trajectory(problem, Xo, Uo, To)  # (box clipping: a no-op at the fixed bounds)
     new_mult = _multipliers(problem, K, y, act) if K is not None else mult
     feas = max(violations(traj, True))
     stat = lagrangian_gradient(problem, traj, new_mult, box=True)
