@@ -1,14 +1,51 @@
 """Newton-KKT polish (``expert.solver.polish``): a KKT point of the very OCP FT-CDDP solves, checked
 against IPOPT's optimum (an independent NLP solver) and by the solver's own adjoint."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from dyngrasp_env.tasks import get_task
 from expert.ocp import build_ocp, initial_guess, solve_ipopt, to_solver_problem
 from expert.plan import plan
+from expert.solver import CasadiActionModel, Phase, Problem, transcribe_ipopt
 from expert.solver.forward import Multipliers
 from expert.solver.polish import newton_polish
+
+
+def test_ratio_test_and_dependent_rows_on_a_degenerate_bound():
+    """A double integrator that wants u = 3 under the same bound written twice, ``u <= 1`` and
+    ``2u <= 2`` (LICQ fails on the whole arc: with both rows the KKT matrix is singular).  From u = 0,
+    where no row is active, the polish must find the arc and the multipliers: IPOPT's optimum (u = 1
+    everywhere), signed multipliers that satisfy the adjoint's stationarity.  (The polish before the ratio
+    test and the dependent-row release passes this too -- exact twins are solvable with its 1e-14 dual
+    block; the Table I tests below are the ones it fails.)"""
+    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    model = CasadiActionModel(
+        x,
+        u,
+        dt,
+        x_next=ca.vertcat(x[0] + dt * x[1], x[1] + dt * u[0]),
+        running_cost=dt * 0.5 * ((u[0] - 3.0) ** 2 + x[1] ** 2),
+        ineq=ca.vertcat(u[0] - 1.0, 2.0 * u[0] - 2.0),
+        name="twin_bound",
+    )
+    N = 20
+    prob = Problem([0.0, 0.0], [Phase(model, n_knots=N, duration=1.0)])
+    X, U = [np.zeros((N + 1, 2))], [np.zeros((N, 1))]
+    mult = Multipliers([np.zeros((N, 0))], [np.zeros((N, 2))], [np.zeros(0)])
+    p = newton_polish(prob, X, U, np.array([1.0]), mult)
+    assert p.converged, p.message
+    ref = transcribe_ipopt(prob).solve(X, U)
+    assert ref.success
+    np.testing.assert_allclose(p.U[0], 1.0, atol=1e-9)
+    np.testing.assert_allclose(p.U[0], ref.us[0], atol=1e-6)
+    assert p.traj.cost() == pytest.approx(ref.cost, rel=1e-7)
+    assert p.feasibility <= 1e-10 and p.stationarity <= 1e-8
+    lam = p.mult.ineq[0]
+    assert lam.min() >= 0.0
+    # one row of each twin pair carries the multiplier: lam_1 + 2 lam_2 > 0 at every knot
+    assert (lam[:, 0] + 2 * lam[:, 1]).min() > 0.0
 
 
 def test_polish_started_at_ipopts_optimum_certifies_it():
@@ -40,12 +77,14 @@ def test_polish_started_at_ipopts_optimum_certifies_it():
         assert np.abs(lam * h).max() <= 1e-8
 
 
-def test_ftcddp_cold_start_converges_on_grasp_high_through_the_polish():
-    """The AL loop of FT-CDDP ends 7e-7 feasible but not stationary; the polish turns that end point into
-    the optimum IPOPT finds: same switching times, cost 5.5e-6 above IPOPT's, which relaxes its inequality
-    bounds by 1e-9 (the corner row's multiplier 5e4 times 1e-9 is that difference)."""
-    rd = plan("grasp-high", solver="ftcddp")
-    ri = plan("grasp-high", solver="ipopt")
+@pytest.mark.parametrize("task", ["grasp-high", "catch-high", "catch-exp"])
+def test_ftcddp_cold_start_converges_through_the_polish(task):
+    """The AL loop of FT-CDDP ends 4e-7 - 1e-6 feasible but not stationary (on catch-high and catch-exp
+    not even near a KKT point: least-squares multipliers leave |dL| 0.2-0.5); the polish turns that end
+    point into the optimum IPOPT finds: same switching times, cost up to 5.5e-6 above IPOPT's, which
+    relaxes its inequality bounds by 1e-9 (grasp-high: the corner row's multiplier 5e4 times 1e-9)."""
+    rd = plan(task, solver="ftcddp")
+    ri = plan(task, solver="ipopt")
     assert rd.status == "converged", rd.message
     assert "Newton-KKT polish" in rd.message
     # plan's own constraint report (dynamics defects, linkage, cones, bounds, terminal rows)

@@ -169,9 +169,11 @@ class SolverOptions:
     # converging at a violation <= polish_feasibility, Newton's method on the KKT conditions of the
     # multiple-shooting transcription on the identified active set; its KKT point (stationarity checked
     # again by the solver's adjoint) replaces the AL iterate and the status becomes CONVERGED, otherwise
-    # the AL iterate is returned and the message says why the polish failed
+    # the AL iterate is returned and the message says why the polish failed; polish_max_iterations bounds
+    # its Newton steps and its working-set changes each (catch-high takes 146 steps, 50 changes)
     polish: bool = False
     polish_feasibility: float = 1e-5
+    polish_max_iterations: int = 300
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -1136,6 +1138,8 @@ class FTCDDP:
                 base,
                 tol_feasibility=o.tol_feasibility,
                 tol_stationarity=o.tol_stationarity,
+                max_iterations=o.polish_max_iterations,
+                max_active_changes=o.polish_max_iterations,
                 verbose=o.verbose,
             )
             note = (

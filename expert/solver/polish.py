@@ -11,16 +11,19 @@ rows -- by Newton's method on the KKT system with the exact Hessian of the Lagra
     [ H  A^T ] [dz]     [ grad J ]
     [ A   0  ] [y ] = - [   c    ]          (y: the new multipliers of every row, costates included)
 
-Inequality rows enter or leave the active set by the signs of their multipliers and the values of the
-inactive rows (a primal-dual active-set loop, as Howell et al.'s ALTRO "projected Newton" and the
-active-set SQP of Nocedal & Wright 18.2).  The result is a KKT point of the very problem FT-CDDP solves,
-with its multipliers; its stationarity is measured again by the solver's own adjoint
-(:func:`.forward.lagrangian_gradient`).
+The working set changes as in a primal active-set QP method (Nocedal & Wright 16.5, 18.2; Howell et
+al.'s ALTRO "projected Newton"): a step stops at the first inactive row or control bound its
+linearisation would cross and that row joins (the ratio test); at a KKT point of the working set the row
+with the most negative multiplier leaves; the shared rows keep their multipliers across a change.  Rows
+that are linearly dependent on the rest of the working set (LICQ fails at a zero contact force: both
+cone sides and the normal-force bound) are released, or the KKT matrix is singular.  The result is a KKT
+point of the very problem FT-CDDP solves, with its multipliers; its stationarity is measured again by
+the solver's own adjoint (:func:`.forward.lagrangian_gradient`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -92,6 +95,8 @@ class _Active:
     ub: list[np.ndarray]
     lb: list[np.ndarray]
     T: list[int]
+    # (phase, kind, position) of rows released as linearly dependent: they do not block a step
+    dependent: set = field(default_factory=set)
 
 
 class _KKT:
@@ -107,6 +112,8 @@ class _KKT:
         hr, hc, hv = [], [], []  # Hessian triplets
         c_parts = []
         self.blocks = []  # (phase, kind, slice) for unpacking y
+        self.keys = []  # one key per row, (phase, kind, position): carries multipliers across working sets
+        self.h_all, self.hz_all, self.zc = [], [], []  # all model inequality rows, Jacobians (ratio test)
         m = 0
 
         def put(r, c, v):
@@ -119,10 +126,11 @@ class _KKT:
             hc.append(np.ravel(c))
             hv.append(np.ravel(v))
 
-        def add_rows(kind, i, values):
+        def add_rows(kind, i, values, keys=None):
             nonlocal m
             values = np.asarray(values, float).reshape(-1)
             self.blocks.append((i, kind, slice(m, m + values.size)))
+            self.keys.extend(keys if keys is not None else [(i, kind, r) for r in range(values.size)])
             c_parts.append(values)
             m += values.size
             return m - values.size
@@ -178,7 +186,10 @@ class _KKT:
             d = md.calc_diff(X[i], U[i], dt, w_eq, w_in, exact)
             add_rows("dyn", i, d.f - X[i][1:])
             add_rows("g", i, d.g)
-            add_rows("h", i, d.h[act.h[i]])
+            add_rows("h", i, d.h[act.h[i]], [(i, "h", tuple(q)) for q in np.argwhere(act.h[i])])
+            self.h_all.append(np.array(d.h, copy=True))
+            self.hz_all.append(np.array(d.hz, copy=True) * zs)
+            self.zc.append(zc)
 
             def jac(r_start, D, k_of_row, _zc=zc, _keep=keep, _zs=zs):
                 # D: (R, nz) derivative rows at knots k_of_row
@@ -199,8 +210,10 @@ class _KKT:
             # control bounds, active ones as rows u - ub = 0 / lb - u = 0
             for side, mask, bound in ((1.0, act.ub[i], ph.u_ub), (-1.0, act.lb[i], ph.u_lb)):
                 kk, jj = np.nonzero(mask)
+                kind = "ub" if side > 0 else "lb"
                 if kk.size:
-                    r0 = add_rows("ub" if side > 0 else "lb", i, side * (U[i][kk, jj] - bound[jj]))
+                    keys = [(i, kind, q) for q in zip(kk, jj, strict=True)]
+                    r0 = add_rows(kind, i, side * (U[i][kk, jj] - bound[jj]), keys)
                     put(r0 + np.arange(kk.size), iu[kk, jj], np.full(kk.size, side))
             # stage gradient and Hessian (lzz already carries the constraint curvature weighted by w)
             for kk in range(N):
@@ -235,7 +248,7 @@ class _KKT:
             # --- duration bound
             if act.T[i]:
                 bound = ph.t_max if act.T[i] > 0 else ph.t_min
-                r0 = add_rows("Tb", i, [act.T[i] * (T[i] - bound)])
+                r0 = add_rows("Tb", i, [act.T[i] * (T[i] - bound)], [(i, "Tb", act.T[i])])
                 put([r0], [iT], [float(act.T[i])])
         self.m = m
         self.c = np.concatenate(c_parts)
@@ -265,8 +278,8 @@ def newton_polish(
     *,
     tol_feasibility: float = 1e-6,
     tol_stationarity: float = 1e-6,
-    max_iterations: int = 40,
-    max_active_changes: int = 50,
+    max_iterations: int = 300,
+    max_active_changes: int = 300,
     active_tol: float = 1e-8,
     lam_tol: float = 1e-8,
     delta_max: float = 1e-14,
@@ -305,12 +318,23 @@ def newton_polish(
     msg = "iteration limit"
     converged = False
     K_next = None  # the accepted trial's KKT data: the next iterate's, not built twice
+    carry = None  # (K, y) of the previous working set: its multipliers start the new one
+    added = True  # rows joined the working set since the last dependency check (a release cannot add one)
     while it < max_iterations:
         K = K_next if K_next is not None else _KKT(problem, lay, w, T, act, y, exact and y is not None)
         K_next = None
         if y is None or y.size != K.m:
-            y = _initial_duals(K)
+            y = _carry_duals(*carry, K) if carry is not None else _initial_duals(K)
+            dropped = _drop_dependent(K, y, act) if added else 0
+            added = False
+            if dropped:
+                if verbose:
+                    print(f"polish: {dropped} linearly dependent working-set rows released")
+                carry = (K, y)
+                K = _KKT(problem, lay, w, T, act, None, False)
+                y = _carry_duals(*carry, K)
             K = _KKT(problem, lay, w, T, act, y, exact)
+            carry = None
         r_d, r_p = K.residual(y)
         res0 = float(np.linalg.norm(r_d) ** 2 + np.linalg.norm(r_p) ** 2)
         if verbose:
@@ -327,7 +351,8 @@ def newton_polish(
             if changes > max_active_changes:
                 msg = f"active set still changing after {max_active_changes} changes"
                 break
-            y = None  # rows changed: duals re-estimated
+            carry, y = (K, y), None  # rows changed: the shared rows keep their multipliers
+            added = change.startswith("add")
             continue
         n, m = lay.n, K.m
         # stabilised SQP (primal-dual AL on the Newton system, Wright 1998 / Gill-Robinson): the dual
@@ -369,7 +394,7 @@ def newton_polish(
             if changes > max_active_changes:
                 msg = f"active set still changing after {max_active_changes} changes"
                 break
-            y = None
+            carry, y, added = (K, y), None, True
             continue
         dy = y_new - y
         alpha = 1.0
@@ -389,6 +414,22 @@ def newton_polish(
         if not accepted:
             msg = f"no decrease of the KKT residual along the Newton step (residual {res0:.1e})"
             break
+        # ratio test (the primal active-set QP step, Nocedal & Wright 16.5): the step stops at the first
+        # inactive row or control bound that its linearisation would cross, and that row joins the working set
+        block = _ratio_test(problem, K, dz, act, alpha, 1e-2 * tol_feasibility)
+        if verbose:
+            where = "" if block is None else f", blocked at {block[0]:.3g} by row {block[2]}"
+            print(f"polish step alpha={alpha:.3g} reg={reg_w:.0e} |dz|={np.abs(dz).max():.1e}{where}")
+        if block is not None:
+            a_b, mask, pos = block
+            w, carry, y, K_next, added = w + a_b * dz, (K, y + a_b * dy), None, None, True
+            mask[pos] = True
+            changes += 1
+            it += 1
+            if changes > max_active_changes:
+                msg = f"active set still changing after {max_active_changes} changes"
+                break
+            continue
         w, y, K_next = w_c, y_c, Kc
         it += 1
     Xo, Uo, To = lay.unpack(w, T)
@@ -414,10 +455,97 @@ def _initial_duals(K: _KKT) -> np.ndarray:
     return sl.lstsq(K.A.T.toarray(), -K.grad, lapack_driver="gelsd")[0]
 
 
+def _ratio_test(problem: Problem, K: _KKT, dz: np.ndarray, act: _Active, alpha: float, tol: float):
+    """``(alpha_b, mask, position)`` of the first inactive model row or control bound that the linearised
+    step ``alpha dz`` makes cross its bound (rows already violated by more than ``tol`` do not block:
+    the active-set check adds them), or ``None`` if nothing blocks before ``alpha``."""
+    best = None
+    for i, ph in enumerate(problem.phases):
+        zc = K.zc[i]
+        dzz = np.where(zc >= 0, dz[np.maximum(zc, 0)], 0.0)  # (N, nz) step in each knot's z = (x, dt, u)
+        if K.h_all[i].size:
+            h = K.h_all[i]
+            slope = np.einsum("kjz,kz->kj", K.hz_all[i], dzz)
+            cand = (~act.h[i]) & (h <= tol) & (slope > 0)
+            for p, kind, pos in act.dependent:
+                if p == i and kind == "h":
+                    cand[pos] = False
+            if cand.any():
+                ab = np.where(cand, -np.minimum(h, 0.0) / np.where(cand, slope, 1.0), np.inf)
+                j = np.unravel_index(int(np.argmin(ab)), ab.shape)
+                if ab[j] < alpha and (best is None or ab[j] < best[0]):
+                    best = (float(ab[j]), act.h[i], j)
+        du = dz[K.lay.iu[i]]
+        u = K.U[i]
+        for mask, room, rate in (
+            (act.ub[i], ph.u_ub[None, :] - u, du),
+            (act.lb[i], u - ph.u_lb[None, :], -du),
+        ):
+            cand = (~mask) & np.isfinite(room) & (rate > 0)
+            kind = "ub" if mask is act.ub[i] else "lb"
+            for p, k, pos in act.dependent:
+                if p == i and k == kind:
+                    cand[pos] = False
+            if cand.any():
+                ab = np.where(cand, np.maximum(room, 0.0) / np.where(cand, rate, 1.0), np.inf)
+                j = np.unravel_index(int(np.argmin(ab)), ab.shape)
+                if ab[j] < alpha and (best is None or ab[j] < best[0]):
+                    best = (float(ab[j]), mask, j)
+    return best
+
+
+def _drop_dependent(K: _KKT, y: np.ndarray, act: _Active, tol: float = 1e-8) -> int:
+    """Release working-set inequality rows that are linearly dependent on the rows before them (LICQ fails
+    at a degenerate vertex, e.g. both cone sides and the normal-force bound at a zero contact force, and the
+    KKT matrix is then singular).  Order: every equality row first, then the working-set inequalities by
+    decreasing multiplier, so the rows that carry the multipliers are kept; a column of the unpivoted QR
+    of ``A^T`` in that order whose diagonal falls below ``tol`` times the largest is dependent.  Released
+    rows are remembered in ``act.dependent`` so that the ratio test does not add them straight back."""
+    import scipy.linalg as sl
+
+    kinds = np.empty(K.m, object)
+    where = [None] * K.m
+    for p, kind, s in K.blocks:
+        kinds[s] = kind
+        for j in range(s.start, s.stop):
+            where[j] = (p, kind, j - s.start)
+    isin = np.isin(kinds, ["h", "ub", "lb", "Tb"])
+    if not isin.any():
+        return 0
+    ineq = np.nonzero(isin)[0]
+    order = np.concatenate([np.nonzero(~isin)[0], ineq[np.argsort(-y[ineq], kind="stable")]])
+    R = sl.qr(K.A[order].toarray().T, mode="r", overwrite_a=True, check_finite=False)[0]
+    dg = np.zeros(order.size)  # (beyond n columns every row is dependent)
+    dg[: min(R.shape)] = np.abs(np.diag(R))
+    dep = [j for j in order[dg < tol * dg.max()] if isin[j]]
+    release = []  # (positions first: the working-set masks are indexed in their current order)
+    for j in dep:
+        p, kind, r = where[j]
+        if kind in ("h", "ub", "lb"):
+            mask = {"h": act.h, "ub": act.ub, "lb": act.lb}[kind][p]
+            pos = tuple(np.argwhere(mask)[r])
+            release.append((mask, pos))
+            act.dependent.add((p, kind, pos))
+        else:
+            act.T[p] = 0
+    for mask, pos in release:
+        mask[pos] = False
+    # (the released rows are dependent, so they still hold where the kept ones do, to first order)
+    return len(dep)
+
+
+def _carry_duals(K_old: _KKT, y_old: np.ndarray, K: _KKT) -> np.ndarray:
+    """The previous working set's multipliers on the rows the new one shares with it, zero on new rows
+    (the active-set method's update; a least-squares estimate at every change cost 0.27 s each)."""
+    old = dict(zip(K_old.keys, y_old, strict=True))
+    return np.array([old.get(k, 0.0) for k in K.keys])
+
+
 def _block_durations(problem: Problem, K: _KKT, dz: np.ndarray, act: _Active, tol: float) -> int:
     """Fix every free duration that the full step would move past its bound (the active-set QP's ratio
-    test, taken at the full step) at that bound; returns how many.  (Done for the model rows and the
-    control bounds too, it adds hundreds of rows at the first, long steps: measured, no convergence.)"""
+    test, taken at the full step) at that bound; returns how many.  (Model rows and control bounds join one
+    at a time, by :func:`_ratio_test`: this full-step rule added hundreds of them at the first, long
+    steps and converged nowhere, measured.)"""
     added = 0
     for i, ph in enumerate(problem.phases):
         if ph.free and not act.T[i]:
