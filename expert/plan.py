@@ -121,6 +121,28 @@ def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]
     return out
 
 
+def ftcddp_options(max_iterations: int = 1000, **changes):
+    """The FT-CDDP settings ``plan()`` uses on the Table I OCPs (``changes`` override single fields)."""
+    from .solver import SolverOptions
+
+    opts = dict(
+        max_iterations=max_iterations,
+        hessian="gauss_newton",
+        mu0=1e-2,
+        # per-row Powell penalties, near-active rows in the model, an outer step at least every 50
+        # inner steps: what measured best on these OCPs (benchmarks/results/plan_tasks.txt)
+        al_schedule="powell",
+        active_margin=1.0,
+        max_inner_iterations=50,
+        outer_reset_reg=True,
+        # Newton-KKT polish of a nearly feasible end point (catch-high, grasp-high and catch-exp converge
+        # through it; README "Planning"), also tried first on a warm start (polish_warm)
+        polish=True,
+    )
+    opts.update(changes)
+    return SolverOptions(**opts)
+
+
 def plan(
     task: TaskSpec | str,
     solver: str = "ftcddp",
@@ -145,23 +167,10 @@ def plan(
         solver_infeasible = "Infeasible" in r.status
         it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, r.status
     elif solver == "ftcddp":
-        from .solver import FTCDDP, SolverOptions, SolverStatus
+        from .solver import FTCDDP, SolverStatus
 
         prob = to_solver_problem(ocp, durations=Ts)
-        opts = SolverOptions(
-            max_iterations=max_iterations or 1000,
-            hessian="gauss_newton",
-            mu0=1e-2,
-            # per-row Powell penalties, near-active rows in the model, an outer step at least every 50
-            # inner steps: what measured best on these OCPs (benchmarks/results/plan_tasks.txt)
-            al_schedule="powell",
-            active_margin=1.0,
-            max_inner_iterations=50,
-            outer_reset_reg=True,
-            # Newton-KKT polish of a nearly feasible end point on its active set (grasp-high converges
-            # through it; the other tasks' end points are not near a KKT point: README "Planning")
-            polish=True,
-        )
+        opts = ftcddp_options(max_iterations or 1000)
         r = FTCDDP(opts).solve(prob, init=(Xs, Us))
         xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)
         ok = r.status == SolverStatus.CONVERGED

@@ -8,9 +8,48 @@ import pytest
 from dyngrasp_env.tasks import get_task
 from expert.ocp import build_ocp, initial_guess, solve_ipopt, to_solver_problem
 from expert.plan import plan
-from expert.solver import CasadiActionModel, Phase, Problem, transcribe_ipopt
+from expert.solver import FTCDDP, CasadiActionModel, Phase, Problem, SolverOptions, transcribe_ipopt
 from expert.solver.forward import Multipliers
 from expert.solver.polish import newton_polish
+
+
+def _twin_bound_problem(N: int = 20) -> Problem:
+    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
+    model = CasadiActionModel(
+        x,
+        u,
+        dt,
+        x_next=ca.vertcat(x[0] + dt * x[1], x[1] + dt * u[0]),
+        running_cost=dt * 0.5 * ((u[0] - 3.0) ** 2 + x[1] ** 2),
+        ineq=ca.vertcat(u[0] - 1.0, 2.0 * u[0] - 2.0),
+        terminal_cost=10.0 * (x[0] - 0.3) ** 2,
+        name="twin_bound",
+    )
+    return Problem([0.0, 0.0], [Phase(model, n_knots=N, duration=1.0, t_min=0.5, t_max=2.0)])
+
+
+def test_warm_start_goes_through_the_polish_first():
+    """A converged result shifted one knot (receding horizon) is re-solved by the Newton-KKT polish alone
+    (no AL iteration), to the optimum IPOPT finds from the same guess and to the one the AL loop finds
+    with ``polish_warm=False``; the result carries feedback gains of the polished point."""
+    prob = _twin_bound_problem()
+    opts = SolverOptions(polish=True, tol_feasibility=1e-8, tol_stationarity=1e-8)
+    res = FTCDDP(opts).solve(prob)
+    assert res.converged, res.message
+    x0 = res.xs[0][1] + np.array([1e-3, 0.0])
+    init = res.shifted(1, mode="time")
+    warm = FTCDDP(opts).solve(prob.with_x0(x0), init=init)
+    assert warm.converged, warm.message
+    assert warm.iterations == 0 and warm.message.startswith("warm start: Newton-KKT polish")
+    al = FTCDDP(SolverOptions(polish=True, polish_warm=False, tol_feasibility=1e-8, tol_stationarity=1e-8))
+    ref_al = al.solve(prob.with_x0(x0), init=init)
+    assert ref_al.converged and ref_al.iterations > 0
+    ref = transcribe_ipopt(prob.with_x0(x0)).solve(init.xs, init.us, init.durations)
+    assert ref.success
+    assert warm.cost == pytest.approx(ref.cost, rel=1e-7)
+    assert warm.cost == pytest.approx(ref_al.cost, rel=1e-7)
+    np.testing.assert_allclose(warm.durations, ref.durations, atol=1e-6)
+    assert np.isfinite(warm.K[0]).all() and np.abs(warm.K[0]).max() > 0
 
 
 def test_ratio_test_and_dependent_rows_on_a_degenerate_bound():

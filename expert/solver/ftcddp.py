@@ -174,6 +174,11 @@ class SolverOptions:
     polish: bool = False
     polish_feasibility: float = 1e-5
     polish_max_iterations: int = 300
+    # warm start (init a SolverResult, e.g. res.shifted(1)) with polish on: the polish is tried first, from
+    # the warm start's states, controls, durations and multipliers (an SQP warm start); the AL loop runs
+    # only if it fails.  Measured on catch-exp: 11-17 Newton steps, 0.9-1.4 s, where the AL loop's warm
+    # re-solve took 1000 iterations, 8-46 s, and converged in 1 of 3 cases (README "Planning")
+    polish_warm: bool = True
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -330,6 +335,39 @@ class FTCDDP:
         return phase.nb if self.options.control_bounds == "al" else 0
 
     # ------------------------------------------------------------------ initial guess
+    def _polish_warm(self, problem: Problem, init: SolverResult, T: np.ndarray, mult, mus, reg: float):
+        """The Newton-KKT polish from a warm start; ``(traj, mult, bw, kkt, note)`` if it converges."""
+        from .polish import newton_polish
+
+        o = self.options
+        pr = newton_polish(
+            problem,
+            [np.asarray(x, float) for x in init.xs],
+            [np.asarray(u, float) for u in init.us],
+            T,
+            mult,
+            tol_feasibility=o.tol_feasibility,
+            tol_stationarity=o.tol_stationarity,
+            max_iterations=o.polish_max_iterations,
+            max_active_changes=o.polish_max_iterations,
+            verbose=o.verbose,
+        )
+        if not pr.converged:
+            return None
+        # feedback gains of a Gauss-Newton backward pass at the polished point, multipliers the polish's;
+        # regularised as the loop would until every Q_uu is positive definite
+        r, bw = max(reg, o.reg_min), None
+        while bw is None and r <= o.reg_max:
+            bw = self._backward(problem, pr.traj, pr.mult, mus, r, False, None)
+            r = max(r * o.reg_factor, o.reg_bump)
+        if bw is None:
+            return None
+        note = (
+            f"Newton-KKT polish: {pr.message} ({pr.iterations} Newton steps, {pr.active_changes} "
+            f"active-set changes, feasibility {pr.feasibility:.1e}, KKT {pr.stationarity:.1e})"
+        )
+        return pr.traj, pr.mult, _Backward.with_multipliers(bw, pr.mult), pr.stationarity, note
+
     def _initial(self, problem: Problem, init):
         phases = problem.phases
         T = problem.durations()
@@ -872,7 +910,13 @@ class FTCDDP:
         alpha = 0.0
         it = 0
         kkt = np.inf
-        while True:
+        warm = None
+        if o.polish and o.polish_warm and constrained and isinstance(init, SolverResult):
+            warm = self._polish_warm(problem, init, traj.T, mult, mus, reg)
+            if warm is not None:
+                traj, mult, bw, kkt, note = warm
+                status, message = SolverStatus.CONVERGED, f"warm start: {note}"
+        while warm is None:
             # backward pass with increasing regularisation until every Q_uu is positive definite
             # (full DDP falls back to its Gauss-Newton part for this iteration when the second-order
             # terms make some Q_uu indefinite; recorded in the history as second_order=False)
