@@ -170,14 +170,15 @@ class SolverOptions:
     # multiple-shooting transcription on the identified active set; its KKT point (stationarity checked
     # again by the solver's adjoint) replaces the AL iterate and the status becomes CONVERGED, otherwise
     # the AL iterate is returned and the message says why the polish failed; polish_max_iterations bounds
-    # its Newton steps and its working-set changes each (catch-high takes 146 steps, 50 changes)
+    # its Newton steps and its working-set changes each (catch-high takes 146 steps, 67 changes)
     polish: bool = False
     polish_feasibility: float = 1e-5
     polish_max_iterations: int = 300
     # warm start (init a SolverResult, e.g. res.shifted(1)) with polish on: the polish is tried first, from
     # the warm start's states, controls, durations and multipliers (an SQP warm start); the AL loop runs
-    # only if it fails.  Measured on catch-exp: 11-17 Newton steps, 0.9-1.4 s, where the AL loop's warm
-    # re-solve took 1000 iterations, 8-46 s, and converged in 1 of 3 cases (README "Planning")
+    # only if it fails.  Measured (benchmarks/plan_warm_resolve.py): catch-high, grasp-high, catch-exp
+    # re-solves one knot later in 3-17 Newton steps, 0.4-0.7 s; the AL loop's took 5-46 s, 181-1000
+    # iterations, and did not converge on catch-exp (README "Planning")
     polish_warm: bool = True
     verbose: bool = False
 
@@ -335,16 +336,19 @@ class FTCDDP:
         return phase.nb if self.options.control_bounds == "al" else 0
 
     # ------------------------------------------------------------------ initial guess
-    def _polish_warm(self, problem: Problem, init: SolverResult, T: np.ndarray, mult, mus, reg: float):
-        """The Newton-KKT polish from a warm start; ``(traj, mult, bw, kkt, note)`` if it converges."""
+    def _polish(self, problem: Problem, X, U, T, mult, mus, reg: float):
+        """The Newton-KKT polish (:mod:`.polish`) from ``(X, U, T, mult)``: ``(result, bw, note)``, ``bw``
+        a Gauss-Newton backward pass at the polished point for its feedback gains (regularised as the loop
+        would until every Q_uu is positive definite; ``None`` if the polish failed or no pass succeeds),
+        reporting the polish's multipliers."""
         from .polish import newton_polish
 
         o = self.options
         pr = newton_polish(
             problem,
-            [np.asarray(x, float) for x in init.xs],
-            [np.asarray(u, float) for u in init.us],
-            T,
+            [np.asarray(x, float) for x in X],
+            [np.asarray(u, float) for u in U],
+            np.asarray(T, float),
             mult,
             tol_feasibility=o.tol_feasibility,
             tol_stationarity=o.tol_stationarity,
@@ -352,21 +356,15 @@ class FTCDDP:
             max_active_changes=o.polish_max_iterations,
             verbose=o.verbose,
         )
-        if not pr.converged:
-            return None
-        # feedback gains of a Gauss-Newton backward pass at the polished point, multipliers the polish's;
-        # regularised as the loop would until every Q_uu is positive definite
-        r, bw = max(reg, o.reg_min), None
-        while bw is None and r <= o.reg_max:
-            bw = self._backward(problem, pr.traj, pr.mult, mus, r, False, None)
-            r = max(r * o.reg_factor, o.reg_bump)
-        if bw is None:
-            return None
         note = (
             f"Newton-KKT polish: {pr.message} ({pr.iterations} Newton steps, {pr.active_changes} "
             f"active-set changes, feasibility {pr.feasibility:.1e}, KKT {pr.stationarity:.1e})"
         )
-        return pr.traj, pr.mult, _Backward.with_multipliers(bw, pr.mult), pr.stationarity, note
+        bw, r = None, max(reg, o.reg_min)
+        while pr.converged and bw is None and r <= o.reg_max:
+            bw = self._backward(problem, pr.traj, pr.mult, mus, r, False, None)
+            r = max(r * o.reg_factor, o.reg_bump)
+        return pr, (_Backward.with_multipliers(bw, pr.mult) if bw is not None else None), note
 
     def _initial(self, problem: Problem, init):
         phases = problem.phases
@@ -910,13 +908,13 @@ class FTCDDP:
         alpha = 0.0
         it = 0
         kkt = np.inf
-        warm = None
+        warm = False  # a warm start solved by the polish alone (SolverOptions.polish_warm)
         if o.polish and o.polish_warm and constrained and isinstance(init, SolverResult):
-            warm = self._polish_warm(problem, init, traj.T, mult, mus, reg)
-            if warm is not None:
-                traj, mult, bw, kkt, note = warm
+            pr, bw_p, note = self._polish(problem, init.xs, init.us, traj.T, mult, mus, reg)
+            if pr.converged and bw_p is not None:
+                warm, traj, mult, bw, kkt = True, pr.traj, pr.mult, bw_p, pr.stationarity
                 status, message = SolverStatus.CONVERGED, f"warm start: {note}"
-        while warm is None:
+        while not warm:
             # backward pass with increasing regularisation until every Q_uu is positive definite
             # (full DDP falls back to its Gauss-Newton part for this iteration when the second-order
             # terms make some Q_uu indefinite; recorded in the history as second_order=False)
@@ -1171,32 +1169,13 @@ class FTCDDP:
             and constrained
             and max(eq_v, in_v) <= o.polish_feasibility
         ):
-            from .polish import newton_polish
-
             base = bw.lam_hat if bw is not None else mult
-            pr = newton_polish(
-                problem,
-                traj.X,
-                traj.U,
-                traj.T,
-                base,
-                tol_feasibility=o.tol_feasibility,
-                tol_stationarity=o.tol_stationarity,
-                max_iterations=o.polish_max_iterations,
-                max_active_changes=o.polish_max_iterations,
-                verbose=o.verbose,
-            )
-            note = (
-                f"Newton-KKT polish: {pr.message} ({pr.iterations} Newton steps, {pr.active_changes} "
-                f"active-set changes, feasibility {pr.feasibility:.1e}, KKT {pr.stationarity:.1e})"
-            )
+            pr, bw_p, note = self._polish(problem, traj.X, traj.U, traj.T, base, mus, reg)
             if pr.converged:
                 status, message = SolverStatus.CONVERGED, f"after {message}: {note}"
                 traj, kkt, mult = pr.traj, pr.stationarity, pr.mult
-                # the feedback gains of a Gauss-Newton backward pass at the polished point (the AL's if
-                # that pass finds some Q_uu indefinite); the multipliers are the polish's
-                bw_p = self._backward(problem, traj, mult, mus, max(reg, o.reg_min), False, None)
-                bw = _Backward.with_multipliers(bw_p or bw, mult)
+                # gains of the polished point (the AL's, with the polish's multipliers, if no pass succeeds)
+                bw = bw_p or (_Backward.with_multipliers(bw, mult) if bw is not None else None)
                 eq_v, in_v = violations(traj)
             else:
                 message = f"{message}; {note}"
