@@ -29,7 +29,7 @@ def main() -> None:
             {
                 "task": name,
                 "ipopt": _pick(ri, "violated_constraint"),
-                "ftcddp": _pick(rd, "message"),
+                "ftcddp": _pick(rd, "message", "polish_newton_steps"),
                 "cost_rel_diff": (rd.cost - ri.cost) / abs(ri.cost)
                 if ri.status == rd.status == "converged"
                 else None,
@@ -45,8 +45,8 @@ def main() -> None:
         )
     print()
     print(
-        "| task | IPOPT status | it | time (s) | cost | FT-CDDP status | it | time (s) | cost | max viol "
-        "| time ratio |"
+        "| task | IPOPT status | it | time (s) | cost | FT-CDDP status | AL it + Newton | time (s) | cost "
+        "| max viol | time ratio |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -54,7 +54,8 @@ def main() -> None:
         print(
             f"| {r['task']} | {i['status']} | {i['iterations']} | {i['solve_time_s']:.2f} "
             f"| {i['cost']:.4f} | "
-            f"{d['status']} | {d['iterations']} | {d['solve_time_s']:.2f} | {d['cost']:.4f} | "
+            f"{d['status']} | {d['iterations']} + {d['polish_newton_steps'] or 0} | {d['solve_time_s']:.2f} "
+            f"| {d['cost']:.4f} | "
             f"{max(d['max_eq_violation'], d['max_ineq_violation']):.1e} "
             f"| {r['time_ratio_ftcddp_over_ipopt']:.1f} |"
         )
@@ -68,7 +69,7 @@ _SUMMARY_KEYS = ("status", "iterations", "cost", "solve_time_s", "phase_end_time
 def _pick(res, *extra: str) -> dict:
     """The summary fields of a plan result (and ``extra`` ones) from its JSON form."""
     js = res.to_json()
-    return {k: js[k] for k in (*_SUMMARY_KEYS, *extra)}
+    return {k: js.get(k) for k in (*_SUMMARY_KEYS, *extra)}
 
 
 def _finite(obj):

@@ -178,6 +178,7 @@ def plan(
         # AL, not a proof: it is reported as not_converged; proven infeasibility comes from the check above
         solver_infeasible = False
         it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, f"{r.status}: {r.message}"
+        newton_steps = r.polish_iterations
     else:
         raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")
     report = constraint_report(ocp, xs, us, T)
@@ -209,6 +210,9 @@ def plan(
         status, violated = "not_converged", f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
     cum = np.cumsum(T)
     extras = {}
+    if solver == "ftcddp":
+        # Newton steps of the polish after the AL loop's `iterations` (README "Planning")
+        extras["polish_newton_steps"] = int(newton_steps)
     if status == "converged":
         extras["post_impact_object_spin"] = round(float(xs[1][0, 11]), 4)
         extras["landing_spin"] = round(float(xs[1][-1, 11]), 4)

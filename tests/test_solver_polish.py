@@ -125,7 +125,7 @@ def test_ftcddp_cold_start_converges_through_the_polish(task):
     rd = plan(task, solver="ftcddp")
     ri = plan(task, solver="ipopt")
     assert rd.status == "converged", rd.message
-    assert "Newton-KKT polish" in rd.message
+    assert "Newton-KKT polish" in rd.message and rd.extras["polish_newton_steps"] > 0
     # plan's own constraint report (dynamics defects, linkage, cones, bounds, terminal rows)
     assert max(rd.max_eq_violation, rd.max_ineq_violation) <= 1e-9
     np.testing.assert_allclose(rd.phase_end_times, ri.phase_end_times, atol=1e-6)

@@ -909,8 +909,10 @@ class FTCDDP:
         it = 0
         kkt = np.inf
         warm = False  # a warm start solved by the polish alone (SolverOptions.polish_warm)
+        polish_its = 0
         if o.polish and o.polish_warm and constrained and isinstance(init, SolverResult):
             pr, bw_p, note = self._polish(problem, init.xs, init.us, traj.T, mult, mus, reg)
+            polish_its = pr.iterations
             if pr.converged and bw_p is not None:
                 warm, traj, mult, bw, kkt = True, pr.traj, pr.mult, bw_p, pr.stationarity
                 status, message = SolverStatus.CONVERGED, f"warm start: {note}"
@@ -1171,6 +1173,7 @@ class FTCDDP:
         ):
             base = bw.lam_hat if bw is not None else mult
             pr, bw_p, note = self._polish(problem, traj.X, traj.U, traj.T, base, mus, reg)
+            polish_its += pr.iterations
             if pr.converged:
                 status, message = SolverStatus.CONVERGED, f"after {message}: {note}"
                 traj, kkt, mult = pr.traj, pr.stationarity, pr.mult
@@ -1202,6 +1205,7 @@ class FTCDDP:
                 solve_time_s=time.perf_counter() - t0,
                 penalty=mu,
                 history=history,
+                polish_iterations=polish_its,
             )
             if n
             else None

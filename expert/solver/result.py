@@ -65,6 +65,7 @@ class SolverResult:
     penalty: float
     history: list[IterationRecord] = field(default_factory=list)
     duration_gains: list[np.ndarray] = field(default_factory=list)
+    polish_iterations: int = 0  # Newton steps of the Newton-KKT polish (SolverOptions.polish), if it ran
 
     @property
     def converged(self) -> bool:
