@@ -131,3 +131,16 @@ def test_ftcddp_cold_start_converges_through_the_polish(task):
     np.testing.assert_allclose(rd.phase_end_times, ri.phase_end_times, atol=1e-6)
     assert rd.cost == pytest.approx(ri.cost, rel=1e-5)
     assert rd.cost >= ri.cost - 1e-9  # exactly feasible cannot beat the relaxed optimum
+
+
+def test_polish_starts_from_the_last_nearly_feasible_iterate_when_the_al_drifts_away():
+    """catch-exp with 1100 AL iterations: the AL's violation climbs back from 4e-7 (iteration ~1000) to
+    7e-5 at its end, above polish_feasibility; the polish then starts from the last AL iterate within it
+    and still reaches IPOPT's optimum."""
+    rd = plan("catch-exp", solver="ftcddp", max_iterations=1100)
+    ri = plan("catch-exp", solver="ipopt")
+    assert rd.status == "converged", rd.message
+    assert "Newton-KKT polish (from iteration" in rd.message
+    assert max(rd.max_eq_violation, rd.max_ineq_violation) <= 1e-9
+    np.testing.assert_allclose(rd.phase_end_times, ri.phase_end_times, atol=1e-6)
+    assert rd.cost == pytest.approx(ri.cost, rel=1e-6)

@@ -169,17 +169,21 @@ class SolverOptions:
     # converging at a violation <= polish_feasibility, Newton's method on the KKT conditions of the
     # multiple-shooting transcription on the identified active set; its KKT point (stationarity checked
     # again by the solver's adjoint) replaces the AL iterate and the status becomes CONVERGED, otherwise
-    # the AL iterate is returned and the message says why the polish failed; polish_max_iterations bounds
-    # its Newton steps and its working-set changes each (catch-high takes 146 steps, 67 changes)
+    # the AL iterate is returned and the message says why the polish failed; it starts from the end point
+    # or, if that is not within polish_feasibility, from the last AL iterate that was; polish_max_iterations
+    # bounds its Newton steps and its working-set changes each (catch-high from the AL's iteration 1000:
+    # 146 steps, 67 changes; from 900: 497 steps)
     polish: bool = False
     polish_feasibility: float = 1e-5
-    polish_max_iterations: int = 300
+    polish_max_iterations: int = 600
     # warm start (init a SolverResult, e.g. res.shifted(1)) with polish on: the polish is tried first, from
     # the warm start's states, controls, durations and multipliers (an SQP warm start); the AL loop runs
     # only if it fails.  Measured (benchmarks/plan_warm_resolve.py): catch-high, grasp-high, catch-exp
     # re-solves one knot later in 3-17 Newton steps, 0.4-0.7 s; the AL loop's took 5-46 s, 181-1000
-    # iterations, and did not converge on catch-exp (README "Planning")
+    # iterations, and did not converge on catch-exp (README "Planning"); polish_warm_max_iterations bounds
+    # that attempt (a re-solve that needs more is left to the AL loop)
     polish_warm: bool = True
+    polish_warm_max_iterations: int = 50
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -336,7 +340,7 @@ class FTCDDP:
         return phase.nb if self.options.control_bounds == "al" else 0
 
     # ------------------------------------------------------------------ initial guess
-    def _polish(self, problem: Problem, X, U, T, mult, mus, reg: float):
+    def _polish(self, problem: Problem, X, U, T, mult, mus, reg: float, max_iterations: int | None = None):
         """The Newton-KKT polish (:mod:`.polish`) from ``(X, U, T, mult)``: ``(result, bw, note)``, ``bw``
         a Gauss-Newton backward pass at the polished point for its feedback gains (regularised as the loop
         would until every Q_uu is positive definite; ``None`` if the polish failed or no pass succeeds),
@@ -352,8 +356,8 @@ class FTCDDP:
             mult,
             tol_feasibility=o.tol_feasibility,
             tol_stationarity=o.tol_stationarity,
-            max_iterations=o.polish_max_iterations,
-            max_active_changes=o.polish_max_iterations,
+            max_iterations=max_iterations or o.polish_max_iterations,
+            max_active_changes=max_iterations or o.polish_max_iterations,
             verbose=o.verbose,
         )
         note = (
@@ -910,8 +914,11 @@ class FTCDDP:
         kkt = np.inf
         warm = False  # a warm start solved by the polish alone (SolverOptions.polish_warm)
         polish_its = 0
+        last_near = None  # (traj, lam_hat, it) of the last iterate within polish_feasibility (polish start)
         if o.polish and o.polish_warm and constrained and isinstance(init, SolverResult):
-            pr, bw_p, note = self._polish(problem, init.xs, init.us, traj.T, mult, mus, reg)
+            pr, bw_p, note = self._polish(
+                problem, init.xs, init.us, traj.T, mult, mus, reg, o.polish_warm_max_iterations
+            )
             polish_its = pr.iterations
             if pr.converged and bw_p is not None:
                 warm, traj, mult, bw, kkt = True, pr.traj, pr.mult, bw_p, pr.stationarity
@@ -937,6 +944,8 @@ class FTCDDP:
                 break
             eq_v, in_v = violations(traj)
             feas = max(eq_v, in_v)
+            if o.polish and feas <= o.polish_feasibility:
+                last_near = (traj, bw.lam_hat, it)  # (iterates are never modified in place)
             comp = complementarity(traj, bw.lam_hat.ineq)
             kkt = max(bw.grad_max, comp)
             J = traj.cost()
@@ -1165,14 +1174,15 @@ class FTCDDP:
                 # without the bump, INFEASIBLE at 1/mu = 1e9 with it)
                 reg = min(max(reg * o.reg_factor, o.reg_bump), o.reg_max)
         eq_v, in_v = violations(traj)
-        if (
-            o.polish
-            and status != SolverStatus.CONVERGED
-            and constrained
-            and max(eq_v, in_v) <= o.polish_feasibility
-        ):
-            base = bw.lam_hat if bw is not None else mult
-            pr, bw_p, note = self._polish(problem, traj.X, traj.U, traj.T, base, mus, reg)
+        if o.polish and status != SolverStatus.CONVERGED and constrained and last_near is not None:
+            # from the end point if it is within polish_feasibility, else from the last iterate that was
+            # (catch-exp: the AL drifts from 4e-7 back to 4e-5 violation between iterations 1000 and 1200)
+            start, base, where = traj, bw.lam_hat if bw is not None else mult, ""
+            if max(eq_v, in_v) > o.polish_feasibility:
+                start, base, k = last_near
+                where = f" (from iteration {k})"
+            pr, bw_p, note = self._polish(problem, start.X, start.U, start.T, base, mus, reg)
+            note = note.replace("Newton-KKT polish:", f"Newton-KKT polish{where}:", 1)
             polish_its += pr.iterations
             if pr.converged:
                 status, message = SolverStatus.CONVERGED, f"after {message}: {note}"
