@@ -172,15 +172,15 @@ class SolverOptions:
     # the AL iterate is returned and the message says why the polish failed; it starts from the end point
     # or, if that is not within polish_feasibility, from the last AL iterate that was; polish_max_iterations
     # bounds its Newton steps and its working-set changes each (catch-high from the AL's iteration 1000:
-    # 146 steps, 67 changes; from 900: 497 steps)
+    # 122 steps, 67 changes; from 900: 190 steps)
     polish: bool = False
     polish_feasibility: float = 1e-5
     polish_max_iterations: int = 600
     # warm start (init a SolverResult, e.g. res.shifted(1)) with polish on: the polish is tried first, from
     # the warm start's states, controls, durations and multipliers (an SQP warm start); the AL loop runs
     # only if it fails.  Measured (benchmarks/plan_warm_resolve.py): catch-high, grasp-high, catch-exp
-    # re-solves one knot later in 3-17 Newton steps, 0.4-0.7 s; the AL loop's took 5-46 s, 181-1000
-    # iterations, and did not converge on catch-exp (README "Planning"); polish_warm_max_iterations bounds
+    # re-solves one knot later in 0.4-1.5 s (median 0.4-0.55 s); the AL loop's took 6-46 s and stalled on
+    # one of the three tasks in each of two runs (README "Planning"); polish_warm_max_iterations bounds
     # that attempt (a re-solve that needs more is left to the AL loop)
     polish_warm: bool = True
     polish_warm_max_iterations: int = 50

@@ -284,6 +284,7 @@ def newton_polish(
     lam_tol: float = 1e-8,
     delta_max: float = 1e-14,
     exact: bool = True,
+    nonmonotone_memory: int = 10,
     verbose: bool = False,
 ) -> PolishResult:
     """Newton's method on the KKT conditions of the problem on an active set that it corrects.
@@ -294,6 +295,9 @@ def newton_polish(
     ``tol_feasibility`` * 1e-2, the Lagrangian gradient is below ``tol_stationarity`` (measured again by
     the solver's adjoint on the single-shooting reduction), active multipliers are >= -tol_stationarity and
     inactive rows hold.  Box-mode control bounds (clipped) are the only bounds the adjoint projects.
+    The line search is non-monotone (Grippo, Lampariello & Lucidi 1986): a step is accepted if it lowers
+    the KKT residual below the largest of the last ``nonmonotone_memory`` iterates' (1: monotone;
+    measured on catch-high from AL iteration 900, 497 Newton steps with 1, 190 with 10).
     """
     lay = _Layout(problem)
     T = np.asarray(T, float).copy()
@@ -320,6 +324,7 @@ def newton_polish(
     K_next = None  # the accepted trial's KKT data: the next iterate's, not built twice
     carry = None  # (K, y) of the previous working set: its multipliers start the new one
     added = True  # rows joined the working set since the last dependency check (a release cannot add one)
+    recent: list[float] = []  # KKT residuals of the last iterates (non-monotone line search)
     while it < max_iterations:
         K = K_next if K_next is not None else _KKT(problem, lay, w, T, act, y, exact and y is not None)
         K_next = None
@@ -337,6 +342,8 @@ def newton_polish(
             carry = None
         r_d, r_p = K.residual(y)
         res0 = float(np.linalg.norm(r_d) ** 2 + np.linalg.norm(r_p) ** 2)
+        recent = (recent + [res0])[-max(1, nonmonotone_memory) :]
+        res_ref = max(recent)
         if verbose:
             print(f"polish it {it:2d} |c|={np.abs(r_p).max():.2e} |dL|={np.abs(r_d).max():.2e} rows={K.m}")
         if np.abs(r_p).max() <= 1e-2 * tol_feasibility and np.abs(r_d).max() <= 1e-2 * tol_stationarity:
@@ -407,7 +414,7 @@ def newton_polish(
                 res = float(np.linalg.norm(rd) ** 2 + np.linalg.norm(rp) ** 2)
             except (FloatingPointError, ValueError):
                 res = np.inf
-            if np.isfinite(res) and res < (1 - 2e-4 * alpha) * res0:
+            if np.isfinite(res) and res < (1 - 2e-4 * alpha) * res_ref:
                 accepted = True
                 break
             alpha *= 0.5
