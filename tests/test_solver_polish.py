@@ -13,7 +13,9 @@ from expert.solver.forward import Multipliers
 from expert.solver.polish import newton_polish
 
 
-def _twin_bound_problem(N: int = 20) -> Problem:
+def _twin_bound_problem(N: int = 20, free_time: bool = True) -> Problem:
+    """A double integrator that wants u = 3 under the same bound written twice, ``u <= 1`` and
+    ``2u <= 2``; ``free_time``: a terminal cost on the position and a free duration in [0.5, 2]."""
     x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
     model = CasadiActionModel(
         x,
@@ -22,10 +24,11 @@ def _twin_bound_problem(N: int = 20) -> Problem:
         x_next=ca.vertcat(x[0] + dt * x[1], x[1] + dt * u[0]),
         running_cost=dt * 0.5 * ((u[0] - 3.0) ** 2 + x[1] ** 2),
         ineq=ca.vertcat(u[0] - 1.0, 2.0 * u[0] - 2.0),
-        terminal_cost=10.0 * (x[0] - 0.3) ** 2,
+        terminal_cost=10.0 * (x[0] - 0.3) ** 2 if free_time else None,
         name="twin_bound",
     )
-    return Problem([0.0, 0.0], [Phase(model, n_knots=N, duration=1.0, t_min=0.5, t_max=2.0)])
+    bounds = {"t_min": 0.5, "t_max": 2.0} if free_time else {}
+    return Problem([0.0, 0.0], [Phase(model, n_knots=N, duration=1.0, **bounds)])
 
 
 def test_warm_start_goes_through_the_polish_first():
@@ -59,18 +62,8 @@ def test_ratio_test_and_dependent_rows_on_a_degenerate_bound():
     everywhere), signed multipliers that satisfy the adjoint's stationarity.  (The polish before the ratio
     test and the dependent-row release passes this too -- exact twins are solvable with its 1e-14 dual
     block; the Table I tests below are the ones it fails.)"""
-    x, u, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("dt")
-    model = CasadiActionModel(
-        x,
-        u,
-        dt,
-        x_next=ca.vertcat(x[0] + dt * x[1], x[1] + dt * u[0]),
-        running_cost=dt * 0.5 * ((u[0] - 3.0) ** 2 + x[1] ** 2),
-        ineq=ca.vertcat(u[0] - 1.0, 2.0 * u[0] - 2.0),
-        name="twin_bound",
-    )
     N = 20
-    prob = Problem([0.0, 0.0], [Phase(model, n_knots=N, duration=1.0)])
+    prob = _twin_bound_problem(N, free_time=False)
     X, U = [np.zeros((N + 1, 2))], [np.zeros((N, 1))]
     mult = Multipliers([np.zeros((N, 0))], [np.zeros((N, 2))], [np.zeros(0)])
     p = newton_polish(prob, X, U, np.array([1.0]), mult)
