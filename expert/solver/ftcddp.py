@@ -70,6 +70,7 @@ from .forward import (
     rollout,
     violations,
 )
+from .polish import MAX_NEWTON_STEPS
 from .problem import Problem
 from .result import IterationRecord, SolverResult, SolverStatus
 
@@ -175,7 +176,7 @@ class SolverOptions:
     # 122 steps, 67 changes; from 900: 190 steps)
     polish: bool = False
     polish_feasibility: float = 1e-5
-    polish_max_iterations: int = 600
+    polish_max_iterations: int = MAX_NEWTON_STEPS
     # warm start (init a SolverResult, e.g. res.shifted(1)) with polish on: the polish is tried first, from
     # the warm start's states, controls, durations and multipliers (an SQP warm start); the AL loop runs
     # only if it fails.  Measured (benchmarks/plan_warm_resolve.py): catch-high, grasp-high, catch-exp

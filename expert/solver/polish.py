@@ -32,6 +32,10 @@ import scipy.sparse.linalg as spla
 from .forward import Multipliers, Trajectory, gapped_trajectory, lagrangian_gradient, violations
 from .problem import Problem
 
+MAX_NEWTON_STEPS = 600
+"""Default cap on Newton steps and on working-set changes (``SolverOptions.polish_max_iterations`` too):
+catch-high from AL iteration 900 needs 497 steps with a monotone line search (README "Planning")."""
+
 
 @dataclass
 class PolishResult:
@@ -278,8 +282,8 @@ def newton_polish(
     *,
     tol_feasibility: float = 1e-6,
     tol_stationarity: float = 1e-6,
-    max_iterations: int = 300,
-    max_active_changes: int = 300,
+    max_iterations: int = MAX_NEWTON_STEPS,
+    max_active_changes: int = MAX_NEWTON_STEPS,
     active_tol: float = 1e-8,
     lam_tol: float = 1e-8,
     delta_max: float = 1e-14,
