@@ -137,3 +137,44 @@ def test_polish_starts_from_the_last_nearly_feasible_iterate_when_the_al_drifts_
     assert max(rd.max_eq_violation, rd.max_ineq_violation) <= 1e-9
     np.testing.assert_allclose(rd.phase_end_times, ri.phase_end_times, atol=1e-6)
     assert rd.cost == pytest.approx(ri.cost, rel=1e-6)
+
+
+def test_condensed_dependency_check_releases_what_a_dense_qr_of_the_whole_jacobian_releases():
+    """The polish tests the working set for linearly dependent rows on the rows condensed onto controls and
+    durations (dynamics and links eliminated).  Reference: the unpivoted dense QR of the whole Jacobian in
+    the same row order (equalities, then inequalities by decreasing multiplier), on catch-exp at IPOPT's
+    optimum with IPOPT's active set (zero contact forces: both cone sides and the normal-force bound)."""
+    import scipy.linalg as sl
+
+    from expert.solver.polish import _KKT, _Active, _drop_dependent, _initial_duals, _Layout
+
+    ocp = build_ocp(get_task("catch-exp"))
+    Xs, Us, Ts = initial_guess(ocp)
+    prob = to_solver_problem(ocp, durations=Ts)
+    ri = solve_ipopt(ocp, init=(Xs, Us, Ts))
+    assert ri.success
+    T = np.array(ri.durations)
+    act = _Active([], [], [], [])
+    for i, ph in enumerate(prob.phases):
+        h = ph.model.evaluate(ri.xs[i], ri.us[i], T[i] / ph.n_knots)[3]
+        act.h.append(h > -1e-7)
+        act.ub.append(np.isfinite(ph.u_ub)[None, :] & (ri.us[i] >= ph.u_ub[None, :] - 1e-7))
+        act.lb.append(np.isfinite(ph.u_lb)[None, :] & (ri.us[i] <= ph.u_lb[None, :] + 1e-7))
+        act.T.append(1 if T[i] >= ph.t_max - 1e-7 else -1 if T[i] <= ph.t_min + 1e-7 else 0)
+    lay = _Layout(prob)
+    K = _KKT(prob, lay, lay.pack(ri.xs, ri.us, T), T, act, None, False)
+    y = _initial_duals(K)
+    kinds = np.empty(K.m, object)
+    for _, kind, s in K.blocks:
+        kinds[s] = kind
+    isin = np.isin(kinds, ["h", "ub", "lb", "Tb"])
+    ineq = np.nonzero(isin)[0]
+    order = np.concatenate([np.nonzero(~isin)[0], ineq[np.argsort(-y[ineq], kind="stable")]])
+    R = sl.qr(K.A[order].toarray().T, mode="r")[0]
+    dg = np.abs(np.diag(R))
+    expected = sorted(K.keys[j] for j in order[dg < 1e-8 * dg.max()] if isin[j])
+    assert len(expected) >= 2  # the degenerate vertices are there
+    before = {K.keys[j] for j in ineq}
+    assert _drop_dependent(K, y, act) == len(expected)
+    after = set(_KKT(prob, lay, lay.pack(ri.xs, ri.us, T), T, act, None, False).keys)
+    assert sorted(before - after) == expected

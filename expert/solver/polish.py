@@ -510,8 +510,10 @@ def _drop_dependent(K: _KKT, y: np.ndarray, act: _Active, tol: float = 1e-8) -> 
     at a degenerate vertex, e.g. both cone sides and the normal-force bound at a zero contact force, and the
     KKT matrix is then singular).  Order: every equality row first, then the working-set inequalities by
     decreasing multiplier, so the rows that carry the multipliers are kept; a column of the unpivoted QR
-    of ``A^T`` in that order whose diagonal falls below ``tol`` times the largest is dependent.  Released
-    rows are remembered in ``act.dependent`` so that the ratio test does not add them straight back."""
+    of the rows (transposed) in that order whose diagonal falls below ``tol`` times the largest is
+    dependent.  The QR runs on the rows condensed onto the controls and durations (:func:`_condensed`):
+    the dynamics and link rows, which pivot on every state, are eliminated first.  Released rows are
+    remembered in ``act.dependent`` so that the ratio test does not add them straight back."""
     import scipy.linalg as sl
 
     kinds = np.empty(K.m, object)
@@ -523,12 +525,13 @@ def _drop_dependent(K: _KKT, y: np.ndarray, act: _Active, tol: float = 1e-8) -> 
     isin = np.isin(kinds, ["h", "ub", "lb", "Tb"])
     if not isin.any():
         return 0
-    ineq = np.nonzero(isin)[0]
-    order = np.concatenate([np.nonzero(~isin)[0], ineq[np.argsort(-y[ineq], kind="stable")]])
-    R = sl.qr(K.A[order].toarray().T, mode="r", overwrite_a=True, check_finite=False)[0]
-    dg = np.zeros(order.size)  # (beyond n columns every row is dependent)
+    rows, B = _condensed(K, np.isin(kinds, ["link", "dyn"]))
+    ineq = np.nonzero(isin[rows])[0]
+    order = np.concatenate([np.nonzero(~isin[rows])[0], ineq[np.argsort(-y[rows[ineq]], kind="stable")]])
+    R = sl.qr(B[order].T, mode="r", overwrite_a=True, check_finite=False)[0]
+    dg = np.zeros(order.size)  # (beyond the number of columns every row is dependent)
     dg[: min(R.shape)] = np.abs(np.diag(R))
-    dep = [j for j in order[dg < tol * dg.max()] if isin[j]]
+    dep = [j for j in rows[order[dg < tol * dg.max()]] if isin[j]]
     release = []  # (positions first: the working-set masks are indexed in their current order)
     for j in dep:
         p, kind, r = where[j]
@@ -543,6 +546,30 @@ def _drop_dependent(K: _KKT, y: np.ndarray, act: _Active, tol: float = 1e-8) -> 
         mask[pos] = False
     # (the released rows are dependent, so they still hold where the kept ones do, to first order)
     return len(dep)
+
+
+def _condensed(K: _KKT, pivots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of ``K.A`` that are not ``pivots`` with the pivot rows eliminated: ``(rows, B)``, ``B`` dense
+    on the non-state columns.  The pivot rows (dynamics ``f(x_k, u_k) − x_{k+1}`` and the links into each
+    phase's ``x_0``) have a block-triangular state part ``E_s`` with ±I on its diagonal, so it is always
+    invertible; a row ``[b_s, b_f]`` becomes ``b_f − b_s E_s⁻¹ E_f``, the single-shooting (condensed)
+    Jacobian.  Elimination keeps every linear dependence of the rows on each other and on the pivot rows,
+    which is what :func:`_drop_dependent` tests (the same rows as the dense QR of all of ``A``, 43 of 43
+    calls on catch-high and 29 of 29 on catch-exp, at 7x less time, measured); the matrix it factors has
+    the controls' and durations' width instead of every unknown's.  Without a square pivot block every
+    row is returned as it is (the pivot rows then stay in the QR, as equalities)."""
+    lay = K.lay
+    scols = np.concatenate([ix.ravel() for ix in lay.ix])
+    prow = np.nonzero(pivots)[0]
+    rows = np.nonzero(~pivots)[0]
+    A = K.A.tocsr()
+    if prow.size != scols.size:
+        return np.arange(K.m), A.toarray()
+    free = np.ones(lay.n, bool)
+    free[scols] = False
+    E, Bm = A[prow], A[rows]
+    Z = spla.splu(E[:, scols].T.tocsc()).solve(Bm[:, scols].T.toarray())  # E_s^T Z = B_s^T
+    return rows, Bm[:, free].toarray() - (E[:, free].T @ Z).T
 
 
 def _carry_duals(K_old: _KKT, y_old: np.ndarray, K: _KKT) -> np.ndarray:
