@@ -164,6 +164,15 @@ class CasadiActionModel(ActionModel):
             [x, u, dt, wg, wh],
             [dense(ca.vertcat(*[ca.vec(e) for e in exprs + [fzz]]))],
         )
+        # the Hessian of the whole stage Lagrangian, dynamics rows weighted by wf (lagrangian_diff, the
+        # polish's Newton-KKT steps): nz*nz outputs per knot instead of the tensor's nx*nz*nz
+        wf = ca.SX.sym("wf", nx)
+        lzz_f = ca.hessian(lag + ca.dot(wf, f), z)[0]
+        self._deriv2w = ca.Function(
+            f"{name}_d2w",
+            [x, u, dt, wg, wh, wf],
+            [dense(ca.vertcat(*[ca.vec(e) for e in exprs[:4] + [lzz_f] + exprs[5:]]))],
+        )
         # the equality rows' own Hessians (ng, nz, nz), appended for the solver's path_equality="qp"
         # (the rows' curvature is then weighted inside the backward pass, not through wg)
         gzz = ca.jacobian(ca.vec(ca.jacobian(g, z)), z)  # [c + ng*j, m] = d2 g_c / dz_j dz_m
@@ -252,6 +261,7 @@ class CasadiActionModel(ActionModel):
                 "d2": self._deriv2,
                 "d1g": self._deriv1g,
                 "d2g": self._deriv2g,
+                "d2w": self._deriv2w,
                 "ev": self._eval,
                 "roll": self._step,
                 "rollg": self._step_gap,
@@ -274,14 +284,14 @@ class CasadiActionModel(ActionModel):
                 # than casadi's Map / Mapaccum calling a compiled per-knot kernel.  The derivative kernels
                 # keep JIT_OPTIONS; the rollout and evaluation are compiled without FMA contraction
                 # (ROLLOUT_JIT_OPTIONS), so they are bit-identical to casadi's VM
-                deriv = kind in ("d1", "d2", "d1g", "d2g")
+                deriv = kind in ("d1", "d2", "d1g", "d2g", "d2w")
                 ins = f.mx_in()
                 opts = JIT_OPTIONS if deriv else ROLLOUT_JIT_OPTIONS
                 f = ca.Function(f"{f.name()}_jit", ins, f.call(ins), opts)
             elif self.expand:
                 f = f.expand()
             # derivatives: a repeated evaluation at the same point (rejected step, outer AL update) is free
-            fun = self._maps[key] = _Fast(f, memo=kind in ("d1", "d2", "d1g", "d2g"))
+            fun = self._maps[key] = _Fast(f, memo=kind in ("d1", "d2", "d1g", "d2g", "d2w"))
         return fun
 
     # ------------------------------------------------------------------ ActionModel interface
@@ -302,6 +312,17 @@ class CasadiActionModel(ActionModel):
             h=d["h"],
             hz=d["hz"],
             fzz=d.get("fzz"),
+        )
+
+    def lagrangian_diff(self, X, U, dt, w_eq, w_ineq, w_dyn):
+        if self.dynamics_affine:  # (no dynamics curvature: the second-order derivatives are it)
+            return self.calc_diff(X, U, dt, w_eq, w_ineq, True)
+        n = U.shape[0]
+        (out,) = self._mapped("d2w", n)(X[:n], U, dt, w_eq, w_ineq, w_dyn)
+        d = _unpack(out.reshape(n, -1), self._plan1)
+        return StageDerivatives(
+            f=d["f"], fz=d["fz"], l=d["l"], lz=d["lz"], lzz=d["lzz"], g=d["g"], gz=d["gz"], h=d["h"],
+            hz=d["hz"], fzz=None,
         )
 
     def calc_diff_raw(self, X, U, dt, w_eq, w_ineq, second_order, eq_hessian=False):

@@ -23,6 +23,7 @@ def check_action_model(
     rng = np.random.default_rng(seed)
     nx, _nu = model.nx, model.nu
     wg, wh, wte = rng.normal(size=(1, model.ng)), rng.normal(size=(1, model.nh)), rng.normal(size=model.nte)
+    wf = rng.normal(size=(1, nx))  # dynamics-row multipliers of lagrangian_diff
     z0 = np.concatenate([x, [dt], u])
 
     def split(z):
@@ -46,6 +47,7 @@ def check_action_model(
         "hz": np.zeros((model.nh, nz)),
         "lzz": np.zeros((nz, nz)),
         "fzz": np.zeros((nx, nz, nz)),
+        "lzz_lagrangian": np.zeros((nz, nz)),
     }
     for j in range(nz):
         e = np.zeros(nz)
@@ -61,6 +63,7 @@ def check_action_model(
         lag_m = Dm.lz[0] + wg[0] @ Dm.gz[0] + wh[0] @ Dm.hz[0]
         num["lzz"][:, j] = (lag_p - lag_m) / (2 * eps)
         num["fzz"][:, :, j] = (Dp.fz[0] - Dm.fz[0]) / (2 * eps)
+        num["lzz_lagrangian"][:, j] = (lag_p + wf[0] @ Dp.fz[0] - lag_m - wf[0] @ Dm.fz[0]) / (2 * eps)
     f, lc, g, h = values(z0)
     out = {
         "f": _rel(D.f[0], f),
@@ -72,6 +75,11 @@ def check_action_model(
         out[key] = _rel(getattr(D, key)[0], num[key])
     # a model may return fzz=None for affine dynamics: then the numerical tensor must vanish
     out["fzz"] = _rel(np.zeros_like(num["fzz"]) if D.fzz is None else D.fzz[0], num["fzz"])
+    # the Hessian of the whole stage Lagrangian (dynamics rows weighted by wf), and its first derivatives
+    X0, U0, d0 = split(z0)
+    L = model.lagrangian_diff(X0, U0, d0, wg, wh, wf)
+    out["lzz_lagrangian"] = _rel(L.lzz[0], num["lzz_lagrangian"])
+    out["lz_lagrangian"] = max(_rel(L.lz[0], num["lz"]), _rel(L.fz[0], num["fz"]))
     # terminal terms w.r.t. y = (x, dt)
     y0 = np.concatenate([x, [dt]])
     T0 = model.terminal_diff(x, dt, wte)

@@ -187,7 +187,10 @@ class _KKT:
             w_in = np.zeros((N, md.nh))
             if y_hact is not None:
                 w_in[act.h[i]] = y_hact
-            d = md.calc_diff(X[i], U[i], dt, w_eq, w_in, exact)
+            if exact and y_dyn is not None:  # lzz: the Hessian of the Lagrangian, dynamics rows included
+                d = md.lagrangian_diff(X[i], U[i], dt, w_eq, w_in, y_dyn.reshape(N, nx))
+            else:
+                d = md.calc_diff(X[i], U[i], dt, w_eq, w_in, exact)
             add_rows("dyn", i, d.f - X[i][1:])
             add_rows("g", i, d.g)
             add_rows("h", i, d.h[act.h[i]], [(i, "h", tuple(q)) for q in np.argwhere(act.h[i])])
@@ -219,13 +222,11 @@ class _KKT:
                     keys = [(i, kind, q) for q in zip(kk, jj, strict=True)]
                     r0 = add_rows(kind, i, side * (U[i][kk, jj] - bound[jj]), keys)
                     put(r0 + np.arange(kk.size), iu[kk, jj], np.full(kk.size, side))
-            # stage gradient and Hessian (lzz already carries the constraint curvature weighted by w)
+            # stage gradient and Hessian (lzz carries the constraint curvature weighted by w and, exact, the
+            # dynamics rows' weighted by y_dyn: lagrangian_diff)
             for kk in range(N):
                 grad[zc[kk][keep[kk]]] += (d.lz[kk] * zs)[keep[kk]]
-            Hs = d.lzz.copy()
-            if exact and d.fzz is not None and y_dyn is not None:
-                Hs += np.einsum("ki,kiab->kab", y_dyn.reshape(N, nx), d.fzz)
-            Hs *= zs[None, :, None] * zs[None, None, :]
+            Hs = d.lzz * (zs[None, :, None] * zs[None, None, :])
             a = np.broadcast_to(zc[:, :, None], Hs.shape)
             b = np.broadcast_to(zc[:, None, :], Hs.shape)
             ok = (a >= 0) & (b >= 0)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -91,6 +91,24 @@ class ActionModel(ABC):
         second_order: bool,
     ) -> StageDerivatives:
         """Derivatives at knots ``X[:N], U`` (``X`` may have ``N+1`` rows; the last is ignored)."""
+
+    def lagrangian_diff(
+        self,
+        X: np.ndarray,
+        U: np.ndarray,
+        dt: float,
+        w_eq: np.ndarray,
+        w_ineq: np.ndarray,
+        w_dyn: np.ndarray,
+    ) -> StageDerivatives:
+        """First derivatives with ``lzz`` the Hessian of the whole stage Lagrangian ``l + w_eq . g +
+        w_ineq . h + w_dyn . f`` (``w_dyn`` (N, nx), the multipliers of the dynamics rows) and no ``fzz``:
+        what Newton's method on the KKT conditions needs (:mod:`.polish`).  Default: from the tensor of
+        :meth:`calc_diff`; a model may compute the weighted Hessian directly (cheaper than the tensor)."""
+        d = self.calc_diff(X, U, dt, w_eq, w_ineq, True)
+        if d.fzz is None:
+            return d
+        return replace(d, lzz=d.lzz + np.einsum("ki,kiab->kab", np.asarray(w_dyn, float), d.fzz), fzz=None)
 
     @abstractmethod
     def terminal_diff(self, xN: np.ndarray, dt: float, w_te: np.ndarray) -> TerminalDerivatives:
