@@ -223,7 +223,9 @@ class ExpertPolicy:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
-                "receding-horizon re-planning needs a converged FT-CDDP; not available yet"
+                "receding-horizon re-planning is not built: a warm FT-CDDP re-solve takes 0.4-0.55 s "
+                "(benchmarks/plan_warm_resolve.py), 40-55 control periods of 10 ms, and converges on "
+                "catch-high, grasp-high and catch-exp only (README)"
             )
         self.env_id = u.task.env_id
         self.dt = u.dt
