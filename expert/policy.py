@@ -11,6 +11,8 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
   keep the planned impact velocity until contact; the palm's observed start height and tilt are
   blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within one control step drives
   the rear, 20 cm behind the hinge, into the table);
+* strike hold (the first ``strike_hold`` s of contact, 0 = off) — the palm keeps its tilt and the planned
+  impact velocity instead of starting the rolling law while the strike contact is still on;
 * roll (from the first contact) — palm spin ω_r = ω_o + c(φ), the observed object spin plus a
   closing speed of the relative angle φ = γ_o − γ_r: c = √(2 a (φ − φ₀)) below a knee (constant
   relative deceleration a = ``closing_decel``, so |φ̇| ≈ 1.4 rad/s where the env measures the landing
@@ -80,6 +82,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "skim_height": 0.001, "roll_height": 0.003, "slide_gain": 3.0, "slide_target": 0.1,
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
+    "strike_hold": 0.0,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -97,6 +100,9 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "max_upward_spin": 5.864, "max_tilt": 0.921, "slide_gain": 0.752, "slide_target": 0.090,
         "strike_time_constant": 0.015, "gap_gain": 29.054, "gap_speed": 0.163, "landing_tol": 0.035,
         "max_spin": 13.507, "braking_decel": 189.399,
+        # one control step flat at the impact velocity after first contact (README, 2026-12-13: seeds
+        # 100..299 of `default` 56/200 -> 93/200, `hard` 0..99 8 -> 22/100; CatchExp and GraspLow: no gain)
+        "strike_hold": 0.01,
     },
     # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --random 400 --local 300 --search-seed 2
     # (configurations that lose the nominal episode excluded): 12/40 on seeds 1000..1039; held-out
@@ -402,6 +408,11 @@ class ExpertPolicy:
         velocity relaxes from the impact velocity to the object's, minus a slide that brings the object's
         centroid ``slide_target`` onto the palm; the top leading edge is held still while tilting."""
         ref = self._ref
+        th = self._palm_thickness
+        if t_next - self._t_contact <= self.strike_hold + 1e-9:
+            # strike hold: flat, at the impact velocity, through the first control step(s) of the contact
+            z = float(self._floor(np.asarray(ref[2]))[0])
+            return np.array([ref[0] + self._v_impact * self.dt, z, ref[2]])
         w_o = float(obs[11])
         g_o_next = float(obs[8]) + w_o * self.dt
         w_r = min(w_o + self._closing_speed(phi), self.max_upward_spin)
@@ -412,7 +423,6 @@ class ExpertPolicy:
         vx_f = float(obs[9]) - min(self.slide_gain * max(self.slide_target - float(obs[12]), 0.0),
                                    self.max_slide_speed)
         vx = vx_f + (self._v_impact - vx_f) * math.exp(-tc / self.strike_time_constant)
-        th = self._palm_thickness
         x_r = ref[0] + vx * self.dt + th * (math.sin(g_r) - math.sin(ref[2]))
         z_floor = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
         z_r = z_floor

@@ -127,3 +127,30 @@ def test_dense_reward_ranks_the_experts_attempts_above_never_striking():
     assert max(returns["still"]) < -8.0  # −5 for the timeout, 1.5 s of the object standing
     assert np.mean(returns["expert"]) > np.mean(returns["still"]) + 1.0, returns
     env.close()
+
+
+def _outcomes(env_id: str, seeds: range, **gains) -> tuple[int, int]:
+    """(successes, palm_hit_table failures) of the expert on ``default`` episodes ``seeds``."""
+    env = gym.make(env_id, randomization="default")
+    policy = ExpertPolicy(env, **gains)
+    ok = hits = 0
+    for seed in seeds:
+        res = run_episode(env, policy, seed=seed)
+        ok += res.success
+        hits += res.failure == "palm_hit_table"
+    env.close()
+    return ok, hits
+
+
+def test_the_strike_hold_keeps_the_palm_off_the_table_after_the_strike():
+    # CatchLow's tuned strike_hold: one control step flat at the impact velocity after first contact
+    # instead of starting the rolling law's tilt while the strike contact is on (measured on seeds
+    # 100..159: 19 -> 27 successes, palm_hit_table 12 -> 1; on 100..299 56 -> 93 of 200)
+    from expert.policy import TUNED_GAINS
+
+    assert TUNED_GAINS["catch-low"]["strike_hold"] > 0.0
+    seeds = range(100, 160)
+    ok_hold, hits_hold = _outcomes("dyngrasp/CatchLow-v0", seeds)
+    ok_none, hits_none = _outcomes("dyngrasp/CatchLow-v0", seeds, strike_hold=0.0)
+    assert hits_hold <= hits_none // 4, (hits_hold, hits_none)
+    assert ok_hold > ok_none, (ok_hold, ok_none)
