@@ -70,7 +70,7 @@ from .forward import (
     rollout,
     violations,
 )
-from .polish import MAX_NEWTON_STEPS
+from .polish import MAX_NEWTON_STEPS, newton_polish
 from .problem import Problem
 from .result import IterationRecord, SolverResult, SolverStatus
 
@@ -346,8 +346,6 @@ class FTCDDP:
         a Gauss-Newton backward pass at the polished point for its feedback gains (regularised as the loop
         would until every Q_uu is positive definite; ``None`` if the polish failed or no pass succeeds),
         reporting the polish's multipliers."""
-        from .polish import newton_polish
-
         o = self.options
         pr = newton_polish(
             problem,
