@@ -1,6 +1,6 @@
 """``dyngrasp`` command line: plan, roll out, generate demos, run the demo (and train, with ``training``).
 
-    dyngrasp plan --task catch-low [--solver ipopt] [--plot FILE] [--json]
+    dyngrasp plan --task catch-low [--solver ipopt] [--continuation auto|on|off] [--plot FILE] [--json]
     dyngrasp rollout --env dyngrasp/CatchLow-v0 --episodes 20 --seed 0 [--randomization default]
                      [--policy expert|open-loop|slide-under|random] [--video FILE] [--json]
     dyngrasp demos --env dyngrasp/CatchLow-v0 --episodes 50 --dataset-id dyngrasp/catch-low/expert-v0
@@ -27,6 +27,8 @@ def _add_plan(p: argparse.ArgumentParser) -> None:
     p.add_argument("--impact-speed", type=float, default=None,
                    help="override Table I's |ẋ_r| at impact (m/s)")
     p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("--continuation", choices=("auto", "on", "off"), default="auto",
+                   help="FT-CDDP: solve by continuation from a converging task (auto: catch-low, grasp-low)")
     p.add_argument("--plot", default=None, metavar="FILE", help="write Fig. 3/4/5-style plots (PNG/PDF)")
     p.add_argument("--json", action="store_true", help="print a JSON object on stdout (summary on stderr)")
 
@@ -41,8 +43,13 @@ def _run_plan(a: argparse.Namespace) -> int:
         return 2
     from .plan import plan
 
-    res = plan(task, solver=a.solver, object_name=a.object, impact_speed=a.impact_speed,
-               max_iterations=a.max_iterations)
+    cont = {"auto": None, "on": True, "off": False}[a.continuation]
+    try:
+        res = plan(task, solver=a.solver, object_name=a.object, impact_speed=a.impact_speed,
+                   max_iterations=a.max_iterations, continuation=cont, progress=True)
+    except ValueError as e:
+        print(f"dyngrasp plan: {e}", file=sys.stderr)
+        return 2
     out = sys.stderr if a.json else sys.stdout
     print(res.summary(), file=out)
     if a.plot and res.status == "converged":

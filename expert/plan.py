@@ -150,9 +150,28 @@ def plan(
     impact_speed: float | None = None,
     max_iterations: int | None = None,
     ocp: TaskOCP | None = None,
+    continuation: bool | None = None,
+    progress: bool = False,
 ) -> PlanResult:
-    """Solve one task with FT-CDDP (``solver="ftcddp"``) or the IPOPT transcription (``"ipopt"``)."""
+    """Solve one task with FT-CDDP (``solver="ftcddp"``) or the IPOPT transcription (``"ipopt"``).
+
+    ``continuation`` (FT-CDDP only): solve by warm starts along a path of tasks from the converging task
+    of :data:`~expert.continuation.CONTINUATION_SOURCE` (:func:`~expert.continuation.solve_by_continuation`)
+    instead of from the cold initial guess. ``None``: for the tasks listed there (catch-low, grasp-low),
+    when the OCP is the task's own (no ``object_name``, ``impact_speed`` or ``ocp`` given).
+    """
+    from .continuation import CONTINUATION_SOURCE
+
     task = get_task(task) if isinstance(task, str) else task
+    own = ocp is None and object_name is None and impact_speed is None
+    if continuation is None:
+        continuation = solver == "ftcddp" and own and task.name in CONTINUATION_SOURCE
+    if continuation and (solver != "ftcddp" or not own):
+        raise ValueError(
+            "plan: continuation=True needs solver='ftcddp' and the task's own OCP (no object_name, "
+            f"impact_speed or ocp); got solver={solver!r}, object_name={object_name!r}, "
+            f"impact_speed={impact_speed!r}, ocp={'given' if ocp is not None else None}"
+        )
     ocp = ocp or build_ocp(task, object_name=object_name, impact_speed=impact_speed)
     Xs, Us, Ts = initial_guess(ocp)
     if solver == "ftcddp":
@@ -169,9 +188,18 @@ def plan(
     elif solver == "ftcddp":
         from .solver import FTCDDP, SolverStatus
 
-        prob = to_solver_problem(ocp, durations=Ts)
         opts = ftcddp_options(max_iterations or 1000)
-        r = FTCDDP(opts).solve(prob, init=(Xs, Us))
+        cont = None
+        if continuation:
+            from .continuation import solve_by_continuation
+
+            cont = solve_by_continuation(task, options=opts, progress=progress)
+        if cont is not None and cont.converged:
+            r = cont.result
+        else:
+            # no continuation, or one that stopped short of s = 1: its last plan solves another task,
+            # so the cold solve of this one is what gets reported
+            r = FTCDDP(opts).solve(to_solver_problem(ocp, durations=Ts), init=(Xs, Us))
         xs, us, T = [np.asarray(a) for a in r.xs], [np.asarray(a) for a in r.us], list(r.durations)
         ok = r.status == SolverStatus.CONVERGED
         # the solver's INFEASIBLE ("violation does not decrease at the largest penalty") is a stalled
@@ -179,6 +207,13 @@ def plan(
         solver_infeasible = False
         it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, f"{r.status}: {r.message}"
         newton_steps = r.polish_iterations
+        if cont is not None:
+            msg = f"{msg} ({cont.message})"
+            if cont.converged:
+                it, newton_steps, st = cont.al_iterations, cont.newton_steps, cont.time_s
+            else:
+                it, newton_steps = it + cont.al_iterations, newton_steps + cont.newton_steps
+                st += cont.time_s
     else:
         raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")
     report = constraint_report(ocp, xs, us, T)
@@ -213,6 +248,13 @@ def plan(
     if solver == "ftcddp":
         # Newton steps of the polish after the AL loop's `iterations` (README "Planning")
         extras["polish_newton_steps"] = int(newton_steps)
+        if cont is not None:
+            extras["continuation_from"] = cont.source
+            extras["continuation_reached"] = round(cont.reached, 6)
+            extras["continuation_steps"] = {
+                "accepted": sum(s.accepted for s in cont.steps),
+                "rejected": sum(not s.accepted for s in cont.steps),
+            }
     if status == "converged":
         extras["post_impact_object_spin"] = round(float(xs[1][0, 11]), 4)
         extras["landing_spin"] = round(float(xs[1][-1, 11]), 4)
