@@ -1,6 +1,7 @@
 """Receding-horizon re-solves of the Table I OCPs that FT-CDDP converges on, against IPOPT.
 
-For each task: a cold FT-CDDP solve (``plan()``'s settings), then a chain of ``--steps`` re-solves, each
+For each task: a cold FT-CDDP solve (``plan()``'s settings; catch-low and grasp-low by continuation, as
+``plan()`` solves them), then a chain of ``--steps`` re-solves, each
 one knot later in time (``shifted(1, mode="time")``) from the previous plan's next state plus a seeded
 perturbation of the palm's position (``--noise`` m, normal).  Every re-solve is done three ways from the
 same shifted guess, in the same run:
@@ -14,7 +15,8 @@ same shifted guess, in the same run:
 
 Prints a markdown table and one JSON line.
 
-    PYTHONPATH=. python benchmarks/plan_warm_resolve.py [--tasks catch-high grasp-high catch-exp]
+    PYTHONPATH=. python benchmarks/plan_warm_resolve.py [--tasks catch-high grasp-high catch-exp catch-low
+        grasp-low]
         [--steps 5] [--noise 1e-4] [--seed 0] [--al-warm]
 """
 
@@ -28,6 +30,7 @@ import time
 import numpy as np
 
 from dyngrasp_env.tasks import get_task
+from expert.continuation import CONTINUATION_SOURCE, solve_by_continuation
 from expert.ocp import build_ocp, initial_guess, to_solver_problem
 from expert.plan import ftcddp_options
 from expert.solver import FTCDDP, SolverStatus, transcribe_ipopt
@@ -41,7 +44,9 @@ def _run(solver, prob, init):
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--tasks", nargs="*", default=["catch-high", "grasp-high", "catch-exp"])
+    ap.add_argument(
+        "--tasks", nargs="*", default=["catch-high", "grasp-high", "catch-exp", "catch-low", "grasp-low"]
+    )
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--noise", type=float, default=1e-4, help="palm position perturbation per step (m)")
     ap.add_argument("--seed", type=int, default=0)
@@ -56,7 +61,13 @@ def main() -> None:
         warm = FTCDDP(ftcddp_options())
         al = FTCDDP(ftcddp_options(polish_warm=False))
         ipopt = transcribe_ipopt(prob)
-        prev, t_cold = _run(warm, prob, (Xs, Us))
+        if name in CONTINUATION_SOURCE:
+            # no cold FT-CDDP solve converges here: the cold plan is plan()'s, by continuation
+            t = time.perf_counter()
+            prev = solve_by_continuation(name).result
+            t_cold = time.perf_counter() - t
+        else:
+            prev, t_cold = _run(warm, prob, (Xs, Us))
         if prev.status != SolverStatus.CONVERGED:
             print(f"{name}: cold FT-CDDP {prev.status.value}, skipped ({prev.message[:100]})", flush=True)
             rows.append({"task": name, "cold": {"status": prev.status.value, "time_s": t_cold}})

@@ -229,9 +229,8 @@ class ExpertPolicy:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan:
             raise NotImplementedError(
-                "receding-horizon re-planning is not built: a warm FT-CDDP re-solve takes 0.4-0.55 s "
-                "(benchmarks/plan_warm_resolve.py), 40-55 control periods of 10 ms, and converges on "
-                "catch-high, grasp-high and catch-exp only (README)"
+                "receding-horizon re-planning is not built: a warm FT-CDDP re-solve takes 0.36-0.55 s "
+                "(median, benchmarks/plan_warm_resolve.py), 36-55 control periods of 10 ms (README)"
             )
         self.env_id = u.task.env_id
         self.dt = u.dt
