@@ -1,14 +1,15 @@
 """Continuation (homotopy) in Table I's values: solve a task FT-CDDP does not converge on from a cold
 start by warm starts along a path of tasks from one it does converge on.
 
-The path ``task(s)``, ``s ∈ [0, 1]``, blends every number of two Table I columns linearly — boundary values
-of Eq. 9's terminal costs and constraints, impact speed, the paper's switching times (which place the palm at
-t = 0) — so it needs the same strategy, object and palm on both ends, and the same ``◇``/``•`` pattern.
-Each step is an FT-CDDP solve warm-started from the previous converged step (``init=SolverResult``: the
-Newton-KKT polish first, then the AL loop, ``SolverOptions.polish_warm``).  The step length adapts: a
-converged step grows it by ``grow``, a failed one halves it and retries from the last converged step.
-Nothing is accepted that the solver did not converge on, so the end point is certified by the same KKT
-test as a cold solve; it is *a* local optimum, the one the path leads to (README "Planning").
+The path is piecewise linear (:func:`continuation_path`): first the impact rows of Table I change (the
+approach and collide stages, with the paper's switching times that place the palm at t = 0), then the
+landing and final rows. Each leg blends every number of its two ends linearly (:func:`blend_tasks`), so the
+ends need the same strategy, object and palm, and the same ``◇``/``•`` pattern. Each step is an FT-CDDP
+solve warm-started from the previous converged step (``init=SolverResult``: the Newton-KKT polish,
+``SolverOptions.polish_warm``). The step length adapts: a converged step grows it by ``grow``, a failed one
+halves it and retries from the last converged step. Nothing is accepted that the solver did not converge on,
+so the end point is certified by the same KKT test as a cold solve; it is *a* local optimum, the one the
+path leads to (README "Planning").
 """
 
 from __future__ import annotations
@@ -77,9 +78,30 @@ def blend_tasks(a: TaskSpec, b: TaskSpec, s: float) -> TaskSpec:
     return dataclasses.replace(base, boundary=bcs, paper_switching_times=times)  # type: ignore[arg-type]
 
 
+def impact_waypoint(a: TaskSpec, b: TaskSpec) -> TaskSpec:
+    """``a`` with ``b``'s impact: Table I's rows of the approach and collide stages (x̄^[1], ẋ̄^[1], ẋ̄^[2]) and
+    ``b``'s switching times (which place the palm at t = 0); the roll-end and final rows stay ``a``'s."""
+    blend_tasks(a, b, 0.5)  # same bodies and phases, or a clear error
+    return dataclasses.replace(
+        a,
+        boundary=(b.boundary[0], b.boundary[1], a.boundary[2], a.boundary[3]),
+        paper_switching_times=b.paper_switching_times,
+    )
+
+
+def continuation_path(a: TaskSpec, b: TaskSpec) -> list[TaskSpec]:
+    """The waypoints ``[a, impact_waypoint(a, b), b]``: the impact changes first, then the landing and the
+    final rows.  On catch-low this ordering takes 16 s where the straight line took 105 s (same end point);
+    on grasp-low 78 s against 89 s (README "Planning")."""
+    return [a, impact_waypoint(a, b), b]
+
+
 @dataclass
 class ContinuationStep:
+    leg: int
+    """Index of the path's leg (``continuation_path``: 0 = the impact rows, 1 = the rest)."""
     s: float
+    """Position along that leg, 0 … 1."""
     accepted: bool
     status: str
     cost: float
@@ -96,8 +118,9 @@ class ContinuationResult:
     source: str
     target: str
     converged: bool
-    """``True`` when the path reached ``s = 1`` (the target task) with a converged solve."""
+    """``True`` when the path reached its end (the target task) with a converged solve."""
     reached: float
+    """Fraction of the path covered by converged steps (legs count equally), 1.0 when ``converged``."""
     result: SolverResult
     source_result: SolverResult
     steps: list[ContinuationStep] = field(default_factory=list)
@@ -129,7 +152,7 @@ def solve_by_continuation(
 
     ``options``: the cold solve of ``source`` (default ``plan()``'s); ``step_options``: the warm solves
     along the path, default :data:`STEP_CHANGES` applied to ``options`` (the polish alone, at most 60
-    Newton steps: a step it cannot certify is halved rather than handed to the AL loop, which took 2.5×
+    Newton steps: a step it cannot certify is halved rather than handed to the AL loop, which took 2.8×
     as long on catch-low for the same end point, README "Planning").  Gives up when the step falls below
     ``min_step`` (``converged=False``, ``reached`` < 1, the message says where).
     """
@@ -162,41 +185,50 @@ def solve_by_continuation(
         out.time_s = time.perf_counter() - t0
         return out
     solver = FTCDDP(step_options)
-    s, h, prev = 0.0, min(first_step, max_step), first
+    path = continuation_path(src, tgt)
+    n_legs = len(path) - 1
+    prev, leg, s = first, 0, 0.0
     bar = tqdm(
-        total=1.0,
+        total=float(n_legs),
         desc=f"continuation {src.name} → {tgt.name}",
-        unit="s",
+        unit="leg",
         disable=not progress,
-        bar_format="{l_bar}{bar}| s={n:.3f} [{elapsed}]",
+        bar_format="{l_bar}{bar}| {n:.3f}/{total:.0f} legs [{elapsed}]",
     )
-    while s < 1.0 and h >= min_step:
-        s1 = 1.0 if s + h > 1.0 - 1e-9 else s + h
-        prob = to_solver_problem(build_ocp(blend_tasks(src, tgt, s1)), durations=list(prev.durations))
-        r = solver.solve(prob, init=prev)
-        out.steps.append(
-            ContinuationStep(
-                s1,
-                r.converged,
-                r.status.value,
-                float(r.cost),
-                [float(d) for d in r.durations],
-                r.iterations,
-                r.polish_iterations,
-                r.solve_time_s,
+    for leg in range(n_legs):
+        a, b = path[leg], path[leg + 1]
+        s, h = 0.0, min(first_step, max_step)
+        while s < 1.0 and h >= min_step:
+            s1 = 1.0 if s + h > 1.0 - 1e-9 else s + h
+            prob = to_solver_problem(build_ocp(blend_tasks(a, b, s1)), durations=list(prev.durations))
+            r = solver.solve(prob, init=prev)
+            out.steps.append(
+                ContinuationStep(
+                    leg,
+                    s1,
+                    r.converged,
+                    r.status.value,
+                    float(r.cost),
+                    [float(d) for d in r.durations],
+                    r.iterations,
+                    r.polish_iterations,
+                    r.solve_time_s,
+                )
             )
-        )
-        if r.converged:
-            bar.update(s1 - s)
-            s, prev = s1, r
-            h = min(max_step, h * grow)
-        else:
-            h /= 2.0
+            if r.converged:
+                bar.update(s1 - s)
+                s, prev = s1, r
+                h = min(max_step, h * grow)
+            else:
+                h /= 2.0
+        if s < 1.0:
+            break
     bar.close()
-    out.reached, out.result, out.converged = s, prev, s >= 1.0
+    out.reached = (leg + s) / n_legs
+    out.result, out.converged = prev, out.reached >= 1.0
     n_ok = sum(st.accepted for st in out.steps)
     out.message = f"continuation from {src.name}: {n_ok} steps accepted, {len(out.steps) - n_ok} halved" + (
-        "" if out.converged else f"; stopped at s = {s:.4f} (step below min_step={min_step})"
+        "" if out.converged else f"; stopped at s = {s:.4f} of leg {leg} (step below min_step={min_step})"
     )
     out.time_s = time.perf_counter() - t0
     return out

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dyngrasp_env.tasks import UNCHANGED, get_task
-from expert.continuation import blend_tasks, solve_by_continuation
+from expert.continuation import blend_tasks, continuation_path, solve_by_continuation
 from expert.ocp import build_ocp
 from expert.plan import constraint_report, plan
 
@@ -24,6 +24,17 @@ def test_blend_tasks_is_linear_in_every_table_value_and_keeps_the_free_and_uncha
     assert m.boundary[2].pose[0] is None and m.boundary[1].pose[0] == UNCHANGED
     # the palm's start follows the blended impact speed and approach time
     assert m.palm_start[0] == pytest.approx(-0.1 + m.impact_speed * m.paper_switching_times[0] / 2)
+
+
+def test_the_path_changes_the_impact_first_then_the_landing_and_final_rows():
+    a, b = get_task("catch-exp"), get_task("catch-low")
+    start, mid, end = continuation_path(a, b)
+    assert start == a and end == b
+    assert mid.boundary[:2] == b.boundary[:2] and mid.boundary[2:] == a.boundary[2:]
+    assert mid.impact_speed == b.impact_speed and mid.palm_start == b.palm_start
+    assert mid.paper_switching_times == b.paper_switching_times
+    with pytest.raises(ValueError, match="differ in strategy"):
+        continuation_path(a, get_task("grasp-low"))
 
 
 def test_blend_tasks_refuses_ends_with_other_phases_and_an_s_outside_the_path():
