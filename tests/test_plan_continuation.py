@@ -74,3 +74,10 @@ def test_continuation_ends_at_the_optimum_ipopt_finds_on_the_same_task():
     assert ri.status == "converged"
     assert r.cost == pytest.approx(ri.cost, rel=1e-5)
     np.testing.assert_allclose(r.durations, ri.durations, atol=1e-4)
+
+
+def test_cli_continuation_on_a_task_without_a_source_exits_with_the_reason(capsys):
+    from expert.cli import main
+
+    assert main(["plan", "--task", "catch-high", "--continuation", "on"]) == 2
+    assert "no continuation source for task 'catch-high'" in capsys.readouterr().err
