@@ -8,8 +8,9 @@ under ``--randomization`` (default seeds 1000.., disjoint from the 0..99 that
 ``benchmarks/expert_success.py`` reports). The best configuration is re-scored on the held-out seeds
 0..``--holdout`` − 1 next to the policy as shipped (DEFAULT_GAINS + the env's TUNED_GAINS), so the
 selection bias of the search is visible. A configuration that loses the nominal (deterministic)
-episode scores −1 unless ``--allow-nominal-loss``. Prints a table and one JSON line (``--out`` also
-writes the trials as JSON lines).
+episode scores −1 unless ``--allow-nominal-loss``. ``--set GAIN=VALUE`` holds a gain outside the search
+space fixed (in the trials and in the shipped policy's re-score), e.g. ``strike_hold=0.01``.
+Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
 """
@@ -62,11 +63,24 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--holdout", type=int, default=100, help="held-out seeds 0..N-1 for the final check")
     p.add_argument("--search-seed", type=int, default=1)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--set", action="append", default=[], metavar="GAIN=VALUE",
+                   help="hold a gain fixed in every trial and in the shipped policy's re-score (e.g. "
+                   "strike_hold=0.01); repeatable")
     p.add_argument("--allow-nominal-loss", action="store_true",
                    help="score configurations that fail the nominal episode too (default: they score -1)")
     a = p.parse_args(argv)
     if a.seed < a.holdout:
         p.error(f"--seed {a.seed} overlaps the held-out seeds 0..{a.holdout - 1}")
+    fixed: dict[str, float] = {}
+    for item in a.set:
+        key, sep, val = item.partition("=")
+        if not sep or key in SPACE:
+            p.error(f"--set {item!r}: expected GAIN=VALUE for a gain outside the search space "
+                    f"({', '.join(SPACE)} are searched)")
+        try:
+            fixed[key] = float(val)
+        except ValueError:
+            p.error(f"--set {item!r}: {val!r} is not a number")
     rng = np.random.default_rng(a.search_seed)
     trials: list[tuple[int, dict[str, float]]] = []
 
@@ -84,6 +98,7 @@ def main(argv: list[str] | None = None) -> dict:
         else:
             pool = sorted(trials, key=lambda t: -t[0])[:3]
             kw = perturb(pool[int(rng.integers(len(pool)))][1])
+        kw = {**kw, **fixed}
         k = score(a.env, kw, a.episodes, a.seed, a.randomization)
         if not a.allow_nominal_loss and k > 0 and not nominal_ok(a.env, kw):
             k = -1  # the issue's nominal target comes first
@@ -94,16 +109,18 @@ def main(argv: list[str] | None = None) -> dict:
         bar.set_postfix(best=max(t[0] for t in trials))
     bar.close()
     best_k, best = max(trials, key=lambda t: t[0])
-    cur_tune = score(a.env, {}, a.episodes, a.seed, a.randomization)
-    cur_hold = score(a.env, {}, a.holdout, 0, a.randomization)
+    cur_tune = score(a.env, fixed, a.episodes, a.seed, a.randomization)
+    cur_hold = score(a.env, fixed, a.holdout, 0, a.randomization)
     best_hold = score(a.env, best, a.holdout, 0, a.randomization)
     print(f"\n{a.env}, randomization={a.randomization}")
     print(f"{'policy':<18}{'tuning seeds':>16}{'held-out seeds':>18}")
+    if fixed:
+        print(f"(fixed in every row: {fixed})")
     print(f"{'policy as shipped':<18}{cur_tune:>10}/{a.episodes:<5}{cur_hold:>12}/{a.holdout}")
     print(f"{'best of search':<18}{best_k:>10}/{a.episodes:<5}{best_hold:>12}/{a.holdout}")
     print("best kwargs:", {k: round(v, 4) for k, v in best.items()})
     row = {"benchmark": "tune_expert", "env": a.env, "randomization": a.randomization,
-           "tuning_seeds": [a.seed, a.seed + a.episodes - 1], "trials": len(trials),
+           "tuning_seeds": [a.seed, a.seed + a.episodes - 1], "trials": len(trials), "fixed": fixed,
            "current": {"tuning": cur_tune, "holdout": cur_hold},
            "best": {"tuning": best_k, "holdout": best_hold, "kwargs": best}, "holdout_episodes": a.holdout}
     print(json.dumps(row))
