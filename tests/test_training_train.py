@@ -156,7 +156,11 @@ def test_cli_eval_json_and_compare(run_dir: Path, tmp_path: Path, capsys: pytest
     assert (tmp_path / "cmp" / "learning_curve.png").stat().st_size > 1000
     labels = [r["label"] for r in out["rows"]]
     assert labels == ["expert alone", "residual SAC"]
-    assert "residual SAC" in (tmp_path / "cmp" / "table.md").read_text()
+    # the table names the model each run's test evaluation read (its last `dyngrasp eval`)
+    assert out["rows"][0]["tested_models"] == []
+    assert out["rows"][1]["tested_models"] == [f"final @ {res['timesteps']}"]
+    table = (tmp_path / "cmp" / "table.md").read_text()
+    assert "residual SAC" in table and f"final @ {res['timesteps']}" in table
 
 
 def test_cli_train_passes_env_kwargs_and_the_residual_penalty_to_training_and_evaluation(

@@ -89,6 +89,7 @@ def summarize_groups(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "landing_spin": float(np.mean(spins)) if spins else None,
             "steps_per_s": float(np.mean(sps)) if sps else None,
             "step0_success": _step0(es),
+            "tested_models": _tested_models(tested),
         }
         if "alone" in label and row["success_mean"] is not None:
             base_rate[env_id] = row["success_mean"]
@@ -99,6 +100,13 @@ def summarize_groups(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
             row["gap_closed"] = (row["success_mean"] - b) / (1.0 - b)
     rows.sort(key=lambda r: (r["env_id"], _order(r["label"]), r["label"]))
     return rows
+
+
+def _tested_models(tested: list[dict]) -> list[str]:
+    """What each test evaluation read: ``final @ 250000``, ``best @ 170000`` (``dyngrasp eval --which``);
+    a base policy alone has no model. ``test_eval.json`` holds a run's *last* test evaluation, so the table
+    says which one it pooled."""
+    return sorted({f"{t['model']} @ {t['timesteps']}" for t in tested if t.get("model") is not None})
 
 
 def _step0(es: list[dict]) -> float | None:
@@ -114,9 +122,10 @@ def _fmt(x: float | None, pct: bool = True) -> str:
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
     lines = [
-        "| env | method | seeds | env steps | test success (mean ± sd over seeds) | pooled [Wilson 95 %] "
-        "| gap closed | success at step 0 (val.) | landing spin (rad/s) | train steps/s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| env | method | seeds | env steps | tested models | test success (mean ± sd over seeds) "
+        "| pooled [Wilson 95 %] | gap closed | success at step 0 (val.) | landing spin (rad/s) "
+        "| train steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ci = r["success_ci95"]
@@ -125,7 +134,8 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
             f"{_fmt(r['success_mean'])} ± {_fmt(r['success_std'])}" if r["success_mean"] is not None else "–"
         )
         lines.append(
-            f"| {r['env_id'].split('/')[-1]} | {r['label']} | {r['seeds']} | {r['timesteps']} | {mean} | "
+            f"| {r['env_id'].split('/')[-1]} | {r['label']} | {r['seeds']} | {r['timesteps']} | "
+            f"{', '.join(r['tested_models']) or '–'} | {mean} | "
             f"{pooled} | {_fmt(r.get('gap_closed'))} | {_fmt(r['step0_success'])} | "
             f"{_fmt(r['landing_spin'], pct=False)} | {_fmt(r['steps_per_s'], pct=False)} |"
         )
