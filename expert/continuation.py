@@ -167,7 +167,7 @@ def solve_by_continuation(
             )
         source = CONTINUATION_SOURCE[tgt.name]
     src = get_task(source) if isinstance(source, str) else source
-    blend_tasks(src, tgt, 0.5)  # raises early on incompatible ends
+    path = continuation_path(src, tgt)  # before the cold solve: incompatible ends raise here
     for name, val in (("first_step", first_step), ("max_step", max_step), ("min_step", min_step)):
         if not 0.0 < val <= 1.0:
             raise ValueError(f"solve_by_continuation: {name} must lie in (0, 1], got {val}")
@@ -185,7 +185,6 @@ def solve_by_continuation(
         out.time_s = time.perf_counter() - t0
         return out
     solver = FTCDDP(step_options)
-    path = continuation_path(src, tgt)
     n_legs = len(path) - 1
     prev, leg, s = first, 0, 0.0
     bar = tqdm(

@@ -14,7 +14,7 @@ import pytest
 import dyngrasp_env  # noqa: F401
 from dyngrasp_env.envs.base import FAILURES
 from expert.policy import DEFAULT_GAINS, ExpertPolicy
-from expert.rollout import run_episode
+from expert.rollout import evaluate, run_episode
 
 
 @pytest.fixture(scope="module")
@@ -131,15 +131,9 @@ def test_dense_reward_ranks_the_experts_attempts_above_never_striking():
 
 def _outcomes(env_id: str, seeds: range, **gains) -> tuple[int, int]:
     """(successes, palm_hit_table failures) of the expert on ``default`` episodes ``seeds``."""
-    env = gym.make(env_id, randomization="default")
-    policy = ExpertPolicy(env, **gains)
-    ok = hits = 0
-    for seed in seeds:
-        res = run_episode(env, policy, seed=seed)
-        ok += res.success
-        hits += res.failure == "palm_hit_table"
-    env.close()
-    return ok, hits
+    summary, _ = evaluate(env_id, lambda env: ExpertPolicy(env, **gains), len(seeds), seed=seeds.start,
+                          randomization="default", progress=False)
+    return summary.successes, summary.failures.get("palm_hit_table", 0)
 
 
 def test_the_strike_hold_keeps_the_palm_off_the_table_after_the_strike():
