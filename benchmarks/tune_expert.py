@@ -9,7 +9,10 @@ under ``--randomization`` (default seeds 1000.., disjoint from the 0..99 that
 0..``--holdout`` − 1 next to the policy as shipped (DEFAULT_GAINS + the env's TUNED_GAINS), so the
 selection bias of the search is visible. A configuration that loses the nominal (deterministic)
 episode scores −1 unless ``--allow-nominal-loss``. ``--set GAIN=VALUE`` holds a gain outside the search
-space fixed (in the trials and in the shipped policy's re-score), e.g. ``strike_hold=0.01``.
+space fixed (in the trials and in the shipped policy's re-score), e.g. ``strike_hold=0.01``;
+``--space GAIN=LO:HI`` searches a further gain (or another range of one in :data:`SPACE`), e.g.
+``approach_speed=0.3:1.0``; ``--start JSON`` makes a given configuration (a dict of gains, e.g. another
+task's ``TUNED_GAINS``) the first trial, so the local search can start from it.
 Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
@@ -26,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from expert.policy import ExpertPolicy
+from expert.policy import DEFAULT_GAINS, ExpertPolicy
 from expert.rollout import evaluate
 
 SPACE: dict[str, tuple[float, float]] = {
@@ -66,26 +69,49 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--set", action="append", default=[], metavar="GAIN=VALUE",
                    help="hold a gain fixed in every trial and in the shipped policy's re-score (e.g. "
                    "strike_hold=0.01); repeatable")
+    p.add_argument("--space", action="append", default=[], metavar="GAIN=LO:HI",
+                   help="also search GAIN log-uniformly in [LO, HI] (approach_speed=0.3:1.0); repeatable")
+    p.add_argument("--start", type=json.loads, default=None, metavar="JSON",
+                   help="first trial: a dict of gains, e.g. another task's TUNED_GAINS")
     p.add_argument("--allow-nominal-loss", action="store_true",
                    help="score configurations that fail the nominal episode too (default: they score -1)")
     a = p.parse_args(argv)
     if a.seed < a.holdout:
         p.error(f"--seed {a.seed} overlaps the held-out seeds 0..{a.holdout - 1}")
+    space = dict(SPACE)
+    for item in a.space:
+        key, sep, rng_txt = item.partition("=")
+        lo_txt, sep2, hi_txt = rng_txt.partition(":")
+        try:
+            lo, hi = float(lo_txt), float(hi_txt)
+        except ValueError:
+            lo = hi = float("nan")
+        if not (sep and sep2 and 0.0 < lo < hi):
+            p.error(f"--space {item!r}: expected GAIN=LO:HI with 0 < LO < HI")
+        if key not in DEFAULT_GAINS:
+            p.error(f"--space {item!r}: {key!r} is not an ExpertPolicy gain")
+        space[key] = (lo, hi)
     fixed: dict[str, float] = {}
     for item in a.set:
         key, sep, val = item.partition("=")
-        if not sep or key in SPACE:
+        if not sep or key in space:
             p.error(f"--set {item!r}: expected GAIN=VALUE for a gain outside the search space "
-                    f"({', '.join(SPACE)} are searched)")
+                    f"({', '.join(space)} are searched)")
         try:
             fixed[key] = float(val)
         except ValueError:
             p.error(f"--set {item!r}: {val!r} is not a number")
+    if a.start is not None:
+        if not isinstance(a.start, dict):
+            p.error(f"--start: expected a JSON object of gains, got {a.start!r}")
+        bad = sorted(set(a.start) - set(DEFAULT_GAINS) - {"max_spin"})
+        if bad:
+            p.error(f"--start: unknown gain(s) {bad}")
     rng = np.random.default_rng(a.search_seed)
     trials: list[tuple[int, dict[str, float]]] = []
 
     def draw() -> dict[str, float]:
-        return {k: float(math.exp(rng.uniform(math.log(lo), math.log(hi)))) for k, (lo, hi) in SPACE.items()}
+        return {k: float(math.exp(rng.uniform(math.log(lo), math.log(hi)))) for k, (lo, hi) in space.items()}
 
     def perturb(kw: dict[str, float]) -> dict[str, float]:
         return {k: float(v * math.exp(rng.normal(0.0, 0.2))) for k, v in kw.items()}
@@ -93,7 +119,9 @@ def main(argv: list[str] | None = None) -> dict:
     out = a.out.open("w") if a.out else None
     bar = tqdm(total=a.random + a.local, desc=f"tuning {a.env}", file=sys.stderr)
     for i in range(a.random + a.local):
-        if i < a.random:
+        if i == 0 and a.start is not None:
+            kw = {k: float(v) for k, v in a.start.items()}
+        elif i < a.random:
             kw = draw()
         else:
             pool = sorted(trials, key=lambda t: -t[0])[:3]
@@ -121,6 +149,7 @@ def main(argv: list[str] | None = None) -> dict:
     print("best kwargs:", {k: round(v, 4) for k, v in best.items()})
     row = {"benchmark": "tune_expert", "env": a.env, "randomization": a.randomization,
            "tuning_seeds": [a.seed, a.seed + a.episodes - 1], "trials": len(trials), "fixed": fixed,
+           "space": {k: list(v) for k, v in space.items() if SPACE.get(k) != v},
            "current": {"tuning": cur_tune, "holdout": cur_hold},
            "best": {"tuning": best_k, "holdout": best_hold, "kwargs": best}, "holdout_episodes": a.holdout}
     print(json.dumps(row))

@@ -6,8 +6,9 @@ actual start pose blended in) and the impact velocity; the rest is a feedback la
 object, because the model's rolling phase (struck point pinned to the palm's top edge, Eq. 5) is not
 what MuJoCo does (the palm's front face strikes the object's bottom; the object flies or slides).
 
-* approach — the plan's x(t), but *flat and skimming* (z = ``skim_height``, γ_r = 0): the plan's
-  tilt at impact gives a weak strike after which the object falls back (DESIGN.md); late strike:
+* approach — the plan's x(t) on a clock running at ``approach_speed`` (1: the plan's; < 1 strikes later
+  and slower, plan time = ``approach_speed`` · t), but *flat and skimming* (z = ``skim_height``, γ_r = 0):
+  the plan's tilt at impact gives a weak strike after which the object falls back (DESIGN.md); late strike:
   keep the planned impact velocity until contact; the palm's observed start height and tilt are
   blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within one control step drives
   the rear, 20 cm behind the hinge, into the table);
@@ -45,8 +46,9 @@ Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task 
 
 Measured (``benchmarks/expert_success.py``, README): nominal CatchLow, CatchExp and GraspLow succeed
 (deterministic scenes; CatchExp is a narrow tuning point of ``gap_gain``); under
-``randomization="default"`` a minority of episodes succeeds (CatchLow about a third); CatchHigh and
-GraspHigh land hard (the strike spins the object at ≈ 16.7 rad/s).
+``randomization="default"`` a minority of episodes succeeds (CatchLow 44 %, CatchHigh 37 %); CatchHigh and
+GraspHigh strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins the object at ≈ 16 rad/s
+and every landing is hard).
 
 ``mpc=True`` (off by default, not adopted: 33/100 vs 31/100 on CatchLow ``default``, README) replaces the
 rolling law's command, while |φ| < ``mpc_phi_max``, by the best of a few candidates scored by MuJoCo
@@ -82,7 +84,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "skim_height": 0.001, "roll_height": 0.003, "slide_gain": 3.0, "slide_target": 0.1,
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
-    "strike_hold": 0.0,
+    "strike_hold": 0.0, "approach_speed": 1.0,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -102,6 +104,22 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "max_spin": 13.507, "braking_decel": 189.399,
         # one control step flat at the impact velocity after first contact (README, 2026-12-13: seeds
         # 100..299 of `default` 56/200 -> 93/200, `hard` 0..99 8 -> 22/100; CatchExp and GraspLow: no gain)
+        "strike_hold": 0.01,
+    },
+    # benchmarks/tune_expert.py --env dyngrasp/CatchHigh-v0 --random 100 --local 400 --search-seed 6
+    # --space approach_speed=0.3:1.0 --start <TUNED_GAINS["catch-low"] without the hold, approach_speed 0.5>
+    # (nominal episode kept): 20/40 on seeds 1000..1039; held-out seeds 0..99 37/100 against 0/100 for
+    # DEFAULT_GAINS. The approach replayed at 0.41 of the plan's speed: MuJoCo's strike at the planned
+    # speed spins the object at 16 rad/s (README, 2026-12-14). Full precision.
+    "catch-high": {
+        "closing_decel": 25.202720161952445, "closing_offset": 0.00656519949876546,
+        "closing_knee": 0.14186260913071724, "closing_gain": 22.800763775588962,
+        "max_upward_spin": 32.926140632756066, "max_tilt": 1.4967068417631717,
+        "slide_gain": 8.12084911609862, "slide_target": 0.052588604260107315,
+        "strike_time_constant": 0.041784977269120234, "gap_gain": 10.83929453248033,
+        "gap_speed": 0.1336440010952836, "landing_tol": 0.026595290452343115, "max_spin": 18.60952420074366,
+        "braking_decel": 359.2852427439662, "approach_speed": 0.41017944286067676,
+        # the strike hold chosen on seeds 100..299 (97 against 80/200; seeds 0..99 37 either way)
         "strike_hold": 0.01,
     },
     # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --random 400 --local 300 --search-seed 2
@@ -126,6 +144,20 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "slide_target": 0.09268221348037531, "strike_time_constant": 0.030764015935397036,
         "gap_gain": 28.07711246590752, "gap_speed": 0.08223490593902977, "landing_tol":
         0.09018779134369793, "max_spin": 13.463716945932463, "braking_decel": 116.14259447574258,
+    },
+    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --random 400 --local 300 --search-seed 5
+    # --space approach_speed=0.3:1.0 (nominal episode kept): 11/40 on seeds 1000..1039; held-out seeds
+    # 0..99 21/100 against 0/100 for DEFAULT_GAINS, 100..299 39/200. The approach at 0.22 of the plan's
+    # speed (a local perturbation below the drawn range). No strike hold (it loses the nominal episode).
+    # Full precision.
+    "grasp-high": {
+        "closing_decel": 4.336461249360651, "closing_offset": 0.000830810328569652,
+        "closing_knee": 0.18348360140880574, "closing_gain": 21.990771906841527,
+        "max_upward_spin": 5.871240846115406, "max_tilt": 1.4052893524759782,
+        "slide_gain": 2.6500953597582373, "slide_target": 0.10799362573505504,
+        "strike_time_constant": 0.029204257505667852, "gap_gain": 15.976283801970235,
+        "gap_speed": 0.12751690652069556, "landing_tol": 0.0542201896600414, "max_spin": 14.431554016966263,
+        "braking_decel": 1224.318550707347, "approach_speed": 0.22362048635682258,
     },
 }
 """Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (catch-low rounded
@@ -261,7 +293,8 @@ class ExpertPolicy:
         self.result = plan_for(u.task.name, obj, solver)
         self.plan_time_s = time.perf_counter() - t0
         self.plan = PalmPlan.from_result(self.result)
-        self._v_impact = float(self.result.xs[0][-1][6])  # the plan's palm x velocity at impact (< 0)
+        # the plan's palm x velocity at impact (< 0), scaled with the approach's clock
+        self._v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
         body = self.result._ocp.body  # the planner's two-body geometry (same bodies as the env)
         self._c_o = body.object_contact_local
         self._palm_thickness = body.palm.thickness
@@ -373,12 +406,13 @@ class ExpertPolicy:
             self._final_duration = min(max(T, t_lo), t_hi)
         if self._mode == 0:
             t_imp = p.phase_end[0]
-            blend = max(0.0, 1.0 - t_next / t_imp)
-            if t_next <= t_imp:
-                pose = p.pose_at(t_next, phase=0)
+            tau = self.approach_speed * t_next  # plan time: the approach replayed at approach_speed
+            blend = max(0.0, 1.0 - tau / t_imp)
+            if tau <= t_imp:
+                pose = p.pose_at(tau, phase=0)
             else:  # late strike: keep the planned impact velocity until contact
                 v_imp = (p.pose_at(t_imp, 0) - p.pose_at(t_imp - self.dt, 0)) / self.dt
-                pose = p.pose_at(t_imp, 0) + v_imp * (t_next - t_imp)
+                pose = p.pose_at(t_imp, 0) + v_imp * (tau - t_imp)
             pose = pose + shift + blend * self._start_offset
             # strike flat, skimming: the plan's tilt at impact gives a weak strike in MuJoCo (DESIGN.md)
             pose[1], pose[2] = self.skim_height, 0.0

@@ -3,7 +3,8 @@
 Measured, not aspirational: the feedback law (CatchLow with its tuned gains, ``TUNED_GAINS``) catches
 the nominal CatchLow and CatchExp episodes softly (the nominal scene is deterministic, so each is one
 episode; CatchExp is a narrow tuning point of the gap-closing gain), and the nominal GraspLow episode
-is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``).
+is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``);
+the nominal CatchHigh and GraspHigh episodes succeed with their tuned, slower strike (``approach_speed``).
 Under ``randomization="default"`` success is a minority of episodes (README,
 benchmarks/results/expert_success.txt): not tested here.
 """
@@ -148,3 +149,40 @@ def test_the_strike_hold_keeps_the_palm_off_the_table_after_the_strike():
     ok_none, hits_none = _outcomes("dyngrasp/CatchLow-v0", seeds, strike_hold=0.0)
     assert hits_hold <= hits_none // 4, (hits_hold, hits_none)
     assert ok_hold > ok_none, (ok_hold, ok_none)
+
+
+def _first_contact(env_id: str, **gains) -> tuple[float, float, bool]:
+    """(time, palm x velocity, success) at the first palm–object contact of the nominal episode."""
+    env = gym.make(env_id)
+    policy = ExpertPolicy(env, **gains)
+    obs, info = env.reset(seed=0)
+    policy.reset(obs, info)
+    contact = None
+    while True:
+        vx = float(obs[3])
+        obs, _, term, trunc, info = env.step(policy.act(obs, info))
+        if contact is None and obs[21] > 0.5:
+            contact = (float(obs[24]) * env.unwrapped.max_episode_seconds, vx)
+        if term or trunc:
+            break
+    env.close()
+    assert contact is not None
+    return contact[0], contact[1], bool(info["is_success"])
+
+
+@pytest.mark.parametrize(("env_id", "task"), [("dyngrasp/CatchHigh-v0", "catch-high"),
+                                              ("dyngrasp/GraspHigh-v0", "grasp-high")])
+def test_the_high_tasks_strike_slower_than_planned_and_then_succeed_nominally(env_id, task):
+    # The model's impact map gives the high tasks a post-impact spin of 12.9 rad/s; MuJoCo's strike at the
+    # planned speed spins the object at 16 rad/s and every landing is hard. Their tuned gains replay the
+    # approach at approach_speed < 1 (README, 2026-12-14): the strike comes later, slower, and the nominal
+    # episode succeeds; at the planned speed it does not.
+    from expert.policy import TUNED_GAINS
+
+    s = TUNED_GAINS[task]["approach_speed"]
+    assert 0.2 < s < 0.8
+    t_slow, v_slow, ok_slow = _first_contact(env_id)
+    t_plan, v_plan, ok_plan = _first_contact(env_id, approach_speed=1.0)
+    assert ok_slow and not ok_plan
+    assert t_slow > t_plan * 1.2
+    assert v_slow == pytest.approx(s * v_plan, rel=0.25)
