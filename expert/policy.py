@@ -134,16 +134,20 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_gain": 22.249883269636, "gap_speed": 0.7336005118781078, "landing_tol":
         0.0733095845969878, "max_spin": 10.553879188847258, "braking_decel": 141.77087336291805,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/GraspLow-v0 --random 400 --local 300 --search-seed 2
-    # (nominal episode kept): 6/40 on seeds 1000..1039; held-out seeds 0..99 9/100 against 4/100 for
-    # DEFAULT_GAINS. Full precision.
+    # benchmarks/tune_expert.py --env dyngrasp/GraspLow-v0 --random 50 --local 400 --search-seed 7 --space
+    # approach_speed=0.8:1.25 --start <the previous grasp-low gains, approach_speed 1> (nominal episode kept;
+    # README, 2026-12-14): 9/40 on seeds 1000..1039; held out, `default` 0..99 16/100 and 100..299 36/200,
+    # `hard` 0..99 10/100, against 9, 22 and 4 for the previous gains (found by --random 400 --local 300
+    # --search-seed 2). The approach at 0.73 of the plan's speed (a perturbation below the drawn range).
+    # Full precision.
     "grasp-low": {
-        "closing_decel": 11.43007470742956, "closing_offset": 0.03335172174022197, "closing_knee":
-        0.11602514467722377, "closing_gain": 34.89261432802525, "max_upward_spin":
-        16.72182636904379, "max_tilt": 1.1032287334691206, "slide_gain": 2.681273620834822,
-        "slide_target": 0.09268221348037531, "strike_time_constant": 0.030764015935397036,
-        "gap_gain": 28.07711246590752, "gap_speed": 0.08223490593902977, "landing_tol":
-        0.09018779134369793, "max_spin": 13.463716945932463, "braking_decel": 116.14259447574258,
+        "closing_decel": 14.01147264315885, "closing_offset": 0.028185514498765978,
+        "closing_knee": 0.11745481660842609, "closing_gain": 24.491405518484147,
+        "max_upward_spin": 14.540133075316529, "max_tilt": 1.2077151559870345,
+        "slide_gain": 2.4280945572535217, "slide_target": 0.08398434557254622,
+        "strike_time_constant": 0.0356554591554511, "gap_gain": 27.403672565164417,
+        "gap_speed": 0.10429412212456042, "landing_tol": 0.05517744521490442, "max_spin": 14.928717377868823,
+        "braking_decel": 127.20798256315861, "approach_speed": 0.7278413416297687,
     },
     # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --random 400 --local 300 --search-seed 5
     # --space approach_speed=0.3:1.0 (nominal episode kept): 11/40 on seeds 1000..1039; held-out seeds
