@@ -44,11 +44,11 @@ from t = 0 (through the same dead-reckoned reference).
 Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task overrides
 :data:`TUNED_GAINS` found by random search on tuning seeds (``benchmarks/tune_expert.py``).
 
-Measured (``benchmarks/expert_success.py``, README): nominal CatchLow, CatchExp and GraspLow succeed
+Measured (``benchmarks/expert_success.py``, README): every nominal episode with a plan succeeds
 (deterministic scenes; CatchExp is a narrow tuning point of ``gap_gain``); under
-``randomization="default"`` a minority of episodes succeeds (CatchLow 44 %, CatchHigh 37 %); CatchHigh and
-GraspHigh strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins the object at ≈ 16 rad/s
-and every landing is hard).
+``randomization="default"`` at most two thirds of the episodes succeed (CatchHigh 65 %, CatchLow 44 %).
+CatchHigh, GraspHigh and GraspLow strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins
+the high tasks' object at ≈ 16 rad/s and every landing is hard).
 
 ``mpc=True`` (off by default, not adopted: 33/100 vs 31/100 on CatchLow ``default``, README) replaces the
 rolling law's command, while |φ| < ``mpc_phi_max``, by the best of a few candidates scored by MuJoCo
@@ -106,20 +106,22 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         # 100..299 of `default` 56/200 -> 93/200, `hard` 0..99 8 -> 22/100; CatchExp and GraspLow: no gain)
         "strike_hold": 0.01,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/CatchHigh-v0 --random 100 --local 400 --search-seed 6
-    # --space approach_speed=0.3:1.0 --start <TUNED_GAINS["catch-low"] without the hold, approach_speed 0.5>
-    # (nominal episode kept): 20/40 on seeds 1000..1039; held-out seeds 0..99 37/100 against 0/100 for
-    # DEFAULT_GAINS. The approach replayed at 0.41 of the plan's speed: MuJoCo's strike at the planned
-    # speed spins the object at 16 rad/s (README, 2026-12-14). Full precision.
+    # benchmarks/tune_expert.py --env dyngrasp/CatchHigh-v0 --episodes 100 --random 1 --local 300
+    # --search-seed 8 --space approach_speed=0.3:1.0 --set strike_hold=0.01 --start <the first catch-high
+    # gains> (README, 2026-12-14): 58/100 on seeds 1000..1099; held out `default` 0..99 65/100, 100..299
+    # 120/200, `hard` 22/100, against 37, 97 and 20 for the first gains (0 for DEFAULT_GAINS). Those came
+    # from a 40-episode search (--random 100 --local 400 --search-seed 6 --start <catch-low's gains,
+    # approach_speed 0.5>). The approach replayed at 0.48 of the plan's speed: MuJoCo's strike at the
+    # planned speed spins the object at 16 rad/s. The strike hold was chosen on seeds 100..299 (97 against
+    # 80/200 with the first gains; seeds 0..99 37 either way). Full precision.
     "catch-high": {
-        "closing_decel": 25.202720161952445, "closing_offset": 0.00656519949876546,
-        "closing_knee": 0.14186260913071724, "closing_gain": 22.800763775588962,
-        "max_upward_spin": 32.926140632756066, "max_tilt": 1.4967068417631717,
-        "slide_gain": 8.12084911609862, "slide_target": 0.052588604260107315,
-        "strike_time_constant": 0.041784977269120234, "gap_gain": 10.83929453248033,
-        "gap_speed": 0.1336440010952836, "landing_tol": 0.026595290452343115, "max_spin": 18.60952420074366,
-        "braking_decel": 359.2852427439662, "approach_speed": 0.41017944286067676,
-        # the strike hold chosen on seeds 100..299 (97 against 80/200; seeds 0..99 37 either way)
+        "closing_decel": 25.39059848994095, "closing_offset": 0.006595450277171099,
+        "closing_knee": 0.15767114679294572, "closing_gain": 20.74124628191218,
+        "max_upward_spin": 28.162286584927543, "max_tilt": 5.234394429541227,
+        "slide_gain": 9.697275068251665, "slide_target": 0.04997586428205644,
+        "strike_time_constant": 0.06504477365586879, "gap_gain": 5.834614261580973,
+        "gap_speed": 0.08111813921748062, "landing_tol": 0.036968715660274, "max_spin": 17.216070021507154,
+        "braking_decel": 359.28700493537815, "approach_speed": 0.48168841531260265,
         "strike_hold": 0.01,
     },
     # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --random 400 --local 300 --search-seed 2
