@@ -151,19 +151,21 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_speed": 0.10429412212456042, "landing_tol": 0.05517744521490442, "max_spin": 14.928717377868823,
         "braking_decel": 127.20798256315861, "approach_speed": 0.7278413416297687,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --random 400 --local 300 --search-seed 5
-    # --space approach_speed=0.3:1.0 (nominal episode kept): 11/40 on seeds 1000..1039; held-out seeds
-    # 0..99 21/100 against 0/100 for DEFAULT_GAINS, 100..299 39/200. The approach at 0.22 of the plan's
-    # speed (a local perturbation below the drawn range). No strike hold (it loses the nominal episode).
-    # Full precision.
+    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 300
+    # --search-seed 8 --space approach_speed=0.15:1.0 --start <the first grasp-high gains> (README,
+    # 2026-12-14): 31/100 on seeds 1000..1099 (the first gains 23); held out `default` 0..99 31/100,
+    # 100..299 52/200, `hard` 18/100, against 21, 39 and 17 for the first gains (0 for DEFAULT_GAINS),
+    # which came from a 40-episode search (--random 400 --local 300 --search-seed 5 --space
+    # approach_speed=0.3:1.0). The approach at 0.24 of the plan's speed. No strike hold (it loses the
+    # nominal episode). Full precision.
     "grasp-high": {
-        "closing_decel": 4.336461249360651, "closing_offset": 0.000830810328569652,
-        "closing_knee": 0.18348360140880574, "closing_gain": 21.990771906841527,
-        "max_upward_spin": 5.871240846115406, "max_tilt": 1.4052893524759782,
-        "slide_gain": 2.6500953597582373, "slide_target": 0.10799362573505504,
-        "strike_time_constant": 0.029204257505667852, "gap_gain": 15.976283801970235,
-        "gap_speed": 0.12751690652069556, "landing_tol": 0.0542201896600414, "max_spin": 14.431554016966263,
-        "braking_decel": 1224.318550707347, "approach_speed": 0.22362048635682258,
+        "closing_decel": 2.4679700503777524, "closing_offset": 0.0007536564341145256,
+        "closing_knee": 0.2016814080698565, "closing_gain": 21.21717034284232,
+        "max_upward_spin": 5.947437791385781, "max_tilt": 1.4217109725387205,
+        "slide_gain": 3.6637664023476955, "slide_target": 0.0963223968142001,
+        "strike_time_constant": 0.03983139103815333, "gap_gain": 17.68455271923821,
+        "gap_speed": 0.1398432219891561, "landing_tol": 0.051891038162511824, "max_spin": 24.859982187582006,
+        "braking_decel": 1030.9323476810112, "approach_speed": 0.23737212170054417,
     },
 }
 """Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (catch-low rounded
