@@ -1,0 +1,46 @@
+"""benchmarks/tune_expert.py: its search options say what is wrong with them, and ``--start`` / ``--space``
+do what they say (a one-episode search on the nominal scene, seconds)."""
+
+import importlib.util
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "tune_expert.py"
+
+
+@pytest.fixture(scope="module")
+def tune():
+    spec = importlib.util.spec_from_file_location("tune_expert", _PATH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--space", "approach_speed=1.0:0.3"], "expected GAIN=LO:HI with 0 < LO < HI"),
+    (["--space", "approach_speed=0.3"], "expected GAIN=LO:HI"),
+    (["--space", "approach_sped=0.3:1.0"], "'approach_sped' is not an ExpertPolicy gain"),
+    (["--start", "[1, 2]"], "expected a JSON object of gains"),
+    (["--start", '{"closing_decl": 3.0}'], r"unknown gain\(s\) \['closing_decl'\]"),
+    (["--space", "approach_speed=0.3:1.0", "--set", "approach_speed=0.5"], "outside the search space"),
+])
+def test_bad_search_options_are_named(tune, capsys, args, message):
+    with pytest.raises(SystemExit):
+        tune.main(args)
+    assert re.search(message, capsys.readouterr().err)
+
+
+def test_start_is_the_first_trial_and_space_adds_a_gain(tune, tmp_path):
+    start = {"approach_speed": 0.55, "closing_decel": 20.0}
+    out = tmp_path / "trials.jsonl"
+    row = tune.main(["--env", "dyngrasp/CatchLow-v0", "--randomization", "none", "--episodes", "1",
+                     "--random", "2", "--local", "0", "--holdout", "1", "--seed", "1000",
+                     "--space", "approach_speed=0.4:0.5", "--start", json.dumps(start), "--out", str(out)])
+    trials = [json.loads(line) for line in out.read_text().splitlines()]
+    assert trials[0]["kwargs"] == start
+    drawn = trials[1]["kwargs"]
+    assert 0.4 <= drawn["approach_speed"] <= 0.5 and set(tune.SPACE) <= set(drawn)
+    assert row["space"] == {"approach_speed": [0.4, 0.5]} and row["trials"] == 2
