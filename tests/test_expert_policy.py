@@ -154,20 +154,19 @@ def test_the_strike_hold_keeps_the_palm_off_the_table_after_the_strike():
 def _first_contact(env_id: str, **gains) -> tuple[float, float, bool]:
     """(time, palm x velocity, success) at the first palm–object contact of the nominal episode."""
     env = gym.make(env_id)
-    policy = ExpertPolicy(env, **gains)
-    obs, info = env.reset(seed=0)
-    policy.reset(obs, info)
-    contact = None
-    while True:
-        vx = float(obs[3])
-        obs, _, term, trunc, info = env.step(policy.act(obs, info))
-        if contact is None and obs[21] > 0.5:
-            contact = (float(obs[24]) * env.unwrapped.max_episode_seconds, vx)
-        if term or trunc:
-            break
+    seen: dict[str, object] = {}
+
+    def record(obs, *_):
+        if "contact" not in seen and obs[21] > 0.5:
+            seen["contact"] = (float(obs[24]) * env.unwrapped.max_episode_seconds, float(seen["obs"][3]))
+        seen["obs"] = obs
+
+    res = run_episode(env, ExpertPolicy(env, **gains), seed=0, record=record,
+                      on_reset=lambda obs, info: seen.update(obs=obs))
     env.close()
-    assert contact is not None
-    return contact[0], contact[1], bool(info["is_success"])
+    assert "contact" in seen
+    t, vx = seen["contact"]
+    return t, vx, res.success
 
 
 @pytest.mark.parametrize(("env_id", "task"), [("dyngrasp/CatchHigh-v0", "catch-high"),
@@ -184,5 +183,5 @@ def test_the_high_tasks_strike_slower_than_planned_and_then_succeed_nominally(en
     t_slow, v_slow, ok_slow = _first_contact(env_id)
     t_plan, v_plan, ok_plan = _first_contact(env_id, approach_speed=1.0)
     assert ok_slow and not ok_plan
-    assert t_slow > t_plan * 1.2
+    assert t_slow == pytest.approx(t_plan / s, rel=0.2)  # the approach replayed on a clock s times slower
     assert v_slow == pytest.approx(s * v_plan, rel=0.25)
