@@ -7,6 +7,10 @@ contact force, failure modes and the expert's act latency against the 10 ms cont
 
     python benchmarks/expert_success.py [--episodes 100] [--envs dyngrasp/CatchLow-v0 ...]
         [--presets none default hard] [--policies expert open-loop slide-under]
+        [--replan PERIOD [--replan-latency S]]
+
+``--replan`` re-plans the expert's approach in a receding horizon (``expert.replan``; rows named
+``expert+replan``, with re-solve counts and solve times).
 
 Prints a table and one JSON line.
 """
@@ -27,18 +31,27 @@ def main() -> None:
     p.add_argument("--envs", nargs="*", default=list(dyngrasp_env.ENV_IDS))
     p.add_argument("--presets", nargs="*", default=["none", "default", "hard"])
     p.add_argument("--policies", nargs="*", default=["expert", "open-loop", "slide-under"])
+    p.add_argument("--replan", type=float, default=None, metavar="PERIOD",
+                   help="the expert re-plans its approach every PERIOD s (expert.replan)")
+    p.add_argument("--replan-latency", type=float, default=None, metavar="S",
+                   help="re-solves adopted S s after launch (default: PERIOD)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args()
+    replan = {} if a.replan is None else {"replan": True, "replan_period": a.replan,
+                                          "replan_latency": a.replan_latency}
     rows = []
     for env_id in a.envs:
         for preset in a.presets:
             for name in a.policies:
+                kw = replan if name == "expert" else {}
+                label = name + ("+replan" if kw else "")
                 try:
-                    s, _ = evaluate(env_id, lambda env, n=name: make_policy(n, env), a.episodes, seed=0,
-                                    randomization=preset, policy_name=name, progress=not a.no_progress)
+                    s, _ = evaluate(env_id, lambda env, n=name, kw=kw: make_policy(n, env, **kw), a.episodes,
+                                    seed=0, randomization=preset, policy_name=label,
+                                    progress=not a.no_progress)
                     rows.append(s.to_dict())
                 except RuntimeError as e:  # no plan (e.g. an infeasible task): say so, row without numbers
-                    rows.append({"env_id": env_id, "randomization": preset, "policy": name, "error": str(e)})
+                    rows.append({"env_id": env_id, "randomization": preset, "policy": label, "error": str(e)})
     print(f"\n{'env id':24s} {'preset':8s} {'policy':12s} {'success':>9s} {'95% CI':>13s} "
           f"{'spin med':>8s} {'force med':>9s} {'lat p99':>8s}  failures")
     for r in rows:
@@ -47,6 +60,10 @@ def main() -> None:
             continue
         lo, hi = r["success_ci95"]
         f = ", ".join(f"{k} {v}" for k, v in r["failures"].items())
+        if r.get("replans"):
+            rp = r["replans"]
+            f += (f"  | re-plans {rp['adopted']}/{rp['launched']} adopted, {rp['late']} slower than "
+                  f"{rp['latency_ms']:.0f} ms, solve median {rp['solve_median_ms'] or 0:.0f} ms")
 
         def g(v, fmt="{:.2f}"):
             return "—" if v is None else fmt.format(v)

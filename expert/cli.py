@@ -78,8 +78,23 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
     p.add_argument("--randomization", default="none", help="none | default | hard")
     p.add_argument("--policy", default="expert", choices=list(POLICIES))
     p.add_argument("--video", default=None, metavar="FILE", help="mp4 (or gif) of the first episode")
+    p.add_argument("--replan", type=float, default=None, metavar="PERIOD",
+                   help="expert only: re-plan the approach every PERIOD s (receding horizon, expert.replan)")
+    p.add_argument("--replan-latency", type=float, default=None, metavar="S",
+                   help="a re-solve's plan is adopted S s after its launch (default: PERIOD)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--no-progress", action="store_true")
+
+
+def _replan_kwargs(a: argparse.Namespace) -> dict:
+    """ExpertPolicy keyword arguments of ``--replan`` / ``--replan-latency``."""
+    if a.replan is None:
+        if a.replan_latency is not None:
+            raise SystemExit("--replan-latency needs --replan PERIOD")
+        return {}
+    if a.policy != "expert":
+        raise SystemExit(f"--replan re-plans the expert; --policy {a.policy!r} does not plan")
+    return {"replan": True, "replan_period": a.replan, "replan_latency": a.replan_latency}
 
 
 def _run_rollout(a: argparse.Namespace) -> int:
@@ -89,7 +104,8 @@ def _run_rollout(a: argparse.Namespace) -> int:
     from .rollout import evaluate
 
     env_id = _env_id(a.env)
-    summary, _ = evaluate(env_id, lambda env: make_policy(a.policy, env), a.episodes, seed=a.seed,
+    kw = _replan_kwargs(a)
+    summary, _ = evaluate(env_id, lambda env: make_policy(a.policy, env, **kw), a.episodes, seed=a.seed,
                           randomization=a.randomization, policy_name=a.policy,
                           progress=not a.no_progress, video=Path(a.video) if a.video else None)
     print(summary.table(), file=sys.stderr if a.json else sys.stdout)

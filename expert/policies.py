@@ -27,8 +27,10 @@ POLICIES = {
     "slide-under": lambda env, **kw: SlideUnderPolicy(env, **kw),
     "random": lambda env, **kw: RandomPolicy(env, **kw),
 }
-"""``expert``: FT-CDDP plan tracked with its feedback gains and re-planned; ``open-loop``: the same
-plan replayed without feedback or re-planning; ``slide-under``: the naive strike; ``random``."""
+"""``expert``: the plan's approach tracked, then the feedback laws of the contact phases
+(:class:`expert.policy.ExpertPolicy`; ``replan=True`` re-plans the approach in a receding horizon);
+``open-loop``: the same plan replayed without feedback or re-planning; ``slide-under``: the naive strike;
+``random``."""
 
 
 def make_policy(name: str, env: gym.Env, **kwargs: Any):

@@ -50,6 +50,13 @@ Measured (``benchmarks/expert_success.py``, README): every nominal episode with 
 CatchHigh, GraspHigh and GraspLow strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins
 the high tasks' object at ≈ 16 rad/s and every landing is hard).
 
+``replan=True`` (off by default; README) re-plans the approach in a receding horizon (:mod:`expert.replan`):
+every ``replan_period`` s a warm FT-CDDP re-solve of the task's OCP, from the observed palm x and x velocity
+carried ``replan_latency`` s ahead along the current plan (the palm's z and tilt, which the flat strike does
+not follow, and the standing object stay the plan's), runs on a worker thread and is adopted that many
+control steps later; the approach and the impact velocity then come from the newest plan. The contact
+phases are feedback laws whatever the plan says, so re-planning stops at first contact.
+
 ``mpc=True`` (off by default, not adopted: 33/100 vs 31/100 on CatchLow ``default``, README) replaces the
 rolling law's command, while |φ| < ``mpc_phi_max``, by the best of a few candidates scored by MuJoCo
 rollouts (predictive sampling, :mod:`expert.mpc`): the law run in closed loop on the predicted state with
@@ -61,6 +68,7 @@ and thickness are taken from ``info`` at reset when given (privileged, the env d
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -70,6 +78,7 @@ import gymnasium as gym
 import numpy as np
 
 from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
+from expert.replan import RecedingHorizon, Replan
 
 _PLAN_CACHE: dict[tuple, Any] = {}
 
@@ -246,13 +255,17 @@ def plan_for(task: str, object_name: str | None, solver: str) -> Any:
 
 
 class ExpertPolicy:
-    """Plan once, track it with the object's angle as the rolling phase's clock (see module doc).
+    """Plan once (``replan=True``: re-plan the approach every ``replan_period``), track the approach, then
+    the contact phases' feedback laws (see module doc).
 
     Args:
         env: the dyngrasp env (wrapped or not) the policy acts in.
         solver: ``"ipopt"`` or ``"ftcddp"`` for the plan.
         feedback: ``False`` replays the plan on its own clock (the open-loop baseline).
-        replan: reserved for receding-horizon re-planning; not available yet (see README).
+        replan: receding-horizon re-planning of the approach (:mod:`expert.replan`): every
+            ``replan_period`` s a warm FT-CDDP re-solve from the observed state (predicted
+            ``replan_latency`` s ahead, rounded up to whole control periods; default: the period) runs on a
+            worker thread and its plan is adopted that many control steps later. Needs ``feedback``.
         object_name: the task's object whose plan to use (default: the env's nominal object).
         max_spin: the expert's palm spin limit (rad/s); default per task/strategy (:data:`MAX_SPIN`).
         mpc: predictive sampling in the rolling phase (:mod:`expert.mpc`; ``mpc_*`` gains); off by default.
@@ -265,13 +278,13 @@ class ExpertPolicy:
 
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
                  object_name: str | None = None, max_spin: float | None = None, mpc: bool = False,
-                 **gains: Any) -> None:
+                 replan_period: float = 0.1, replan_latency: float | None = None, **gains: Any) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
-        if replan:
-            raise NotImplementedError(
-                "receding-horizon re-planning is not built: a warm FT-CDDP re-solve takes 0.36-0.55 s "
-                "(median, benchmarks/plan_warm_resolve.py), 36-55 control periods of 10 ms (README)"
-            )
+        if replan and not feedback:
+            raise ValueError("replan=True needs feedback=True (the open-loop baseline replays one plan)")
+        for name, v in (("replan_period", replan_period), ("replan_latency", replan_latency)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"ExpertPolicy {name} must be a positive number of seconds, got {v!r}")
         self.env_id = u.task.env_id
         self.dt = u.dt
         self.scale = u.action_scale.copy()
@@ -300,9 +313,17 @@ class ExpertPolicy:
         t0 = time.perf_counter()
         self.result = plan_for(u.task.name, obj, solver)
         self.plan_time_s = time.perf_counter() - t0
-        self.plan = PalmPlan.from_result(self.result)
+        self.plan = self._base_plan = PalmPlan.from_result(self.result)
+        self.replans: list[Replan] = []
+        self.last_replan_wait_s = 0.0  # of the last act(): excluded from latencies_s and rollout latency
+        self._rh: RecedingHorizon | None = None
+        if replan:
+            self._rh = RecedingHorizon(self.result, (u.task.name, obj, solver))
+            self.replan_period = float(replan_period)
+            steps = math.ceil((replan_period if replan_latency is None else replan_latency) / self.dt - 1e-9)
+            self.replan_latency = max(steps, 1) * self.dt
         # the plan's palm x velocity at impact (< 0), scaled with the approach's clock
-        self._v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
+        self._v_impact = self._base_v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
         body = self.result._ocp.body  # the planner's two-body geometry (same bodies as the env)
         self._c_o = body.object_contact_local
         self._palm_thickness = body.palm.thickness
@@ -343,6 +364,11 @@ class ExpertPolicy:
         self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what we commanded)
         self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
         self._ref_n = 0
+        if getattr(self, "_rh", None) is not None:  # the episode starts from the first plan again
+            self.plan, self._v_impact = self._base_plan, self._base_v_impact
+            self._rh_prev, self._rh_tau0 = self._rh.base, 0.0
+            self._rh_pending: tuple[Replan, Any] | None = None
+            self._next_replan = 0.0
 
     def _reference(self, obs: np.ndarray) -> np.ndarray:
         """The servo reference: the integral of our own (clamped) velocity commands, its offset from the
@@ -376,6 +402,10 @@ class ExpertPolicy:
             self.reset(obs)
         self._last_t = t
         self._ref = self._reference(obs)
+        if self._rh is not None:
+            # waiting for a re-solve is simulation running faster than real time, not the control step's
+            self.last_replan_wait_s = self._replan_step(obs, t)
+            t_start += self.last_replan_wait_s
         target = self._target(obs, t)
         v = np.clip((target - self._ref) / self.dt, self._v_lo, self._v_hi)
         if self._mpc is not None and self._mode == 1 and abs(float(obs[14])) < self.mpc_phi_max:
@@ -390,6 +420,86 @@ class ExpertPolicy:
             a = np.append(a, 1.0 if self._mode == 2 else -1.0)
         self.latencies_s.append(time.perf_counter() - t_start)
         return a.astype(np.float32)
+
+    # ------------------------------------------------------------------ receding horizon
+    def _replan_step(self, obs: np.ndarray, t: float) -> float:
+        """Adopt a re-solve whose step has come, launch the next one (:mod:`expert.replan`); returns the
+        seconds spent waiting for an unfinished re-solve (simulation only runs faster than real time)."""
+        wait = 0.0
+        if self._mode != 0:  # re-planning covers the approach; the contact laws take over at first contact
+            self._rh_pending = None
+            return wait
+        if self._rh_pending is not None and t >= self._rh_pending[0].adopt_t - 1e-9:
+            rec, fut = self._rh_pending
+            self._rh_pending = None
+            w0 = time.perf_counter()
+            r, rec.solve_time_s, err = fut.result()
+            wait = rec.wait_s = time.perf_counter() - w0
+            if err is not None:  # the solver refused the start (e.g. a rollout that is not finite)
+                rec.status, rec.message = "error", err
+            else:
+                rec.status, rec.cost, rec.message = r.status.value, float(r.cost), r.message
+            if r is not None and r.converged:
+                self._adopt(r, rec.tau0)
+                rec.adopted = True
+        if self._rh_pending is None and t >= self._next_replan - 1e-9:
+            self._next_replan += self.replan_period
+            self._launch_replan(obs, t)
+        return wait
+
+    def _plan_state(self, tau: float) -> np.ndarray:
+        """The current plan's approach state (Eq. 9's x, 12 entries) at plan time ``tau``."""
+        X = np.asarray(self._rh_prev.xs[0], float)
+        tk = self._rh_tau0 + np.linspace(0.0, float(self._rh_prev.durations[0]), len(X))
+        return np.array([np.interp(tau, tk, X[:, j]) for j in range(X.shape[1])])
+
+    def _launch_replan(self, obs: np.ndarray, t: float) -> None:
+        """Re-solve from the observed state carried ``replan_latency`` s ahead along the current plan."""
+        s = float(self.approach_speed)
+        prev, tau0 = self._rh_prev, self._rh_tau0
+        dt0 = self._rh.knot_dt(prev)
+        n = round((s * (t + self.replan_latency) - tau0) / dt0)
+        if n < 0 or n > prev.us[0].shape[0] - 2:  # under two approach knots left at adoption: keep this plan
+            return
+        tau_new = tau0 + n * dt0
+        # the observed palm in the plan's frame (x relative to the object's shift) and on its clock (÷ s)
+        x_obs = np.zeros(12)
+        x_obs[0:3], x_obs[6:9] = obs[0:3], np.asarray(obs[3:6], float) / s
+        x_obs[0] -= self._dx
+        x_now, x0 = self._plan_state(s * t), self._plan_state(tau_new)
+        # the palm's x from the observation carried along the plan; its z and tilt (and their rates) stay
+        # the plan's: the tracker skims flat instead of following them (module doc), and a re-plan from
+        # the flat palm would put off the impact each time to tilt first
+        x0[[0, 6]] += x_obs[[0, 6]] - x_now[[0, 6]]
+        # the object stays the plan's: it stands where the plan was shifted to (``_dx``) until struck, and
+        # the model's object is the nominal one (a randomised size puts its observed centroid elsewhere)
+        rec = Replan(launched_t=t, adopt_t=t + self.replan_latency, tau0=tau_new, x0=x0)
+        try:
+            fut = self._rh.launch(prev, n, tau_new, x0)
+        except ValueError as e:  # no approach duration left within its bounds
+            rec.status, rec.message = "not_launched", str(e)
+            self.replans.append(rec)
+            return
+        self.replans.append(rec)
+        self._rh_pending = (rec, fut)
+
+    def _adopt(self, r: Any, tau0: float) -> None:
+        """Track the re-solve's plan from plan time ``tau0`` on (its impact velocity included)."""
+        p = PalmPlan.from_result(r)
+        self.plan = dataclasses.replace(p, t=p.t + tau0, phase_end=tuple(e + tau0 for e in p.phase_end))
+        self._v_impact = float(r.xs[0][-1][6]) * float(self.approach_speed)
+        self._start_offset = np.zeros(3)  # the re-plan starts where the palm is (its x0)
+        self._rh_prev, self._rh_tau0 = r, tau0
+
+    @property
+    def replanning(self) -> bool:
+        """Whether this expert re-plans (``replan=True``); :attr:`replans` then lists its re-solves."""
+        return self._rh is not None
+
+    def close(self) -> None:
+        """Stop the re-planning worker (``replan=True``)."""
+        if self._rh is not None:
+            self._rh.close()
 
     def _target(self, obs: np.ndarray, t: float) -> np.ndarray:
         p = self.plan

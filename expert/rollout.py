@@ -76,6 +76,9 @@ class RolloutSummary:
     latency_max_ms: float | None
     control_period_ms: float
     wall_time_s: float
+    replans: dict[str, Any] | None = None
+    """Re-planning expert only (:mod:`expert.replan`): re-solves launched, adopted, not converged, late
+    (slower than their latency), solve time median/p99/max (ms), latency (ms)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -96,6 +99,14 @@ class RolloutSummary:
             lines.append(
                 f"  act latency    median {self.latency_median_ms:.2f}  p99 {self.latency_p99_ms:.2f}  "
                 f"max {self.latency_max_ms:.2f} ms (control period {self.control_period_ms:.0f} ms)"
+            )
+        if self.replans is not None:
+            r = self.replans
+            lines.append(
+                f"  re-plans       {r['launched']} launched, {r['adopted']} adopted, "
+                f"{r['not_converged']} not converged, {r['late']} slower than their "
+                f"{r['latency_ms']:.0f} ms latency; solve median {_fmt(r['solve_median_ms'])} "
+                f"p99 {_fmt(r['solve_p99_ms'])} ms"
             )
         lines.append(f"  wall time      {self.wall_time_s:.1f} s")
         return "\n".join(lines)
@@ -135,7 +146,9 @@ def run_episode(
     while not (terminated or truncated):
         t0 = time.perf_counter()
         action = policy.act(obs, info)
-        latency.append(time.perf_counter() - t0)
+        # a re-planning expert may wait for its worker thread where simulation outruns real time: not
+        # part of the control step (expert.replan)
+        latency.append(time.perf_counter() - t0 - getattr(policy, "last_replan_wait_s", 0.0))
         obs, reward, terminated, truncated, info = env.step(action)
         ret += float(reward)
         steps += 1
@@ -155,6 +168,20 @@ def run_episode(
         duration_s=float(info["time"]),
         act_latency_s=latency,
     )
+
+
+def replan_summary(replans: list, latency_s: float) -> dict[str, Any]:
+    """Counts and solve-time percentiles of a re-planning expert's re-solves (:class:`~expert.replan.Replan`
+    records)."""
+    done = [r for r in replans if r.solve_time_s is not None]
+    t = np.array([r.solve_time_s for r in done]) * 1e3
+    return {
+        "launched": sum(r.status != "not_launched" for r in replans), "adopted": sum(r.adopted for r in done),
+        "not_converged": sum(not r.adopted for r in done), "late": sum(r.late for r in done),
+        "solve_median_ms": float(np.median(t)) if len(t) else None,
+        "solve_p99_ms": float(np.percentile(t, 99)) if len(t) else None,
+        "solve_max_ms": float(t.max()) if len(t) else None, "latency_ms": 1e3 * latency_s,
+    }
 
 
 def summarize(results: list[EpisodeResult], env_id: str, policy: str, randomization: str, seed: int,
@@ -227,6 +254,10 @@ def evaluate(
             bar.set_postfix(success=f"{ok}/{len(results)}")
     finally:
         env.close()
+        if hasattr(policy, "close"):
+            policy.close()
     summary = summarize(results, env_id, policy_name, randomization, seed, env.unwrapped.dt,
                         time.perf_counter() - t0)
+    if getattr(policy, "replanning", False):
+        summary.replans = replan_summary(policy.replans, policy.replan_latency)
     return summary, results
