@@ -16,9 +16,14 @@ default:
   eval: {freq: 10000, episodes: 20}
   checkpoint: {freq: 20480}
   residual:
-    scale: 0.3
+    # the gate and exploration size measured with SAC (sac.yaml; benchmarks/results/expert_noise_sensitivity.txt):
+    # exploration noise in every phase leaves the expert no successful episode to learn from, whatever the
+    # algorithm; here ~0.01 action units (e^-2.3 of the residual at scale 0.1) in collide/roll only
+    scale: 0.1
+    phases: [1, 2]
     include_base_action: true
     burn_in_steps: 4096        # value function only for the first two rollouts
-    log_std_init: -1.5
+    log_std_init: -2.3
+    action_penalty: 1.0
 dyngrasp/CatchLow-v0: {}
 dyngrasp/GraspLow-v0: {}

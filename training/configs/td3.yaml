@@ -18,10 +18,15 @@ default:
   eval: {freq: 5000, episodes: 20}
   checkpoint: {freq: 10000}
   residual:
-    scale: 0.3
+    # the gate and exploration size measured with SAC (sac.yaml; benchmarks/results/expert_noise_sensitivity.txt):
+    # exploration noise in every phase leaves the expert no successful episode to learn from, whatever the
+    # algorithm; here ~0.01 action units (sigma 0.1 of the residual at scale 0.1) in collide/roll only
+    scale: 0.1
+    phases: [1, 2]
     include_base_action: true
     burn_in_steps: 3000
-    action_noise: {type: normal, sigma: 0.05}
+    action_penalty: 1.0
+    action_noise: {type: normal, sigma: 0.1}
     hyperparams:
       learning_starts: 256
 dyngrasp/CatchLow-v0: {}
