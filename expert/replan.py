@@ -1,7 +1,7 @@
-"""Receding-horizon re-planning of the approach: warm FT-CDDP re-solves on a worker thread.
+"""Receding-horizon re-planning of the approach: warm FT-CDDP re-solves in a worker process.
 
 Every ``period`` s of the approach the tracker launches a re-solve of the task's OCP (Eq. 9) from the
-state it predicts for ``latency`` s later; the re-solve runs on a worker thread while the control loop
+state it predicts for ``latency`` s later; the re-solve runs in a worker process while the control loop
 keeps tracking the current plan, and its plan is adopted at exactly that later control step. Each
 re-solve is the receding-horizon step of the paper's MPC use of FT-CDDP: the previous solution shifted
 in time (:meth:`~expert.solver.result.SolverResult.shifted`, ``mode="time"``: the approach shrinks by
@@ -11,8 +11,13 @@ the elapsed plan time, later phases keep their durations), the new initial state
 (``SolverOptions.polish_warm``). A re-solve that does not converge (or that the solver refuses, status
 ``error``) is not adopted: the current plan is kept and the failure counted.
 
+A process, not a thread: the solver's casadi and numba calls hold the GIL for up to hundreds of
+milliseconds, and a worker thread measured act() steps of 0.3-0.5 s behind it. The worker is forked
+when the policy is built (it shares the compiled OCP; scripts need no ``__main__`` guard); a job sends
+the previous solution and the new initial state, and gets the new solution back.
+
 Determinism: the adoption step is fixed by ``latency`` (a whole number of control periods), not by
-when the thread finishes, so an episode is reproducible from its seed. In simulation the env steps
+when the worker finishes, so an episode is reproducible from its seed. In simulation the env steps
 faster than real time; where a re-solve has not finished by its adoption step the control step waits
 for it, and :attr:`Replan.late` records that it would have missed its slot on a real-time loop
 (``solve_time_s > latency``). :attr:`ExpertPolicy.latencies_s` does not include that wait (it is kept
@@ -24,9 +29,10 @@ per process and task; a task where that does not converge cannot be re-planned (
 
 from __future__ import annotations
 
+import multiprocessing
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,57 +99,83 @@ def warm_start_for(result: Any, key: tuple, max_iterations: int = 1000) -> Any:
         return r
 
 
+def problem_after(problem: Any, elapsed: float, x0: np.ndarray):
+    """``problem`` from ``x0`` with the approach's duration bounds moved ``elapsed`` s of plan time on."""
+    from .solver import Phase, Problem
+
+    p0 = problem.phases[0]
+    t_max = p0.t_max - elapsed
+    t_min = max(p0.t_min - elapsed, 1e-3)
+    if t_max <= t_min:
+        raise ValueError(f"re-plan {elapsed:.4f} s into the approach: no approach duration left "
+                         f"(bounds [{p0.t_min}, {p0.t_max}] s)")
+    first = Phase(p0.model, n_knots=p0.n_knots, duration=min(max(p0.duration - elapsed, t_min), t_max),
+                  t_min=t_min, t_max=t_max, u_lb=p0.u_lb, u_ub=p0.u_ub, name=p0.name)
+    return Problem(np.asarray(x0, float), [first, *problem.phases[1:]], problem.resets)
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(problem: Any, max_iterations: int) -> None:
+    """Worker process (forked: ``problem`` is the parent's, not pickled): the OCP and a solver."""
+    from .plan import ftcddp_options
+    from .solver import FTCDDP
+
+    _WORKER["problem"] = problem
+    _WORKER["solver"] = FTCDDP(ftcddp_options(max_iterations))
+
+
+def _ready() -> bool:
+    return "solver" in _WORKER
+
+
+def _resolve(prev: Any, n: int, elapsed: float, x0: np.ndarray) -> tuple[Any, float, str | None]:
+    """Worker process: one re-solve, warm from ``prev`` shifted ``n`` approach knots; (result, s, error)."""
+    t = time.perf_counter()
+    try:
+        prob = problem_after(_WORKER["problem"], elapsed, x0)
+        r, err = _WORKER["solver"].solve(prob, init=prev.shifted(n, mode="time")), None
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError) as e:
+        r, err = None, f"{type(e).__name__}: {e}"
+    return r, time.perf_counter() - t, err
+
+
 class RecedingHorizon:
-    """Warm re-solves of one task's OCP on a worker thread (module doc).
+    """Warm re-solves of one task's OCP in a worker process (module doc).
 
     Args:
         result: the plan (:class:`~expert.plan.PlanResult`); its OCP is re-solved.
-        key: cache key of the first warm start (task, object, solver).
-        max_iterations: AL iterations of a re-solve whose polish fails (then it is simply late).
+        key: ``(task, object_name, solver)`` of the plan: the cache key of the first warm start.
+        max_iterations: AL iterations of a re-solve whose polish fails (then it is late, or not adopted).
     """
 
-    def __init__(self, result: Any, key: tuple, max_iterations: int = 200) -> None:
-        from .plan import ftcddp_options
-        from .solver import FTCDDP
-
+    def __init__(self, result: Any, key: tuple, max_iterations: int = 50) -> None:
         self.base = warm_start_for(result, key)
         self.problem = _solver_problem(result)
         self.max_iterations = int(max_iterations)
-        self._solver = FTCDDP(ftcddp_options(self.max_iterations))
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dyngrasp-replan")
+        # forked, so that user scripts need no ``if __name__ == "__main__"`` guard and the worker shares
+        # the parent's compiled OCP; started here, not at the first act()
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"),
+                                         initializer=_init_worker,
+                                         initargs=(self.problem, self.max_iterations))
+        if not self._pool.submit(_ready).result():
+            raise RuntimeError("re-planning worker process did not start")
 
     def knot_dt(self, prev: Any) -> float:
         """Plan time between the approach's knots of ``prev`` (a shift moves by whole knots)."""
         return float(prev.durations[0]) / prev.us[0].shape[0]
 
     def problem_after(self, elapsed: float, x0: np.ndarray):
-        """The OCP from ``x0`` with the approach's duration bounds moved ``elapsed`` s of plan time on."""
-        from .solver import Phase, Problem
-
-        p0 = self.problem.phases[0]
-        t_max = p0.t_max - elapsed
-        t_min = max(p0.t_min - elapsed, 1e-3)
-        if t_max <= t_min:
-            raise ValueError(f"re-plan {elapsed:.4f} s into the approach: no approach duration left "
-                             f"(bounds [{p0.t_min}, {p0.t_max}] s)")
-        first = Phase(p0.model, n_knots=p0.n_knots, duration=min(max(p0.duration - elapsed, t_min), t_max),
-                      t_min=t_min, t_max=t_max, u_lb=p0.u_lb, u_ub=p0.u_ub, name=p0.name)
-        return Problem(np.asarray(x0, float), [first, *self.problem.phases[1:]], self.problem.resets)
+        """This OCP from ``x0``, ``elapsed`` s of plan time into the approach (:func:`problem_after`)."""
+        return problem_after(self.problem, elapsed, x0)
 
     def launch(self, prev: Any, n: int, elapsed: float, x0: np.ndarray) -> Future:
-        """Start the re-solve from ``x0``, warm from ``prev`` shifted by ``n`` approach knots."""
-        init = prev.shifted(n, mode="time")
-        prob = self.problem_after(elapsed, x0)
-
-        def job():
-            t = time.perf_counter()
-            try:
-                r, err = self._solver.solve(prob, init=init), None
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as e:
-                r, err = None, f"{type(e).__name__}: {e}"
-            return r, time.perf_counter() - t, err
-
-        return self._pool.submit(job)
+        """Start the re-solve from ``x0``, warm from ``prev`` shifted by ``n`` approach knots; the future's
+        result is ``(SolverResult or None, solve seconds, error message or None)``."""
+        self.problem_after(elapsed, x0)  # bad bounds raise here, in the caller
+        return self._pool.submit(_resolve, prev, n, elapsed, np.asarray(x0, float))
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        """Stop the worker (a re-solve in progress is abandoned)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
