@@ -53,7 +53,7 @@ the high tasks' object at ≈ 16 rad/s and every landing is hard).
 ``replan=True`` (off by default; README) re-plans the approach in a receding horizon (:mod:`expert.replan`):
 every ``replan_period`` s a warm FT-CDDP re-solve of the task's OCP, from the observed palm x and x velocity
 carried ``replan_latency`` s ahead along the current plan (the palm's z and tilt, which the flat strike does
-not follow, and the standing object stay the plan's), runs on a worker thread and is adopted that many
+not follow, and the standing object stay the plan's), runs in a worker process and is adopted that many
 control steps later; the approach and the impact velocity then come from the newest plan. The contact
 phases are feedback laws whatever the plan says, so re-planning stops at first contact.
 
@@ -264,8 +264,8 @@ class ExpertPolicy:
         feedback: ``False`` replays the plan on its own clock (the open-loop baseline).
         replan: receding-horizon re-planning of the approach (:mod:`expert.replan`): every
             ``replan_period`` s a warm FT-CDDP re-solve from the observed state (predicted
-            ``replan_latency`` s ahead, rounded up to whole control periods; default: the period) runs on a
-            worker thread and its plan is adopted that many control steps later. Needs ``feedback``.
+            ``replan_latency`` s ahead, rounded up to whole control periods; default: the period) runs in a
+            worker process and its plan is adopted that many control steps later. Needs ``feedback``.
         object_name: the task's object whose plan to use (default: the env's nominal object).
         max_spin: the expert's palm spin limit (rad/s); default per task/strategy (:data:`MAX_SPIN`).
         mpc: predictive sampling in the rolling phase (:mod:`expert.mpc`; ``mpc_*`` gains); off by default.
