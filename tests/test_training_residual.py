@@ -37,7 +37,7 @@ def _residual_venv(env_id: str = ENV, seed: int = 7):
     return VecNormalize(venv, norm_reward=False)
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "tqc"])
 def test_untrained_residual_policy_is_the_base_policy_exactly(algo: str) -> None:
     venv = _residual_venv()
     model = build_model(algo, venv, load_config(algo, ENV), residual=True, seed=0)
