@@ -278,6 +278,8 @@ def plan(
     )
     res._ocp = ocp  # type: ignore[attr-defined]
     res._xs_any, res._us_any = xs, us  # type: ignore[attr-defined]
+    if solver == "ftcddp":
+        res._solver_result = r  # type: ignore[attr-defined]  # warm start of re-plans (expert.replan)
     return res
 
 
