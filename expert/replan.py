@@ -99,16 +99,22 @@ def warm_start_for(result: Any, key: tuple, max_iterations: int = 1000) -> Any:
         return r
 
 
-def problem_after(problem: Any, elapsed: float, x0: np.ndarray):
-    """``problem`` from ``x0`` with the approach's duration bounds moved ``elapsed`` s of plan time on."""
-    from .solver import Phase, Problem
-
-    p0 = problem.phases[0]
+def approach_bounds(p0: Any, elapsed: float) -> tuple[float, float]:
+    """The approach phase's duration bounds ``elapsed`` s of plan time on; raises if none is left."""
     t_max = p0.t_max - elapsed
     t_min = max(p0.t_min - elapsed, 1e-3)
     if t_max <= t_min:
         raise ValueError(f"re-plan {elapsed:.4f} s into the approach: no approach duration left "
                          f"(bounds [{p0.t_min}, {p0.t_max}] s)")
+    return t_min, t_max
+
+
+def problem_after(problem: Any, elapsed: float, x0: np.ndarray):
+    """``problem`` from ``x0`` with the approach's duration bounds moved ``elapsed`` s of plan time on."""
+    from .solver import Phase, Problem
+
+    p0 = problem.phases[0]
+    t_min, t_max = approach_bounds(p0, elapsed)
     first = Phase(p0.model, n_knots=p0.n_knots, duration=min(max(p0.duration - elapsed, t_min), t_max),
                   t_min=t_min, t_max=t_max, u_lb=p0.u_lb, u_ub=p0.u_ub, name=p0.name)
     return Problem(np.asarray(x0, float), [first, *problem.phases[1:]], problem.resets)
@@ -173,7 +179,7 @@ class RecedingHorizon:
     def launch(self, prev: Any, n: int, elapsed: float, x0: np.ndarray) -> Future:
         """Start the re-solve from ``x0``, warm from ``prev`` shifted by ``n`` approach knots; the future's
         result is ``(SolverResult or None, solve seconds, error message or None)``."""
-        self.problem_after(elapsed, x0)  # bad bounds raise here, in the caller
+        approach_bounds(self.problem.phases[0], elapsed)  # no duration left: raises here, in the caller
         return self._pool.submit(_resolve, prev, n, elapsed, np.asarray(x0, float))
 
     def close(self) -> None:
