@@ -272,6 +272,34 @@ def test_landing_needs_the_object_on_the_palm_not_just_parallel_to_it():
     assert info["time"] > 0.07  # ≈ free fall of 3 cm (78 ms)
 
 
+def test_a_soft_landing_after_a_long_flight_is_not_a_fall():
+    """``fell_off_palm`` counts the time without palm contact from the landing on, not from the last
+    contact before it: a landing is declared up to ``landing_gap`` above the palm, so an object that
+    flew for more than ``lost_contact_time`` and lands softly must not fail in the step it lands."""
+    env = gym.make("dyngrasp/CatchLow-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    obj = u.params.object
+    # thrown up from 7 mm above a still palm, tilted 0.1 rad and turning flat: ≈ 0.13 s of flight
+    cz = 0.05 + u.params.palm.thickness + obj.thickness / 2 + 0.007
+    u.set_scene_state(palm_pose=(0.0, 0.05, 0.0), object_pose=(0.02 + obj.length / 2, cz, 0.1),
+                      object_velocity=(0.0, 0.6, -0.8))
+    u._phase, u._first_contact_time = COLLIDE, float(u.data.time)  # as after a strike: landing watched
+    last_contact, at_landing = 0.0, None
+    for _ in range(80):
+        _, _, term, trunc, info = env.step(np.zeros(3, np.float32))
+        if info["landed"] and at_landing is None:
+            at_landing = (info["time"] - last_contact, u._snap["c_po"], term)
+        if u._snap["c_po"]:
+            last_contact = info["time"]
+        if term or trunc:
+            break
+    flight, touching, ended = at_landing
+    assert flight > u.lost_contact_time and not touching and not ended  # the case: landed in the gap
+    assert term and info["is_success"] and FAILURES[info["failure"]] == "none"
+    assert info["landing_spin"] < 1.0
+
+
 def test_an_object_knocked_onto_the_table_fails_once_it_has_lain_there_0_1_s():
     """fell_on_table needs the tipped object on the table, off the palm, for ``lost_contact_time``."""
     env = gym.make("dyngrasp/CatchLow-v0")

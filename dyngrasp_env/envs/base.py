@@ -496,7 +496,9 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
             # the outcome is decided; terminate after the window, so that the slam's force is seen
             done = sn["t"] - self._landing_time >= self.landing_window - 1e-9
             return done, _HARD_LANDING if done else 0
-        self._no_contact = 0.0 if sn["c_po"] else self._no_contact + dt
+        # time without palm contact *since landing*: a landing is declared up to ``landing_gap`` above the
+        # palm, so an object that has not touched it for a while before (a soft landing) is no fall
+        self._no_contact = 0.0 if sn["c_po"] or not self._landed else self._no_contact + dt
         tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
         if self._phase >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
             self._on_table += dt

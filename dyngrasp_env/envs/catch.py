@@ -68,7 +68,7 @@ class CatchEnv(DynGraspEnv):
     so that ``peak_contact_force`` includes the slam), 2 fell_on_table (before landing: tipped by more than
     0.6 rad, touching the table and not the palm for ``lost_contact_time`` = 0.1 s — an object that
     leans on its corner for a few milliseconds while the palm comes under it is still in play),
-    3 fell_off_palm (after landing: the same on the table, or no palm contact for 0.1 s),
+    3 fell_off_palm (after landing: the same on the table, or no palm contact for 0.1 s since the landing),
     4 palm_hit_table (palm–table force above ``palm_table_force_tol`` = 5 N), 5 timeout (truncated at
     ``max_episode_seconds`` = 1.5 s).
 
