@@ -12,7 +12,8 @@ episode scores −1 unless ``--allow-nominal-loss``. ``--set GAIN=VALUE`` holds 
 space fixed (in the trials and in the shipped policy's re-score), e.g. ``strike_hold=0.01``;
 ``--space GAIN=LO:HI`` searches a further gain (or another range of one in :data:`SPACE`), e.g.
 ``approach_speed=0.3:1.0``; ``--start JSON`` makes a given configuration (a dict of gains, e.g. another
-task's ``TUNED_GAINS``) the first trial, so the local search can start from it.
+task's ``TUNED_GAINS``) the first trial, so the local search can start from it (searched gains it leaves
+out start at the shipped policy's value, or mid-range (geometric) where it has none).
 Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
@@ -29,7 +30,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from expert.policy import DEFAULT_GAINS, ExpertPolicy
+from dyngrasp_env.tasks import get_task
+from expert.policy import DEFAULT_GAINS, TUNED_GAINS, ExpertPolicy
 from expert.rollout import evaluate
 
 SPACE: dict[str, tuple[float, float]] = {
@@ -107,6 +109,7 @@ def main(argv: list[str] | None = None) -> dict:
         bad = sorted(set(a.start) - set(DEFAULT_GAINS) - {"max_spin"})
         if bad:
             p.error(f"--start: unknown gain(s) {bad}")
+    shipped = {**DEFAULT_GAINS, **TUNED_GAINS.get(get_task(a.env).name, {})}
     rng = np.random.default_rng(a.search_seed)
     trials: list[tuple[int, dict[str, float]]] = []
 
@@ -120,7 +123,11 @@ def main(argv: list[str] | None = None) -> dict:
     bar = tqdm(total=a.random + a.local, desc=f"tuning {a.env}", file=sys.stderr)
     for i in range(a.random + a.local):
         if i == 0 and a.start is not None:
-            kw = {k: float(v) for k, v in a.start.items()}
+            # a searched gain the start leaves out starts at the shipped policy's value (else the
+            # local search, which perturbs the start's gains, would never move it)
+            kw = {**{k: float(shipped[k]) if isinstance(shipped.get(k), (int, float)) else math.sqrt(lo * hi)
+                     for k, (lo, hi) in space.items() if k in shipped or k != "max_spin"},
+                  **{k: float(v) for k, v in a.start.items()}}
         elif i < a.random:
             kw = draw()
         else:

@@ -32,7 +32,11 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
   ω_L = object spin, which the two share after a matched landing) to Table I's final attitude at rest
   over T = 2 (γ_f − γ_L)/ω_L (the constant-deceleration time, for which the quintic is monotone: no
   overshoot of the rear into the table) clipped to ``final_duration``; the palm's x velocity is brought
-  to rest over the same T. Strategy II closes the finger at landing.
+  to rest over the same T. Strategy II closes the finger at landing. With ``corotate`` the quintic waits
+  for the object's first touch: until then the palm turns with the object (ω_r = its observed spin,
+  predicted half a step ahead), because in MuJoCo the switch comes 80–100 ms before the object is on the
+  palm (it leans on its table corner ≈ 15 mm above the palm face), and a quintic started there slaps it
+  down at 2–4 rad/s (2026-12-14: CatchLow ``default`` 51 → 76/100 with the other gains unchanged).
 
 Each control step the servo reference is moved exactly onto the target pose (``v = (p* − ref)/Δt``,
 clamped to the actuators' ctrlrange and the expert's spin limit ``MAX_SPIN``). ``ref`` is dead-reckoned: the
@@ -44,11 +48,10 @@ from t = 0 (through the same dead-reckoned reference).
 Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task overrides
 :data:`TUNED_GAINS` found by random search on tuning seeds (``benchmarks/tune_expert.py``).
 
-Measured (``benchmarks/expert_success.py``, README): every nominal episode with a plan succeeds
-(deterministic scenes; CatchExp is a narrow tuning point of ``gap_gain``); under
-``randomization="default"`` at most two thirds of the episodes succeed (CatchHigh 65 %, CatchLow 44 %).
-CatchHigh, GraspHigh and GraspLow strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins
-the high tasks' object at ≈ 16 rad/s and every landing is hard).
+Measured (``benchmarks/expert_success.py``, README, 2026-12-14): every nominal episode with a plan succeeds
+(deterministic scenes); under ``randomization="default"`` CatchLow 86 %, CatchHigh 78 %, CatchExp 73 %,
+GraspLow 57 %, GraspHigh 31 % of seeds 0–99. All but CatchLow strike at ``approach_speed`` < 1 (at the plan's
+speed MuJoCo's strike spins the high tasks' object at ≈ 16 rad/s and every landing is hard).
 
 ``replan=True`` (off by default; README) re-plans the approach in a receding horizon (:mod:`expert.replan`):
 every ``replan_period`` s a warm FT-CDDP re-solve of the task's OCP, from the observed palm x and x velocity
@@ -93,7 +96,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "skim_height": 0.001, "roll_height": 0.003, "slide_gain": 3.0, "slide_target": 0.1,
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
-    "strike_hold": 0.0, "approach_speed": 1.0,
+    "strike_hold": 0.0, "approach_speed": 1.0, "corotate": False, "corotate_x_tau": 0.095,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -102,18 +105,24 @@ DEFAULT_GAINS: dict[str, Any] = {
 """The feedback law's gains (module doc); hand-tuned on the nominal episodes."""
 
 TUNED_GAINS: dict[str, dict[str, Any]] = {
-    # benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 (random + local search, 40 episodes on seeds
-    # 1000..1039 under randomization="default"): 17/40 there; on the held-out seeds 0..99 31/100 against
-    # 19/100 for DEFAULT_GAINS, nominal episode still a success (a second search, 700 trials, search
-    # seed 2, found nothing better: 31/100).
+    # Co-rotation in the final phase, then benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --episodes 100
+    # --random 1 --local 250 --search-seed 8 --set strike_hold=0.01 --set corotate=1 --start <the previous
+    # catch-low gains> (README, 2026-12-14, ninth session): 91/100 on seeds 1000..1099; held out `default`
+    # 0..99 86/100, 100..299 182/200, `hard` 100..299 108/200, against 76, 160/200 and - for the previous
+    # gains with co-rotation, 51, 97/200 without it (env's fell_off_palm fix included). A second round
+    # (--search-seed 9, also corotate_x_tau and approach_speed) found nothing better. Full precision.
+    # The previous gains: a 40-episode search (31/100 held out) plus the one-step strike hold (44/100).
     "catch-low": {
-        "closing_decel": 60.556, "closing_offset": 0.017, "closing_knee": 0.291, "closing_gain": 20.388,
-        "max_upward_spin": 5.864, "max_tilt": 0.921, "slide_gain": 0.752, "slide_target": 0.090,
-        "strike_time_constant": 0.015, "gap_gain": 29.054, "gap_speed": 0.163, "landing_tol": 0.035,
-        "max_spin": 13.507, "braking_decel": 189.399,
-        # one control step flat at the impact velocity after first contact (README, 2026-12-13: seeds
-        # 100..299 of `default` 56/200 -> 93/200, `hard` 0..99 8 -> 22/100; CatchExp and GraspLow: no gain)
+        "closing_decel": 41.61206492669896, "closing_offset": 0.03779644890567811,
+        "closing_knee": 0.12291003715488567, "closing_gain": 27.68352768973687,
+        "max_upward_spin": 21.74732836782803, "max_tilt": 0.9975016301052048,
+        "slide_gain": 0.6961939942877926, "slide_target": 0.045535345568663205,
+        "strike_time_constant": 0.03807793851704928, "gap_gain": 20.504612547580223,
+        "gap_speed": 0.06670187923465637, "landing_tol": 0.05624442048326465, "max_spin": 10.644334013731187,
+        "braking_decel": 102.05228143677547,
+        # one control step flat at the impact velocity after first contact (README, 2026-12-13)
         "strike_hold": 0.01,
+        "corotate": True,
     },
     # benchmarks/tune_expert.py --env dyngrasp/CatchHigh-v0 --episodes 100 --random 1 --local 300
     # --search-seed 8 --space approach_speed=0.3:1.0 --set strike_hold=0.01 --start <the first catch-high
@@ -133,32 +142,39 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "braking_decel": 359.28700493537815, "approach_speed": 0.48168841531260265,
         "strike_hold": 0.01,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --random 400 --local 300 --search-seed 2
-    # (configurations that lose the nominal episode excluded): 12/40 on seeds 1000..1039; held-out
-    # seeds 0..99 21/100 against 12/100 for DEFAULT_GAINS. Full precision: the nominal episode is
-    # knife-edge (these values rounded to 4 decimals land it hard at 2.6 rad/s).
+    # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --episodes 100 --random 1 --local 250 --search-seed
+    # 8 --set corotate=0 --space approach_speed=0.6:1.25 --start <the previous catch-exp gains> (README,
+    # 2026-12-14, ninth session, after the env's fell_off_palm fix): 78/100 on seeds 1000..1099; held out
+    # `default` 0..99 73/100 against 27 for the previous gains (22 before the fix). The same search with co-
+    # rotation: 79 there, 71 held out (a tie on the tuning seeds: the simpler law is shipped); second rounds
+    # (--search-seed 9) found nothing better. The approach at 0.75 of the plan's speed. Full precision. The
+    # previous gains came from --random 400 --local 300 --search-seed 2 on 40 episodes.
     "catch-exp": {
-        "closing_decel": 66.51961438119106, "closing_offset": 0.04414496163712322, "closing_knee":
-        0.05767143084968203, "closing_gain": 81.34301161621187, "max_upward_spin":
-        12.232767182244327, "max_tilt": 0.9002629614018327, "slide_gain": 0.590580483529213,
-        "slide_target": 0.14016007519607324, "strike_time_constant": 0.018136654707339977,
-        "gap_gain": 22.249883269636, "gap_speed": 0.7336005118781078, "landing_tol":
-        0.0733095845969878, "max_spin": 10.553879188847258, "braking_decel": 141.77087336291805,
+        "closing_decel": 49.928463677221494, "closing_offset": 0.048289712315176224,
+        "closing_knee": 0.03313561826818318, "closing_gain": 60.1225710979389,
+        "max_upward_spin": 17.97995889342523, "max_tilt": 0.782535536153326, "slide_gain": 0.6220558204068086,
+        "slide_target": 0.24115457636450438, "strike_time_constant": 0.015440842236383076,
+        "gap_gain": 13.697252240967163, "gap_speed": 0.3255059905053697, "landing_tol": 0.031690521305849303,
+        "max_spin": 15.796607439555414, "braking_decel": 140.29004896736805,
+        "approach_speed": 0.7528072985061622,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/GraspLow-v0 --random 50 --local 400 --search-seed 7 --space
-    # approach_speed=0.8:1.25 --start <the previous grasp-low gains, approach_speed 1> (nominal episode kept;
-    # README, 2026-12-14): 9/40 on seeds 1000..1039; held out, `default` 0..99 16/100 and 100..299 36/200,
-    # `hard` 0..99 10/100, against 9, 22 and 4 for the previous gains (found by --random 400 --local 300
-    # --search-seed 2). The approach at 0.73 of the plan's speed (a perturbation below the drawn range).
-    # Full precision.
+    # Two rounds of benchmarks/tune_expert.py --env dyngrasp/GraspLow-v0 --episodes 100 --random 1 --local 250
+    # (README, 2026-12-14, ninth session, after the env's fell_off_palm fix): --search-seed 8 --space
+    # approach_speed=0.15:1.25 --start <the previous grasp-low gains> (61/100 on seeds 1000..1099, 57/100 held
+    # out; a brake_floor gain searched with it stayed inert, above the final attitude), then --search-seed 9
+    # --space approach_speed=0.15:1.25 --space max_tilt=0.8:2.5 --start <that> (shipped): 72/100 there; held
+    # out `default` 0..99 57/100, 100..299 141/200 (the first round 108/200), against 16/100 and 36/200 for
+    # the previous gains. The approach at 0.32 of the plan's speed; max_tilt 3.06 (no tilt limit). Full
+    # precision. The previous gains (approach_speed 0.73) came from --random 50 --local 400 --search-seed 7 on
+    # 40 episodes.
     "grasp-low": {
-        "closing_decel": 14.01147264315885, "closing_offset": 0.028185514498765978,
-        "closing_knee": 0.11745481660842609, "closing_gain": 24.491405518484147,
-        "max_upward_spin": 14.540133075316529, "max_tilt": 1.2077151559870345,
-        "slide_gain": 2.4280945572535217, "slide_target": 0.08398434557254622,
-        "strike_time_constant": 0.0356554591554511, "gap_gain": 27.403672565164417,
-        "gap_speed": 0.10429412212456042, "landing_tol": 0.05517744521490442, "max_spin": 14.928717377868823,
-        "braking_decel": 127.20798256315861, "approach_speed": 0.7278413416297687,
+        "closing_decel": 15.030804311219367, "closing_offset": 0.012049709792623178,
+        "closing_knee": 0.09526971386765307, "closing_gain": 16.63279991587085,
+        "max_upward_spin": 7.097767984146995, "max_tilt": 3.0648825786177114,
+        "slide_gain": 1.3059296456300358, "slide_target": 0.0656454439381621,
+        "strike_time_constant": 0.06240630122327141, "gap_gain": 25.41179793362507,
+        "gap_speed": 0.08937811397970583, "landing_tol": 0.01955650066239009, "max_spin": 6.077604714386657,
+        "braking_decel": 239.0193258392452, "approach_speed": 0.322901775344971,
     },
     # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 300
     # --search-seed 8 --space approach_speed=0.15:1.0 --start <the first grasp-high gains> (README,
@@ -177,10 +193,10 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "braking_decel": 1030.9323476810112, "approach_speed": 0.23737212170054417,
     },
 }
-"""Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (catch-low rounded
-to 3 decimals and re-validated, the others at full precision); keyword arguments of
-:class:`ExpertPolicy` override both. The success figures in the comments were measured before
-``start_blend`` existed (the palm's start tilt levelled in one step); README has the current ones."""
+"""Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (full precision: the
+nominal episodes are sensitive to rounding); keyword arguments of :class:`ExpertPolicy` override both. The
+figures in the comments are those of the search that found each entry; README has the current ones (the
+env's fell_off_palm fix of 2026-12-14 moved CatchHigh's, whose gains it did not change, from 65 to 78 %)."""
 
 
 @dataclass(frozen=True)
@@ -305,6 +321,10 @@ class ExpertPolicy:
         self._obj_len = float(u.nominal_params.object.length)
         self._obj_th = float(u.nominal_params.object.thickness)
         self.strategy = u.task.strategy
+        if self.corotate and self.strategy != "catch":
+            raise ValueError(f"corotate={self.corotate!r} is for the catch strategy (the palm turns down "
+                             f"with the object to a flat final attitude); {self.env_id} is a {self.strategy} "
+                             "task")
         self.target_attitude = u.target_attitude
         obj = object_name
         if obj is None and u.task.default_object in u.task.objects:
@@ -356,6 +376,9 @@ class ExpertPolicy:
         self._mode = 0
         self._t_contact: float | None = None
         self._t_land: float | None = None
+        self._corotating = False
+        self._corot_w: float | None = None
+        self._corot_vx = 0.0
         self._land_offset = np.zeros(3)
         self._dx = 0.0
         self._start_offset = np.zeros(3)
@@ -512,16 +535,15 @@ class ExpertPolicy:
             self._mode, self._t_contact = 1, t
         phi = wrap_angle(float(obs[8]) - float(obs[2]))
         if self._mode == 1 and abs(phi) < self.landing_tol:
-            self._mode, self._t_land = 2, t
-            ref = self._ref
-            # the object's spin is the landing spin both bodies share (they were matched)
-            self._land_state = (float(ref[2]), float(obs[11]))
-            self._land_palm = (float(ref[0]), float(ref[1]), float(obs[3]))
-            g_l, w_l = self._land_state
-            g_f = self.target_attitude
-            t_lo, t_hi = self.final_duration
-            T = 2 * (g_f - g_l) / w_l if w_l * (g_f - g_l) > 0 else t_hi
-            self._final_duration = min(max(T, t_lo), t_hi)
+            self._mode = 2
+            # co-rotation: until the object first touches the palm, then the quintic from there
+            self._corotating = bool(self.corotate) and obs[21] < 0.5
+            self._corot_vx = float(obs[3])
+            if not self._corotating:
+                self._start_final(obs, t)
+        elif self._mode == 2 and self._corotating and obs[21] > 0.5:
+            self._corotating = False
+            self._start_final(obs, t)
         if self._mode == 0:
             t_imp = p.phase_end[0]
             tau = self.approach_speed * t_next  # plan time: the approach replayed at approach_speed
@@ -540,7 +562,40 @@ class ExpertPolicy:
             return pose
         if self._mode == 1:
             return self._roll_target(obs, phi, t_next)
+        if self._corotating:
+            return self._corotate_target(obs)
         return self._final_target(obs, t_next - self._t_land)
+
+    def _start_final(self, obs: np.ndarray, t: float) -> None:
+        """The final phase's quintic starts at ``t`` from the observed landing state."""
+        self._t_land = t
+        ref = self._ref
+        # the object's spin is the landing spin both bodies share (they were matched)
+        self._land_state = (float(ref[2]), float(obs[11]))
+        self._land_palm = (float(ref[0]), float(ref[1]), float(obs[3]))
+        g_l, w_l = self._land_state
+        g_f = self.target_attitude
+        t_lo, t_hi = self.final_duration
+        T = 2 * (g_f - g_l) / w_l if w_l * (g_f - g_l) > 0 else t_hi
+        self._final_duration = min(max(T, t_lo), t_hi)
+
+    def _corotate_target(self, obs: np.ndarray) -> np.ndarray:
+        """Co-rotation (``corotate``): from the landing switch until the object first touches the palm,
+        the palm turns with it, ω_r = ω_o + ½ α̂_o Δt (the object's spin predicted to mid-step from its
+        observed angular acceleration), within the braking curve and never past the final attitude; its
+        x velocity decays with time constant ``corotate_x_tau``. In MuJoCo the switch (|φ| below
+        ``landing_tol``) comes 80–100 ms before the object is on the palm (it leans on its table corner
+        ≈ 15 mm above the palm face); a quintic started there slaps it down at 2–4 rad/s."""
+        ref = self._ref
+        w_o = float(obs[11])
+        w_prev = self._corot_w if self._corot_w is not None else w_o
+        self._corot_w = w_o
+        w_r = w_o + 0.5 * (w_o - w_prev)
+        w_r = max(w_r, -math.sqrt(2.0 * self.braking_decel * max(ref[2] - self.target_attitude, 0.0)))
+        g = max(ref[2] + w_r * self.dt, self.target_attitude)
+        self._corot_vx *= math.exp(-self.dt / self.corotate_x_tau)
+        z = float(self._floor(np.asarray(g))[0])
+        return np.array([ref[0] + self._corot_vx * self.dt, z, g])
 
     def _closing_speed(self, phi: float) -> float:
         """Relative spin |φ̇*| the palm closes the gap with: constant relative deceleration

@@ -5,9 +5,11 @@ the nominal CatchLow and CatchExp episodes softly (the nominal scene is determin
 episode; CatchExp is a narrow tuning point of the gap-closing gain), and the nominal GraspLow episode
 is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``);
 the nominal CatchHigh and GraspHigh episodes succeed with their tuned, slower strike (``approach_speed``).
-Under ``randomization="default"`` success is a minority of episodes (README,
-benchmarks/results/expert_success.txt): not tested here.
+Under ``randomization="default"`` success rates are 31–86 % (README, benchmarks/results/expert_success.txt):
+not asserted here beyond the effects of single mechanisms (strike hold, co-rotation) on fixed seeds.
 """
+
+import math
 
 import gymnasium as gym
 import pytest
@@ -67,6 +69,10 @@ def test_tuned_gains_apply_per_task_and_kwargs_override_them(catch_low):
     assert pol.closing_decel == 7.0 and pol.max_spin == 9.0
     with pytest.raises(ValueError, match="closing_decl"):
         ExpertPolicy(catch_low, closing_decl=7.0)
+    env = gym.make("dyngrasp/GraspLow-v0")
+    with pytest.raises(ValueError, match="corotate=True is for the catch strategy.*GraspLow-v0 is a grasp"):
+        ExpertPolicy(env, corotate=True)
+    env.close()
 
 
 def test_mpc_option_keeps_the_nominal_catch_low_episode(catch_low):
@@ -140,7 +146,8 @@ def _outcomes(env_id: str, seeds: range, **gains) -> tuple[int, int]:
 def test_the_strike_hold_keeps_the_palm_off_the_table_after_the_strike():
     # CatchLow's tuned strike_hold: one control step flat at the impact velocity after first contact
     # instead of starting the rolling law's tilt while the strike contact is on (measured on seeds
-    # 100..159: 19 -> 27 successes, palm_hit_table 12 -> 1; on 100..299 56 -> 93 of 200)
+    # 100..159 with the gains of 2026-12-13: 19 -> 27 successes, palm_hit_table 12 -> 1; with the
+    # co-rotating gains of 2026-12-14: 35 -> 55, palm_hit_table 1 -> 0, hard landings 20 -> 2)
     from expert.policy import TUNED_GAINS
 
     assert TUNED_GAINS["catch-low"]["strike_hold"] > 0.0
@@ -185,3 +192,57 @@ def test_the_high_tasks_strike_slower_than_planned_and_then_succeed_nominally(en
     assert ok_slow and not ok_plan
     assert t_slow == pytest.approx(t_plan / s, rel=0.2)  # the approach replayed on a clock s times slower
     assert v_slow == pytest.approx(s * v_plan, rel=0.25)
+
+
+def _summary(env_id: str, seeds: range, **gains):
+    summary, _ = evaluate(env_id, lambda env: ExpertPolicy(env, **gains), len(seeds), seed=seeds.start,
+                          randomization="default", progress=False)
+    return summary
+
+
+def test_co_rotation_waits_for_the_object_to_touch_the_palm_and_lands_it_softly():
+    # In MuJoCo the landing switch (|φ| < landing_tol) comes 80–100 ms before the object is on the palm:
+    # it leans on its table corner ≈ 15 mm above the palm face. A quintic started there slaps it down at
+    # 2–4 rad/s; CatchLow's tuned gains co-rotate until the first touch (measured on these held-out
+    # seeds 100..159: 55 against 14 successes, median landing spin 0.21 against 2.43 rad/s).
+    from expert.policy import TUNED_GAINS
+
+    assert TUNED_GAINS["catch-low"]["corotate"]
+    seeds = range(100, 160)
+    on = _summary("dyngrasp/CatchLow-v0", seeds)
+    off = _summary("dyngrasp/CatchLow-v0", seeds, corotate=False)
+    assert on.successes >= off.successes + 25, (on.successes, off.successes)
+    assert on.landing_spin_median < 0.5 < 1.5 < off.landing_spin_median
+    assert on.failures.get("hard_landing", 0) <= off.failures.get("hard_landing", 0) // 5
+
+
+def test_co_rotation_turns_the_palm_with_the_object_until_its_first_touch(catch_low):
+    # the nominal episode, step by step: from the switch to the first palm–object contact the palm's
+    # commanded spin is the object's observed spin (predicted half a step ahead, within the braking
+    # curve); the quintic starts at that contact
+    pol = ExpertPolicy(catch_low)
+    obs, info = catch_low.reset(seed=0)
+    pol.reset(obs, info)
+    steps, prev_w, touched = [], None, None
+    while True:
+        t = float(obs[24]) * catch_low.unwrapped.max_episode_seconds
+        mode_before, w_o = pol._mode, float(obs[11])
+        a = pol.act(obs, info)
+        if pol._mode == 2 and pol._corotating:
+            g = float(pol._ref[2])  # the servo reference's tilt this step
+            w = w_o + 0.5 * (w_o - (prev_w if prev_w is not None else w_o))
+            w = max(w, -math.sqrt(2.0 * pol.braking_decel * max(g - pol.target_attitude, 0.0)))
+            w = max(w, (pol.target_attitude - g) / pol.dt, -pol.max_spin)
+            steps.append((float(a[2]) * pol.scale[2], w, w_o))
+        if mode_before == 2 and touched is None and obs[21] > 0.5:
+            touched = t
+        prev_w = w_o if pol._mode == 2 else None
+        obs, _, term, trunc, info = catch_low.step(a)
+        if term or trunc:
+            break
+    assert info["is_success"] and info["landing_spin"] < 1.0
+    assert len(steps) >= 3  # the object leans ≥ 30 ms before it touches the palm
+    for cmd, expected, _ in steps:
+        assert cmd == pytest.approx(expected, abs=1e-5)
+    assert any(abs(cmd - w_o) < 0.5 for cmd, _, w_o in steps)  # not only the braking curve
+    assert touched is not None and pol._t_land == pytest.approx(touched)

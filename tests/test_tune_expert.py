@@ -40,7 +40,10 @@ def test_start_is_the_first_trial_and_space_adds_a_gain(tune, tmp_path):
                      "--random", "2", "--local", "0", "--holdout", "1", "--seed", "1000",
                      "--space", "approach_speed=0.4:0.5", "--start", json.dumps(start), "--out", str(out)])
     trials = [json.loads(line) for line in out.read_text().splitlines()]
-    assert trials[0]["kwargs"] == start
+    # the start as given; searched gains it leaves out at the shipped policy's values
+    shipped = {**tune.DEFAULT_GAINS, **tune.TUNED_GAINS["catch-low"]}
+    assert trials[0]["kwargs"] == {**{k: shipped[k] for k in tune.SPACE}, **start}
+    assert trials[0]["kwargs"]["closing_decel"] == 20.0 != shipped["closing_decel"]
     drawn = trials[1]["kwargs"]
     assert 0.4 <= drawn["approach_speed"] <= 0.5 and set(tune.SPACE) <= set(drawn)
     assert row["space"] == {"approach_speed": [0.4, 0.5]} and row["trials"] == 2
