@@ -50,7 +50,7 @@ Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task 
 
 Measured (``benchmarks/expert_success.py``, README, 2026-12-14): every nominal episode with a plan succeeds
 (deterministic scenes); under ``randomization="default"`` CatchLow 86 %, CatchHigh 78 %, CatchExp 73 %,
-GraspLow 57 %, GraspHigh 31 % of seeds 0–99. All but CatchLow strike at ``approach_speed`` < 1 (at the plan's
+GraspLow 57 %, GraspHigh 41 % of seeds 0–99. All but CatchLow strike at ``approach_speed`` < 1 (at the plan's
 speed MuJoCo's strike spins the high tasks' object at ≈ 16 rad/s and every landing is hard).
 
 ``replan=True`` (off by default; README) re-plans the approach in a receding horizon (:mod:`expert.replan`):
@@ -176,21 +176,21 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_speed": 0.08937811397970583, "landing_tol": 0.01955650066239009, "max_spin": 6.077604714386657,
         "braking_decel": 239.0193258392452, "approach_speed": 0.322901775344971,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 300
-    # --search-seed 8 --space approach_speed=0.15:1.0 --start <the first grasp-high gains> (README,
-    # 2026-12-14): 31/100 on seeds 1000..1099 (the first gains 23); held out `default` 0..99 31/100,
-    # 100..299 52/200, `hard` 18/100, against 21, 39 and 17 for the first gains (0 for DEFAULT_GAINS),
-    # which came from a 40-episode search (--random 400 --local 300 --search-seed 5 --space
-    # approach_speed=0.3:1.0). The approach at 0.24 of the plan's speed. No strike hold (it loses the
-    # nominal episode). Full precision.
+    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 250 --search-
+    # seed 9 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.0 --start <the previous grasp-high gains>
+    # (README, 2026-12-14, ninth session, after the env's fell_off_palm fix): 34/100 on seeds 1000..1099 (the
+    # previous gains 31); held out `default` 0..99 41/100, 100..299 80/200, `hard` 0..99 19/100, against 31,
+    # 52/200 and 18 for the previous gains (approach_speed 0.24, from --search-seed 8 on 100 episodes, which
+    # came from a 40-episode search). The approach at 0.28 of the plan's speed. No strike hold. Full
+    # precision.
     "grasp-high": {
-        "closing_decel": 2.4679700503777524, "closing_offset": 0.0007536564341145256,
-        "closing_knee": 0.2016814080698565, "closing_gain": 21.21717034284232,
-        "max_upward_spin": 5.947437791385781, "max_tilt": 1.4217109725387205,
-        "slide_gain": 3.6637664023476955, "slide_target": 0.0963223968142001,
-        "strike_time_constant": 0.03983139103815333, "gap_gain": 17.68455271923821,
-        "gap_speed": 0.1398432219891561, "landing_tol": 0.051891038162511824, "max_spin": 24.859982187582006,
-        "braking_decel": 1030.9323476810112, "approach_speed": 0.23737212170054417,
+        "closing_decel": 2.215648311298903, "closing_offset": 0.0007228681365267311,
+        "closing_knee": 0.20431282166921363, "closing_gain": 36.22488808117667,
+        "max_upward_spin": 11.473188421673006, "max_tilt": 1.6238964798536586,
+        "slide_gain": 2.501831336130472, "slide_target": 0.09987184459590044,
+        "strike_time_constant": 0.034680482503606426, "gap_gain": 13.822111903005306,
+        "gap_speed": 0.19248552182085235, "landing_tol": 0.07476706361651955, "max_spin": 35.06437950338531,
+        "braking_decel": 1011.8381219457787, "approach_speed": 0.2832734421814678,
     },
 }
 """Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (full precision: the
