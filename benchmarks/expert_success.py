@@ -7,10 +7,11 @@ contact force, failure modes and the expert's act latency against the 10 ms cont
 
     python benchmarks/expert_success.py [--episodes 100] [--envs dyngrasp/CatchLow-v0 ...]
         [--presets none default hard] [--policies expert open-loop slide-under]
-        [--replan PERIOD [--replan-latency S]]
+        [--replan PERIOD [--replan-latency S]] [--episode-plan]
 
 ``--replan`` re-plans the expert's approach in a receding horizon (``expert.replan``; rows named
-``expert+replan``, with re-solve counts and solve times).
+``expert+replan``, with re-solve counts and solve times). ``--episode-plan`` plans every expert episode for
+its own randomised object (``ExpertPolicy(episode_plan=True)``; rows ``expert+episode-plan``).
 
 Prints a table and one JSON line.
 """
@@ -35,16 +36,21 @@ def main() -> None:
                    help="the expert re-plans its approach every PERIOD s (expert.replan)")
     p.add_argument("--replan-latency", type=float, default=None, metavar="S",
                    help="re-solves adopted S s after launch (default: PERIOD)")
+    p.add_argument("--episode-plan", action="store_true",
+                   help="the expert plans every episode for its own object (rows named expert+episode-plan)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args()
     replan = {} if a.replan is None else {"replan": True, "replan_period": a.replan,
                                           "replan_latency": a.replan_latency}
+    if a.episode_plan:
+        replan["episode_plan"] = True
     rows = []
     for env_id in a.envs:
         for preset in a.presets:
             for name in a.policies:
                 kw = replan if name == "expert" else {}
-                label = name + ("+replan" if kw else "")
+                label = (name + ("+replan" if kw.get("replan") else "")
+                         + ("+episode-plan" if kw.get("episode_plan") else ""))
                 try:
                     s, _ = evaluate(env_id, lambda env, n=name, kw=kw: make_policy(n, env, **kw), a.episodes,
                                     seed=0, randomization=preset, policy_name=label,
@@ -52,11 +58,11 @@ def main() -> None:
                     rows.append(s.to_dict())
                 except RuntimeError as e:  # no plan (e.g. an infeasible task): say so, row without numbers
                     rows.append({"env_id": env_id, "randomization": preset, "policy": label, "error": str(e)})
-    print(f"\n{'env id':24s} {'preset':8s} {'policy':12s} {'success':>9s} {'95% CI':>13s} "
+    print(f"\n{'env id':24s} {'preset':8s} {'policy':20s} {'success':>9s} {'95% CI':>13s} "
           f"{'spin med':>8s} {'force med':>9s} {'lat p99':>8s}  failures")
     for r in rows:
         if "error" in r:
-            print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:12s} {'—':>9s}  {r['error'][:60]}")
+            print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:20s} {'—':>9s}  {r['error'][:60]}")
             continue
         lo, hi = r["success_ci95"]
         f = ", ".join(f"{k} {v}" for k, v in r["failures"].items())
@@ -68,7 +74,7 @@ def main() -> None:
         def g(v, fmt="{:.2f}"):
             return "—" if v is None else fmt.format(v)
 
-        print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:12s} {100 * r['success_rate']:8.1f}% "
+        print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:20s} {100 * r['success_rate']:8.1f}% "
               f"{100 * lo:5.1f}–{100 * hi:5.1f}% {g(r['landing_spin_median']):>8s} "
               f"{g(r['peak_force_median'], '{:.1f}'):>9s} {g(r['latency_p99_ms']):>8s}  {f}")
     print(json.dumps({"benchmark": "expert_success", "episodes": a.episodes, "rows": rows}))

@@ -82,16 +82,26 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
                    help="expert only: re-plan the approach every PERIOD s (receding horizon, expert.replan)")
     p.add_argument("--replan-latency", type=float, default=None, metavar="S",
                    help="a re-solve's plan is adopted S s after its launch (default: PERIOD)")
+    p.add_argument("--episode-plan", action="store_true",
+                   help="expert only: plan every episode for its own object (mass, size, friction from info)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--no-progress", action="store_true")
 
 
 def _replan_kwargs(a: argparse.Namespace) -> dict:
-    """ExpertPolicy keyword arguments of ``--replan`` / ``--replan-latency``."""
+    """ExpertPolicy keyword arguments of ``--replan`` / ``--replan-latency`` / ``--episode-plan``."""
+    kw: dict = {}
+    if getattr(a, "episode_plan", False):
+        if a.policy not in ("expert", "open-loop"):
+            raise SystemExit(f"--episode-plan plans the expert; --policy {a.policy!r} does not plan")
+        if a.replan is not None:
+            raise SystemExit("--episode-plan and --replan: choose one (re-planning starts from the nominal "
+                             "plan)")
+        kw["episode_plan"] = True
     if a.replan is None:
         if a.replan_latency is not None:
             raise SystemExit("--replan-latency needs --replan PERIOD")
-        return {}
+        return kw
     if a.policy != "expert":
         raise SystemExit(f"--replan re-plans the expert; --policy {a.policy!r} does not plan")
     return {"replan": True, "replan_period": a.replan, "replan_latency": a.replan_latency}

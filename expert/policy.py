@@ -81,6 +81,7 @@ import gymnasium as gym
 import numpy as np
 
 from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
+from dyngrasp_env.tasks import ObjectSpec, TaskSpec
 from expert.replan import RecedingHorizon, Replan
 
 _PLAN_CACHE: dict[tuple, Any] = {}
@@ -270,6 +271,38 @@ def plan_for(task: str, object_name: str | None, solver: str) -> Any:
     return _PLAN_CACHE[key]
 
 
+EPISODE_OBJECT = "episode"
+"""Name of the per-episode object in the task copy :func:`plan_for_object` plans (``episode_plan``)."""
+
+
+def plan_for_object(task: TaskSpec, obj: ObjectSpec, solver: str) -> Any:
+    """Solve (once per process and object, to 0.1 g / 0.1 mm / 0.001 friction) the task's OCP with the
+    object ``obj`` (an episode's randomised one); returns the result, converged or not."""
+    key = (task.name, round(obj.mass, 4), round(obj.length, 4), round(obj.thickness, 4),
+           round(obj.friction, 3), solver)
+    if key not in _PLAN_CACHE:
+        from expert.plan import plan
+
+        spec = dataclasses.replace(obj, name=EPISODE_OBJECT)
+        t = dataclasses.replace(task, objects={**task.objects, EPISODE_OBJECT: spec})
+        _PLAN_CACHE[key] = plan(t, solver=solver, object_name=EPISODE_OBJECT)
+    return _PLAN_CACHE[key]
+
+
+@dataclass
+class EpisodePlan:
+    """One episode's plan for its own object (``episode_plan=True``)."""
+
+    object_x: float  # the object's observed x at reset
+    mass: float
+    length: float
+    thickness: float
+    friction: float
+    status: str  # the planner's status
+    solve_time_s: float  # 0 when the plan came from the cache
+    adopted: bool  # False: not converged, the nominal plan is tracked instead
+
+
 class ExpertPolicy:
     """Plan once (``replan=True``: re-plan the approach every ``replan_period``), track the approach, then
     the contact phases' feedback laws (see module doc).
@@ -294,10 +327,14 @@ class ExpertPolicy:
 
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
                  object_name: str | None = None, max_spin: float | None = None, mpc: bool = False,
-                 replan_period: float = 0.1, replan_latency: float | None = None, **gains: Any) -> None:
+                 replan_period: float = 0.1, replan_latency: float | None = None, episode_plan: bool = False,
+                 **gains: Any) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan and not feedback:
             raise ValueError("replan=True needs feedback=True (the open-loop baseline replays one plan)")
+        if replan and episode_plan:
+            raise ValueError("replan=True and episode_plan=True: re-planning warm-starts from the nominal "
+                             "plan; choose one")
         for name, v in (("replan_period", replan_period), ("replan_latency", replan_latency)):
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"ExpertPolicy {name} must be a positive number of seconds, got {v!r}")
@@ -334,6 +371,10 @@ class ExpertPolicy:
         self.result = plan_for(u.task.name, obj, solver)
         self.plan_time_s = time.perf_counter() - t0
         self.plan = self._base_plan = PalmPlan.from_result(self.result)
+        self._base_result = self.result
+        self._task, self._solver, self.episode_plan = u.task, solver, bool(episode_plan)
+        self._nominal_object = u.nominal_params.object
+        self.episode_plans: list[EpisodePlan] = []
         self.replans: list[Replan] = []
         self.last_replan_wait_s = 0.0  # of the last act(): excluded from latencies_s and rollout latency
         self._rh: RecedingHorizon | None = None
@@ -407,6 +448,8 @@ class ExpertPolicy:
     def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
         """New episode: shift the plan to the observed object, note the palm's start offset."""
         self._reset_state()
+        if self.episode_plan:
+            self._plan_episode(obs, info)
         self._dx = float(obs[6]) - self.plan.object_x0
         self._start_offset = np.asarray(obs[0:3], float) - (self.plan.palm_start + [self._dx, 0.0, 0.0])
         self._start_pose = np.asarray(obs[0:3], float).copy()
@@ -416,6 +459,25 @@ class ExpertPolicy:
             if self._mpc is not None:
                 self._mpc.set_object(info.get("object_mass"), info["object_length"],
                                      info["object_thickness"], info.get("object_friction"))
+
+    def _plan_episode(self, obs: np.ndarray, info: dict[str, Any] | None) -> None:
+        """``episode_plan``: plan for the episode's object (its mass, size and friction from ``info``, which
+        the env exposes; the nominal object where it does not); a plan that does not converge is recorded
+        and the nominal plan tracked."""
+        info = info or {}
+        o = self._nominal_object
+        obj = dataclasses.replace(o, mass=float(info.get("object_mass", o.mass)),
+                                  length=float(info.get("object_length", o.length)),
+                                  thickness=float(info.get("object_thickness", o.thickness)),
+                                  friction=float(info.get("object_friction", o.friction)))
+        t0 = time.perf_counter()
+        res = self._base_result if obj == o else plan_for_object(self._task, obj, self._solver)
+        ok = res.status == "converged"
+        self.episode_plans.append(EpisodePlan(float(obs[6]), obj.mass, obj.length, obj.thickness,
+                                              obj.friction, str(res.status), time.perf_counter() - t0, ok))
+        self.result = res if ok else self._base_result
+        self.plan = PalmPlan.from_result(self.result)
+        self._v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
 
     # ------------------------------------------------------------------ control
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:

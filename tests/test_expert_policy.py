@@ -246,3 +246,41 @@ def test_co_rotation_turns_the_palm_with_the_object_until_its_first_touch(catch_
         assert cmd == pytest.approx(expected, abs=1e-5)
     assert any(abs(cmd - w_o) < 0.5 for cmd, _, w_o in steps)  # not only the braking curve
     assert touched is not None and pol._t_land == pytest.approx(touched)
+
+
+def test_episode_plan_plans_for_the_episodes_object_and_falls_back_when_the_planner_fails():
+    from expert.policy import EPISODE_OBJECT
+
+    env = gym.make("dyngrasp/CatchLow-v0", randomization="default")
+    pol = ExpertPolicy(env, episode_plan=True)
+    obs, info = env.reset(seed=0)
+    assert info["object_mass"] != pol._nominal_object.mass  # a randomised object
+    pol.reset(obs, info)
+    rec, body = pol.episode_plans[-1], pol.result._ocp.body
+    assert rec.adopted and rec.status == "converged"
+    assert body.obj.name == EPISODE_OBJECT
+    assert (body.obj.mass, body.obj.length, body.obj.thickness, body.obj.friction) == pytest.approx(
+        (info["object_mass"], info["object_length"], info["object_thickness"], info["object_friction"]))
+    # the planned object stands elsewhere than the nominal one: the plan is shifted onto the observed one
+    assert pol._dx == pytest.approx(float(obs[6]) - pol.plan.object_x0)
+    pol.reset(obs, info)  # the same object again: from the cache
+    assert pol.episode_plans[-1].solve_time_s < 0.01 and pol.result is not pol._base_result
+    pol.reset(obs, {})  # nothing exposed: the nominal plan
+    assert pol.result is pol._base_result
+    # an object the plan cannot strike into a roll (friction too low to stick): said, and the nominal plan
+    pol.reset(obs, {**info, "object_friction": 0.05})
+    rec = pol.episode_plans[-1]
+    assert not rec.adopted and rec.status != "converged" and pol.result is pol._base_result
+    with pytest.raises(ValueError, match="episode_plan=True"):
+        ExpertPolicy(env, episode_plan=True, replan=True)
+    env.close()
+
+
+def test_rollout_cli_refuses_episode_plan_for_a_policy_that_does_not_plan_or_with_replan():
+    from expert.cli import main
+
+    with pytest.raises(SystemExit, match="slide-under"):
+        main(["rollout", "--env", "catch-low", "--policy", "slide-under", "--episode-plan",
+              "--episodes", "1"])
+    with pytest.raises(SystemExit, match="choose one"):
+        main(["rollout", "--env", "catch-low", "--episode-plan", "--replan", "0.1", "--episodes", "1"])
