@@ -109,8 +109,8 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
     # Co-rotation in the final phase, then benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --episodes 100
     # --random 1 --local 250 --search-seed 8 --set strike_hold=0.01 --set corotate=1 --start <the previous
     # catch-low gains> (README, 2026-12-14, ninth session): 91/100 on seeds 1000..1099; held out `default`
-    # 0..99 86/100, 100..299 182/200, `hard` 100..299 108/200, against 76, 160/200 and - for the previous
-    # gains with co-rotation, 51, 97/200 without it (env's fell_off_palm fix included). A second round
+    # 0..99 86/100, 100..299 182/200, `hard` 100..299 108/200, against 76/100 and 160/200 for the previous
+    # gains with co-rotation, 51/100 and 97/200 without it (env's fell_off_palm fix included). A second round
     # (--search-seed 9, also corotate_x_tau and approach_speed) found nothing better. Full precision.
     # The previous gains: a 40-episode search (31/100 held out) plus the one-step strike hold (44/100).
     "catch-low": {
@@ -146,10 +146,10 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
     # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --episodes 100 --random 1 --local 250 --search-seed
     # 8 --set corotate=0 --space approach_speed=0.6:1.25 --start <the previous catch-exp gains> (README,
     # 2026-12-14, ninth session, after the env's fell_off_palm fix): 78/100 on seeds 1000..1099; held out
-    # `default` 0..99 73/100 against 27 for the previous gains (22 before the fix). The same search with co-
-    # rotation: 79 there, 71 held out (a tie on the tuning seeds: the simpler law is shipped); second rounds
-    # (--search-seed 9) found nothing better. The approach at 0.75 of the plan's speed. Full precision. The
-    # previous gains came from --random 400 --local 300 --search-seed 2 on 40 episodes.
+    # `default` 0..99 73/100 against 27 for the previous gains (22 before the fix). The same search with
+    # co-rotation: 79 there, 71 held out (a tie on the tuning seeds: the simpler law is shipped); second
+    # rounds (--search-seed 9) found nothing better. The approach at 0.75 of the plan's speed. Full precision.
+    # The previous gains came from --random 400 --local 300 --search-seed 2 on 40 episodes.
     "catch-exp": {
         "closing_decel": 49.928463677221494, "closing_offset": 0.048289712315176224,
         "closing_knee": 0.03313561826818318, "closing_gain": 60.1225710979389,
@@ -177,13 +177,13 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_speed": 0.08937811397970583, "landing_tol": 0.01955650066239009, "max_spin": 6.077604714386657,
         "braking_decel": 239.0193258392452, "approach_speed": 0.322901775344971,
     },
-    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 250 --search-
-    # seed 9 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.0 --start <the previous grasp-high gains>
-    # (README, 2026-12-14, ninth session, after the env's fell_off_palm fix): 34/100 on seeds 1000..1099 (the
-    # previous gains 31); held out `default` 0..99 41/100, 100..299 80/200, `hard` 0..99 19/100, against 31,
-    # 52/200 and 18 for the previous gains (approach_speed 0.24, from --search-seed 8 on 100 episodes, which
-    # came from a 40-episode search). The approach at 0.28 of the plan's speed. No strike hold. Full
-    # precision.
+    # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 250
+    # --search-seed 9 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.0 --start <the previous
+    # grasp-high gains> (README, 2026-12-14, ninth session, after the env's fell_off_palm fix): 34/100 on
+    # seeds 1000..1099 (the previous gains 31); held out `default` 0..99 41/100, 100..299 80/200, `hard` 0..99
+    # 19/100, against 31, 52/200 and 18 for the previous gains (approach_speed 0.24, from --search-seed 8 on
+    # 100 episodes, which came from a 40-episode search). The approach at 0.28 of the plan's speed. No strike
+    # hold. Full precision.
     "grasp-high": {
         "closing_decel": 2.215648311298903, "closing_offset": 0.0007228681365267311,
         "closing_knee": 0.20431282166921363, "closing_gain": 36.22488808117667,
