@@ -13,7 +13,7 @@ space fixed (in the trials and in the shipped policy's re-score), e.g. ``strike_
 ``--space GAIN=LO:HI`` searches a further gain (or another range of one in :data:`SPACE`), e.g.
 ``approach_speed=0.3:1.0``; ``--start JSON`` makes a given configuration (a dict of gains, e.g. another
 task's ``TUNED_GAINS``) the first trial, so the local search can start from it (searched gains it leaves
-out start at the shipped policy's value, or mid-range (geometric) where it has none).
+out start at the shipped policy's value where it has one).
 Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --random 150 --local 120
@@ -125,8 +125,7 @@ def main(argv: list[str] | None = None) -> dict:
         if i == 0 and a.start is not None:
             # a searched gain the start leaves out starts at the shipped policy's value (else the
             # local search, which perturbs the start's gains, would never move it)
-            kw = {**{k: float(shipped[k]) if isinstance(shipped.get(k), (int, float)) else math.sqrt(lo * hi)
-                     for k, (lo, hi) in space.items() if k in shipped or k != "max_spin"},
+            kw = {**{k: float(shipped[k]) for k in space if isinstance(shipped.get(k), (int, float))},
                   **{k: float(v) for k, v in a.start.items()}}
         elif i < a.random:
             kw = draw()
