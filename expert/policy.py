@@ -653,7 +653,7 @@ class ExpertPolicy:
         w_prev = self._corot_w if self._corot_w is not None else w_o
         self._corot_w = w_o
         w_r = w_o + 0.5 * (w_o - w_prev)
-        w_r = max(w_r, -math.sqrt(2.0 * self.braking_decel * max(ref[2] - self.target_attitude, 0.0)))
+        w_r = max(w_r, -self._braking_spin(ref[2]))
         g = max(ref[2] + w_r * self.dt, self.target_attitude)
         self._corot_vx *= math.exp(-self.dt / self.corotate_x_tau)
         z = float(self._floor(np.asarray(g))[0])
@@ -685,7 +685,7 @@ class ExpertPolicy:
         g_o_next = float(obs[8]) + w_o * self.dt
         w_r = min(w_o + self._closing_speed(phi), self.max_upward_spin)
         # braking curve: spin down only as fast as the palm can still stop at the final attitude
-        w_r = max(w_r, -math.sqrt(2.0 * self.braking_decel * max(ref[2] - self.target_attitude, 0.0)))
+        w_r = max(w_r, -self._braking_spin(ref[2]))
         g_r = min(ref[2] + w_r * self.dt, self.max_tilt, g_o_next)
         tc = t_next - self._t_contact
         vx_f = float(obs[9]) - min(self.slide_gain * max(self.slide_target - float(obs[12]), 0.0),
@@ -706,10 +706,15 @@ class ExpertPolicy:
         c = np.where(ph < knee, np.sqrt(2.0 * self.closing_decel * np.maximum(ph, 0.0)),
                      math.sqrt(2.0 * self.closing_decel * knee) + self.closing_gain * (ph - knee))
         w_r = np.minimum(w_o + np.minimum(c, self.max_closing_spin), self.max_upward_spin)
-        brake = np.sqrt(2.0 * self.braking_decel * np.maximum(g_ref - self.target_attitude, 0.0))
-        w_r = np.maximum(w_r, -brake)
+        w_r = np.maximum(w_r, -self._braking_spin(g_ref))
         g_r = np.minimum(np.minimum(g_ref + w_r * self.dt, self.max_tilt), g_o + w_o * self.dt)
         return (g_r - g_ref) / self.dt, g_r
+
+    def _braking_spin(self, g):
+        """The braking curve: the fastest downward palm spin √(2 ``braking_decel`` (γ_r − γ_f)⁺) from which
+        the palm can still stop at the final attitude (scalar or array ``g``)."""
+        excess = np.maximum(np.asarray(g, float) - self.target_attitude, 0.0)
+        return np.sqrt(2.0 * self.braking_decel * excess)
 
     def _floor(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The rolling law's geometry at tilt(s) ``g`` (for :mod:`expert.mpc`): the lowest palm z that
