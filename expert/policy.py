@@ -1,6 +1,7 @@
 """The planner as a policy: a Table I plan tracked in the MuJoCo env through its velocity interface.
 
-:class:`ExpertPolicy` plans the task once (the hybrid model's multi-phase OCP, Eq. 9). The plan sets
+:class:`ExpertPolicy` plans the task once (the hybrid model's multi-phase OCP, Eq. 9; grasp-exp, whose OCP
+is infeasible, with the planner's object friction raised, :data:`PLAN_FRICTION`). The plan sets
 the approach (its palm x on its own clock, shifted to where the object actually stands, the palm's
 actual start pose blended in) and the impact velocity; the rest is a feedback law on the observed
 object, because the model's rolling phase (struck point pinned to the palm's top edge, Eq. 5) is not
@@ -90,6 +91,15 @@ MAX_SPIN = {"catch": 12.0, "grasp": 20.0}
 """The expert's palm spin limit (rad/s) per strategy. Measured on the nominal episodes: with 12 the
 catch law lands CatchLow/CatchExp softly and GraspLow hard; with 20 (the env's limit) the reverse.
 A tuning point of a sensitive law, not a principle (see README)."""
+
+PLAN_FRICTION: dict[str, float] = {"grasp-exp": 0.7}
+"""The friction coefficient the *planner* assumes for the object, per task whose own OCP is infeasible
+(``plan_friction`` of :class:`ExpertPolicy`). grasp-exp: the model's plastic impulse at the palm's edge
+needs μ ≥ 0.634 to stick (:func:`expert.plan.required_sticking_friction`) and the shaker has 0.45, so the
+task's OCP has no solution; at μ 0.7 IPOPT converges (0.65 does not: dynamics violated by 0.09) and the
+plan serves as the approach and impact velocity of a surrogate task. Whether the impact sticks is MuJoCo's
+to decide (its soft contact at μ 0.45 rolls the shaker onto the palm, measured); the contact phases are
+feedback laws on the observation."""
 
 DEFAULT_GAINS: dict[str, Any] = {
     "landing_tol": 0.06, "closing_decel": 20.0, "closing_offset": 0.02, "closing_knee": 0.2,
@@ -192,6 +202,21 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "strike_time_constant": 0.034680482503606426, "gap_gain": 13.822111903005306,
         "gap_speed": 0.19248552182085235, "landing_tol": 0.07476706361651955, "max_spin": 35.06437950338531,
         "braking_decel": 1011.8381219457787, "approach_speed": 0.2832734421814678,
+    },
+    # The planner's friction PLAN_FRICTION["grasp-exp"] (0.7; the task's own OCP is infeasible), then
+    # benchmarks/tune_expert.py --env dyngrasp/GraspExp-v0 --episodes 100 --random 1 --local 250
+    # --search-seed 8 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.2 --start <the grasp-low
+    # gains> (README, 2026-12-14, tenth session): 80/100 on seeds 1000..1099 (the grasp-low gains 70,
+    # DEFAULT_GAINS 16); held out `default` 0..99 84/100, 100..299 159/200, `hard` 0..99 70/100. The
+    # approach at 0.36 of the plan's speed. Full precision.
+    "grasp-exp": {
+        "closing_decel": 15.888706250992676, "closing_offset": 0.01191878204192841,
+        "closing_knee": 0.11609100303742109, "closing_gain": 21.871925925800216,
+        "max_upward_spin": 5.602360232786269, "max_tilt": 2.982769536087198, "slide_gain": 1.083716920632099,
+        "slide_target": 0.07578980361624703, "strike_time_constant": 0.06975537528085192,
+        "gap_gain": 34.99945488912888, "gap_speed": 0.11040890572867428, "landing_tol": 0.020121089360956763,
+        "braking_decel": 255.79126224572923, "approach_speed": 0.3568722990187839,
+        "max_spin": 7.0886236622111785,
     },
 }
 """Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (full precision: the
@@ -318,6 +343,8 @@ class ExpertPolicy:
         object_name: the task's object whose plan to use (default: the env's nominal object).
         max_spin: the expert's palm spin limit (rad/s); default per task/strategy (:data:`MAX_SPIN`).
         mpc: predictive sampling in the rolling phase (:mod:`expert.mpc`; ``mpc_*`` gains); off by default.
+        plan_friction: the object friction the planner assumes (default: :data:`PLAN_FRICTION` for the
+            task, else the object's own); the env's friction is not changed.
         **gains: overrides of the feedback law's gains (:data:`DEFAULT_GAINS` names, e.g.
             ``landing_tol``, |γ_o − γ_r| below which the object counts as landed for the tracker);
             the task's :data:`TUNED_GAINS` apply first. An unknown name raises ``ValueError``.
@@ -328,7 +355,7 @@ class ExpertPolicy:
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
                  object_name: str | None = None, max_spin: float | None = None, mpc: bool = False,
                  replan_period: float = 0.1, replan_latency: float | None = None, episode_plan: bool = False,
-                 **gains: Any) -> None:
+                 plan_friction: float | None = None, **gains: Any) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan and not feedback:
             raise ValueError("replan=True needs feedback=True (the open-loop baseline replays one plan)")
@@ -367,8 +394,24 @@ class ExpertPolicy:
         if obj is None and u.task.default_object in u.task.objects:
             obj = next((k for k, v in u.task.objects.items() if v.mass == u.nominal_params.object.mass
                         and v.friction == u.nominal_params.object.friction), None)
+        if plan_friction is None:
+            plan_friction = PLAN_FRICTION.get(u.task.name)
+        if plan_friction is not None and not (math.isfinite(plan_friction) and plan_friction > 0):
+            raise ValueError(f"ExpertPolicy plan_friction must be a positive number, got {plan_friction!r}")
+        self.plan_friction = None if plan_friction is None else float(plan_friction)
+        if replan and self.plan_friction is not None:
+            raise ValueError(f"replan=True re-solves {u.task.name}'s own OCP, which plan_friction="
+                             f"{self.plan_friction} replaces; choose one")
         t0 = time.perf_counter()
-        self.result = plan_for(u.task.name, obj, solver)
+        if self.plan_friction is None:
+            self.result = plan_for(u.task.name, obj, solver)
+        else:
+            spec = dataclasses.replace(u.task.objects[obj or u.task.default_object],
+                                       friction=self.plan_friction)
+            self.result = plan_for_object(u.task, spec, solver)
+            if self.result.status != "converged":
+                raise RuntimeError(f"no plan for {u.task.name!r} ({solver}) with the planner's friction "
+                                   f"{self.plan_friction}: {self.result.status}")
         self.plan_time_s = time.perf_counter() - t0
         self.plan = self._base_plan = PalmPlan.from_result(self.result)
         self._base_result = self.result
@@ -469,7 +512,8 @@ class ExpertPolicy:
         obj = dataclasses.replace(o, mass=float(info.get("object_mass", o.mass)),
                                   length=float(info.get("object_length", o.length)),
                                   thickness=float(info.get("object_thickness", o.thickness)),
-                                  friction=float(info.get("object_friction", o.friction)))
+                                  friction=float(info.get("object_friction", o.friction))
+                                  if self.plan_friction is None else self.plan_friction)
         t0 = time.perf_counter()
         res = self._base_result if obj == o else plan_for_object(self._task, obj, self._solver)
         ok = res.status == "converged"

@@ -4,8 +4,9 @@ Measured, not aspirational: the feedback law (CatchLow with its tuned gains, ``T
 the nominal CatchLow and CatchExp episodes softly (the nominal scene is deterministic, so each is one
 episode; CatchExp is a narrow tuning point of the gap-closing gain), and the nominal GraspLow episode
 is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``);
-the nominal CatchHigh and GraspHigh episodes succeed with their tuned, slower strike (``approach_speed``).
-Under ``randomization="default"`` success rates are 31–86 % (README, benchmarks/results/expert_success.txt):
+the nominal CatchHigh and GraspHigh episodes succeed with their tuned, slower strike (``approach_speed``),
+and the nominal GraspExp episode with a plan made at the planner's friction 0.7 (``PLAN_FRICTION``).
+Under ``randomization="default"`` success rates are 41–86 % (README, benchmarks/results/expert_success.txt):
 not asserted here beyond the effects of single mechanisms (strike hold, co-rotation) on fixed seeds.
 """
 
@@ -16,7 +17,7 @@ import pytest
 
 import dyngrasp_env  # noqa: F401
 from dyngrasp_env.envs.base import FAILURES
-from expert.policy import DEFAULT_GAINS, ExpertPolicy
+from expert.policy import DEFAULT_GAINS, PLAN_FRICTION, ExpertPolicy
 from expert.rollout import evaluate, run_episode
 
 
@@ -56,6 +57,35 @@ def test_expert_catches_nominal_catch_exp_softly():
 def test_expert_grasps_nominal_grasp_low():
     res = _expert_episode("dyngrasp/GraspLow-v0")
     assert res.success, res
+
+
+def test_grasp_exp_is_planned_with_the_planners_friction_and_grasped_nominally():
+    """grasp-exp's own OCP is infeasible (its impact needs μ ≥ 0.634 to stick, the shaker has 0.45:
+    tests/test_plan_ftcddp.py); the planner assumes PLAN_FRICTION's 0.7 while the env keeps 0.45, and
+    MuJoCo's impact rolls the shaker onto the palm."""
+    env = gym.make("dyngrasp/GraspExp-v0")
+    try:
+        pol = ExpertPolicy(env)
+        assert pol.plan_friction == PLAN_FRICTION["grasp-exp"] == 0.7
+        assert pol.result.status == "converged"
+        res = run_episode(env, pol, seed=0)
+        assert env.unwrapped.nominal_params.object.friction == pytest.approx(0.45)
+        assert res.success, res
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("bad", [float("nan"), 0.0, -0.5])
+def test_plan_friction_must_be_a_positive_number(catch_low, bad):
+    with pytest.raises(ValueError, match="plan_friction must be a positive number"):
+        ExpertPolicy(catch_low, plan_friction=bad)
+
+
+def test_plan_friction_and_replanning_exclude_each_other():
+    env = gym.make("dyngrasp/GraspExp-v0")
+    with pytest.raises(ValueError, match="replan=True re-solves grasp-exp's own OCP"):
+        ExpertPolicy(env, replan=True)
+    env.close()
 
 
 def test_tuned_gains_apply_per_task_and_kwargs_override_them(catch_low):
