@@ -18,12 +18,15 @@ default:
   checkpoint: {freq: 10000}
   residual:
     # measured on CatchLow-v0 `hard` (README, Training): the expert's successes survive exploration of
-    # ~0.01 action units in the collide/roll phases only (approach: a 1 mm skim; hold: the at-rest test)
-    scale: 0.1                 # a = clip(a_base + scale * a_residual)
+    # ~0.01 action units in the collide/roll phases only (approach: a 1 mm skim; hold: the at-rest test).
+    # Explored over its whole range (log_std_init 0), the critic's action gradient no longer drags the
+    # released actor to a residual that loses every success (2026-12-14 probes, residual_probes.md); at
+    # scale 0.1 or 0.03 that noise itself hurts, at 0.01 (~0.006 units) it does not
+    scale: 0.01                # a = clip(a_base + scale * a_residual)
     phases: [1, 2]             # residual on in collide and roll only (env info["phase"]); obs' += [gate]
     include_base_action: true  # obs' = [obs, a_base]
     burn_in_steps: 3000        # actor frozen, critic learns the base policy's value
-    log_std_init: -2.3         # e^-2.3 ~ 0.1 before tanh: ~0.01 action units of exploration
+    log_std_init: 0.0          # sd 1 before tanh: the critic sees the residual's whole range, ~0.006 units
     action_penalty: 1.0        # r -= 1.0 |a_residual|^2 while on: pulls the actor back to the expert
     hyperparams:
       learning_starts: 256     # warm-up with the (zero-mean) residual policy, not uniform noise
