@@ -82,7 +82,7 @@ import gymnasium as gym
 import numpy as np
 
 from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
-from dyngrasp_env.tasks import ObjectSpec, TaskSpec
+from dyngrasp_env.tasks import ObjectSpec, TaskSpec, get_task
 from expert.replan import RecedingHorizon, Replan
 
 _PLAN_CACHE: dict[tuple, Any] = {}
@@ -280,20 +280,29 @@ class PalmPlan:
         return float(self.object_angle[self.phase == 1][-1])
 
 
-def plan_for(task: str, object_name: str | None, solver: str) -> Any:
-    """Solve (once per process) the task's OCP; raises if the plan is not converged."""
+def plan_for(task: str, object_name: str | None, solver: str, friction: float | None = None) -> Any:
+    """Solve (once per process) the task's OCP, with the planner's object ``friction`` when given
+    (:data:`PLAN_FRICTION`); raises if the plan is not converged."""
     key = (task, object_name, solver)
-    if key not in _PLAN_CACHE:
+    if friction is not None:
+        spec = get_task(task)
+        obj = dataclasses.replace(spec.objects[object_name or spec.default_object], friction=friction)
+        res = plan_for_object(spec, obj, solver)  # cached there
+    elif key in _PLAN_CACHE:
+        res = _PLAN_CACHE[key]
+    else:
         from expert.plan import plan
 
         res = plan(task, solver=solver, object_name=object_name)
-        if res.status != "converged":
-            raise RuntimeError(
-                f"no plan for {task!r} ({solver}): {res.status}"
-                + (f"; violated: {res.violated_constraint}" if res.violated_constraint else "")
-            )
+    if res.status != "converged":
+        raise RuntimeError(
+            f"no plan for {task!r} ({solver})"
+            + (f" with the planner's friction {friction}" if friction else "") + f": {res.status}"
+            + (f"; violated: {res.violated_constraint}" if res.violated_constraint else "")
+        )
+    if friction is None:
         _PLAN_CACHE[key] = res
-    return _PLAN_CACHE[key]
+    return res
 
 
 EPISODE_OBJECT = "episode"
@@ -403,15 +412,7 @@ class ExpertPolicy:
             raise ValueError(f"replan=True re-solves {u.task.name}'s own OCP, which plan_friction="
                              f"{self.plan_friction} replaces; choose one")
         t0 = time.perf_counter()
-        if self.plan_friction is None:
-            self.result = plan_for(u.task.name, obj, solver)
-        else:
-            spec = dataclasses.replace(u.task.objects[obj or u.task.default_object],
-                                       friction=self.plan_friction)
-            self.result = plan_for_object(u.task, spec, solver)
-            if self.result.status != "converged":
-                raise RuntimeError(f"no plan for {u.task.name!r} ({solver}) with the planner's friction "
-                                   f"{self.plan_friction}: {self.result.status}")
+        self.result = plan_for(u.task.name, obj, solver, friction=self.plan_friction)
         self.plan_time_s = time.perf_counter() - t0
         self.plan = self._base_plan = PalmPlan.from_result(self.result)
         self._base_result = self.result
@@ -512,8 +513,8 @@ class ExpertPolicy:
         obj = dataclasses.replace(o, mass=float(info.get("object_mass", o.mass)),
                                   length=float(info.get("object_length", o.length)),
                                   thickness=float(info.get("object_thickness", o.thickness)),
-                                  friction=float(info.get("object_friction", o.friction))
-                                  if self.plan_friction is None else self.plan_friction)
+                                  friction=self.plan_friction
+                                  or float(info.get("object_friction", o.friction)))
         t0 = time.perf_counter()
         res = self._base_result if obj == o else plan_for_object(self._task, obj, self._solver)
         ok = res.status == "converged"
