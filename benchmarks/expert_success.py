@@ -1,17 +1,20 @@
 """Success of the expert in every env at every randomisation preset, against the open-loop plan replay.
 
-Per env id and preset: N seeded episodes (seeds 0..N-1) of the expert (plan tracked with feedback)
-and of the same plan replayed open loop (``feedback=False``), plus the naive slide-under strike; success
-rate (the env's ``is_success``: soft catch held) with its Wilson 95 % interval, landing spin, peak
-contact force, failure modes and the expert's act latency against the 10 ms control period.
+Per env id and preset: N seeded episodes (seeds S..S+N-1, ``--seed S``, default 0) of the expert (plan
+tracked with feedback) and of the same plan replayed open loop (``feedback=False``), plus the naive
+slide-under strike; success rate (the env's ``is_success``: soft catch held) with its Wilson 95 %
+interval, landing spin, peak contact force, failure modes and the expert's act latency against the
+10 ms control period.
 
     python benchmarks/expert_success.py [--episodes 100] [--envs dyngrasp/CatchLow-v0 ...]
         [--presets none default hard] [--policies expert open-loop slide-under]
-        [--replan PERIOD [--replan-latency S]] [--episode-plan]
+        [--replan PERIOD [--replan-latency S]] [--episode-plan] [--ddp-gains] [--seed S]
 
 ``--replan`` re-plans the expert's approach in a receding horizon (``expert.replan``; rows named
 ``expert+replan``, with re-solve counts and solve times). ``--episode-plan`` plans every expert episode for
 its own randomised object (``ExpertPolicy(episode_plan=True)``; rows ``expert+episode-plan``).
+``--ddp-gains`` adds the FT-CDDP solution's feedback gains to the approach (``ExpertPolicy(ddp_gains=True)``,
+``expert.tracking``; rows ``expert+ddp-gains``).
 
 Prints a table and one JSON line.
 """
@@ -38,22 +41,28 @@ def main() -> None:
                    help="re-solves adopted S s after launch (default: PERIOD)")
     p.add_argument("--episode-plan", action="store_true",
                    help="the expert plans every episode for its own object (rows named expert+episode-plan)")
+    p.add_argument("--ddp-gains", action="store_true",
+                   help="the expert adds FT-CDDP's gains in the approach (rows named expert+ddp-gains)")
+    p.add_argument("--seed", type=int, default=0, help="first episode seed (held-out checks: 100)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args()
     replan = {} if a.replan is None else {"replan": True, "replan_period": a.replan,
                                           "replan_latency": a.replan_latency}
     if a.episode_plan:
         replan["episode_plan"] = True
+    if a.ddp_gains:
+        replan["ddp_gains"] = True
     rows = []
     for env_id in a.envs:
         for preset in a.presets:
             for name in a.policies:
                 kw = replan if name == "expert" else {}
                 label = (name + ("+replan" if kw.get("replan") else "")
-                         + ("+episode-plan" if kw.get("episode_plan") else ""))
+                         + ("+episode-plan" if kw.get("episode_plan") else "")
+                         + ("+ddp-gains" if kw.get("ddp_gains") else ""))
                 try:
                     s, _ = evaluate(env_id, lambda env, n=name, kw=kw: make_policy(n, env, **kw), a.episodes,
-                                    seed=0, randomization=preset, policy_name=label,
+                                    seed=a.seed, randomization=preset, policy_name=label,
                                     progress=not a.no_progress)
                     rows.append(s.to_dict())
                 except RuntimeError as e:  # no plan (e.g. an infeasible task): say so, row without numbers
@@ -77,7 +86,7 @@ def main() -> None:
         print(f"{r['env_id']:24s} {r['randomization']:8s} {r['policy']:20s} {100 * r['success_rate']:8.1f}% "
               f"{100 * lo:5.1f}–{100 * hi:5.1f}% {g(r['landing_spin_median']):>8s} "
               f"{g(r['peak_force_median'], '{:.1f}'):>9s} {g(r['latency_p99_ms']):>8s}  {f}")
-    print(json.dumps({"benchmark": "expert_success", "episodes": a.episodes, "rows": rows}))
+    print(json.dumps({"benchmark": "expert_success", "episodes": a.episodes, "seed": a.seed, "rows": rows}))
 
 
 if __name__ == "__main__":

@@ -84,13 +84,21 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
                    help="a re-solve's plan is adopted S s after its launch (default: PERIOD)")
     p.add_argument("--episode-plan", action="store_true",
                    help="expert only: plan every episode for its own object (mass, size, friction from info)")
+    p.add_argument("--ddp-gains", action="store_true",
+                   help="expert only: add FT-CDDP's feedback gains in the approach (expert.tracking)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--no-progress", action="store_true")
 
 
 def _replan_kwargs(a: argparse.Namespace) -> dict:
-    """ExpertPolicy keyword arguments of ``--replan`` / ``--replan-latency`` / ``--episode-plan``."""
+    """ExpertPolicy keyword arguments of ``--replan`` / ``--replan-latency`` / ``--episode-plan`` /
+    ``--ddp-gains``."""
     kw: dict = {}
+    if getattr(a, "ddp_gains", False):
+        if a.policy != "expert":
+            raise SystemExit(f"--ddp-gains adds the planner's gains to the expert; --policy {a.policy!r} "
+                             "does not track a plan with feedback")
+        kw["ddp_gains"] = True
     if getattr(a, "episode_plan", False):
         if a.policy not in ("expert", "open-loop"):
             raise SystemExit(f"--episode-plan plans the expert; --policy {a.policy!r} does not plan")
@@ -104,7 +112,7 @@ def _replan_kwargs(a: argparse.Namespace) -> dict:
         return kw
     if a.policy != "expert":
         raise SystemExit(f"--replan re-plans the expert; --policy {a.policy!r} does not plan")
-    return {"replan": True, "replan_period": a.replan, "replan_latency": a.replan_latency}
+    return {**kw, "replan": True, "replan_period": a.replan, "replan_latency": a.replan_latency}
 
 
 def _run_rollout(a: argparse.Namespace) -> int:

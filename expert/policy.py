@@ -61,6 +61,11 @@ not follow, and the standing object stay the plan's), runs in a worker process a
 control steps later; the approach and the impact velocity then come from the newest plan. The contact
 phases are feedback laws whatever the plan says, so re-planning stops at first contact.
 
+``ddp_gains=True`` (off by default; README) adds the FT-CDDP solution's feedback ``δu = K δx`` (Eq. 16) on the
+palm's x in the approach, injected through the x servo as a reference offset ``δf_x / k_p``
+(:mod:`expert.tracking`): the servo's own stiffness (k_p = 2·10⁴ N/m) is 4–600× the gains' (34–5 200 N/m on
+catch-low), so the tracker already follows the plan's x to the servo's lag (0.4 mm median).
+
 ``mpc=True`` (off by default, not adopted: 33/100 vs 31/100 on CatchLow ``default``, README) replaces the
 rolling law's command, while |φ| < ``mpc_phi_max``, by the best of a few candidates scored by MuJoCo
 rollouts (predictive sampling, :mod:`expert.mpc`): the law run in closed loop on the predicted state with
@@ -84,6 +89,7 @@ import numpy as np
 from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
 from dyngrasp_env.tasks import ObjectSpec, TaskSpec, get_task
 from expert.replan import RecedingHorizon, Replan
+from expert.tracking import FX, ApproachGains
 
 _PLAN_CACHE: dict[tuple, Any] = {}
 
@@ -309,11 +315,16 @@ EPISODE_OBJECT = "episode"
 """Name of the per-episode object in the task copy :func:`plan_for_object` plans (``episode_plan``)."""
 
 
+def object_key(task: TaskSpec, obj: ObjectSpec, solver: str) -> tuple:
+    """The cache key of a plan for ``obj`` (to 0.1 g / 0.1 mm / 0.001 friction)."""
+    return (task.name, round(obj.mass, 4), round(obj.length, 4), round(obj.thickness, 4),
+            round(obj.friction, 3), solver)
+
+
 def plan_for_object(task: TaskSpec, obj: ObjectSpec, solver: str) -> Any:
     """Solve (once per process and object, to 0.1 g / 0.1 mm / 0.001 friction) the task's OCP with the
     object ``obj`` (an episode's randomised one); returns the result, converged or not."""
-    key = (task.name, round(obj.mass, 4), round(obj.length, 4), round(obj.thickness, 4),
-           round(obj.friction, 3), solver)
+    key = object_key(task, obj, solver)
     if key not in _PLAN_CACHE:
         from expert.plan import plan
 
@@ -354,6 +365,9 @@ class ExpertPolicy:
         mpc: predictive sampling in the rolling phase (:mod:`expert.mpc`; ``mpc_*`` gains); off by default.
         plan_friction: the object friction the planner assumes (default: :data:`PLAN_FRICTION` for the
             task, else the object's own); the env's friction is not changed.
+        ddp_gains: add the FT-CDDP solution's feedback ``δu = K δx`` on the palm's x in the approach
+            (:mod:`expert.tracking`; an IPOPT plan gets its gains from an FT-CDDP solve started at its
+            solution, :func:`expert.replan.warm_start_for`); off by default (inert: README).
         **gains: overrides of the feedback law's gains (:data:`DEFAULT_GAINS` names, e.g.
             ``landing_tol``, |γ_o − γ_r| below which the object counts as landed for the tracker);
             the task's :data:`TUNED_GAINS` apply first. An unknown name raises ``ValueError``.
@@ -364,10 +378,12 @@ class ExpertPolicy:
     def __init__(self, env: gym.Env, solver: str = "ipopt", feedback: bool = True, replan: bool = False,
                  object_name: str | None = None, max_spin: float | None = None, mpc: bool = False,
                  replan_period: float = 0.1, replan_latency: float | None = None, episode_plan: bool = False,
-                 plan_friction: float | None = None, **gains: Any) -> None:
+                 plan_friction: float | None = None, ddp_gains: bool = False, **gains: Any) -> None:
         u: DynGraspEnv = env.unwrapped  # type: ignore[assignment]
         if replan and not feedback:
             raise ValueError("replan=True needs feedback=True (the open-loop baseline replays one plan)")
+        if ddp_gains and not feedback:
+            raise ValueError("ddp_gains=True needs feedback=True (the open-loop baseline replays one plan)")
         if replan and episode_plan:
             raise ValueError("replan=True and episode_plan=True: re-planning warm-starts from the nominal "
                              "plan; choose one")
@@ -416,6 +432,13 @@ class ExpertPolicy:
         self.plan_time_s = time.perf_counter() - t0
         self.plan = self._base_plan = PalmPlan.from_result(self.result)
         self._base_result = self.result
+        self._plan_key = (u.task.name, obj, solver) + (() if self.plan_friction is None
+                                                       else ("plan_friction", self.plan_friction))
+        self.ddp_gains = bool(ddp_gains)
+        self._servo_kp_x = float(u.nominal_params.servo_kp[0])
+        self._gains: ApproachGains | None = None
+        if self.ddp_gains:
+            self._gains = self._base_gains = self._approach_gains(self.result, self._plan_key)
         self._task, self._solver, self.episode_plan = u.task, solver, bool(episode_plan)
         self._nominal_object = u.nominal_params.object
         self.episode_plans: list[EpisodePlan] = []
@@ -472,6 +495,10 @@ class ExpertPolicy:
         self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what we commanded)
         self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
         self._ref_n = 0
+        if getattr(self, "_gains", None) is not None:
+            if getattr(self, "_rh", None) is not None:
+                self._gains = self._base_gains
+            self._gains.reset()
         if getattr(self, "_rh", None) is not None:  # the episode starts from the first plan again
             self.plan, self._v_impact = self._base_plan, self._base_v_impact
             self._rh_prev, self._rh_tau0 = self._rh.base, 0.0
@@ -523,6 +550,11 @@ class ExpertPolicy:
         self.result = res if ok else self._base_result
         self.plan = PalmPlan.from_result(self.result)
         self._v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
+        if self.ddp_gains:
+            key = ("episode", *object_key(self._task, obj, self._solver))
+            self._gains = (self._base_gains if self.result is self._base_result
+                           else self._approach_gains(self.result, key))
+            self._gains.reset()
 
     # ------------------------------------------------------------------ control
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
@@ -620,6 +652,8 @@ class ExpertPolicy:
         self._v_impact = float(r.xs[0][-1][6]) * float(self.approach_speed)
         self._start_offset = np.zeros(3)  # the re-plan starts where the palm is (its x0)
         self._rh_prev, self._rh_tau0 = r, tau0
+        if self._gains is not None:  # the re-solve's own gains, from its first knot on
+            self._gains = ApproachGains(r, tau0=tau0)
 
     @property
     def replanning(self) -> bool:
@@ -661,6 +695,8 @@ class ExpertPolicy:
                 v_imp = (p.pose_at(t_imp, 0) - p.pose_at(t_imp - self.dt, 0)) / self.dt
                 pose = p.pose_at(t_imp, 0) + v_imp * (tau - t_imp)
             pose = pose + shift + blend * self._start_offset
+            if self._gains is not None:
+                pose[0] += self._ddp_offset(obs, t)
             # strike flat, skimming: the plan's tilt at impact gives a weak strike in MuJoCo (DESIGN.md)
             pose[1], pose[2] = self.skim_height, 0.0
             if self.start_blend > 0.0:  # from the observed start height and tilt over start_blend s
@@ -672,6 +708,27 @@ class ExpertPolicy:
         if self._corotating:
             return self._corotate_target(obs)
         return self._final_target(obs, t_next - self._t_land)
+
+    @staticmethod
+    def _approach_gains(result: Any, key: tuple) -> ApproachGains:
+        """The approach gains of ``result`` (FT-CDDP's own, or of an FT-CDDP solve from its solution)."""
+        from expert.replan import warm_start_for
+
+        return ApproachGains(warm_start_for(result, key))
+
+    def _ddp_offset(self, obs: np.ndarray, t: float) -> float:
+        """``ddp_gains``: the servo reference's x offset ``δf_x / k_p`` that adds the FT-CDDP force correction
+        for the palm x deviation observed now (:mod:`expert.tracking`; the nominal is the plan shifted to the
+        object with the blended start offset; ``k_p`` is the nominal servo's, the episode's is not known)."""
+        g, s = self._gains, float(self.approach_speed)
+        tau, t_imp = s * t, self.plan.phase_end[0]
+        x_nom, v_nom = g.nominal(tau)
+        blend = max(0.0, 1.0 - tau / t_imp)
+        x_nom += self._start_offset[0] * blend
+        if blend > 0.0:
+            v_nom -= self._start_offset[0] / t_imp
+        du = g.force(float(obs[0]) - self._dx - x_nom, float(obs[3]) - s * v_nom, tau, s)
+        return float(du[FX]) / self._servo_kp_x
 
     def _start_final(self, obs: np.ndarray, t: float) -> None:
         """The final phase's quintic starts at ``t`` from the observed landing state."""
