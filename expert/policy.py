@@ -367,7 +367,8 @@ class ExpertPolicy:
             task, else the object's own); the env's friction is not changed.
         ddp_gains: add the FT-CDDP solution's feedback ``δu = K δx`` on the palm's x in the approach
             (:mod:`expert.tracking`; an IPOPT plan gets its gains from an FT-CDDP solve started at its
-            solution, :func:`expert.replan.warm_start_for`); off by default (inert: README).
+            solution, :func:`expert.replan.warm_start_for`, 11–15 s once per process and plan); off by
+            default (within noise on seeds 0–99, worse on held-out CatchExp: README).
         **gains: overrides of the feedback law's gains (:data:`DEFAULT_GAINS` names, e.g.
             ``landing_tol``, |γ_o − γ_r| below which the object counts as landed for the tracker);
             the task's :data:`TUNED_GAINS` apply first. An unknown name raises ``ValueError``.
