@@ -12,6 +12,9 @@ Full benchmark (≈15 min per 50k-step SAC run on a 2-core machine, ≈2 h in al
 
     python benchmarks/residual_vs_baselines.py --out runs/benchmark
 
+``--residual-algos sac tqc`` adds residual TQC (``sb3_contrib``, ``training/configs/tqc.yaml``) beside
+residual SAC, with its own zero-init check and gap closed (runs ``residual_tqc_seed*``).
+
 Smoke form::
 
     python benchmarks/residual_vs_baselines.py --steps 400 --episodes 5 --seeds 1 --eval-episodes 3 \\
@@ -104,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="collect N base-policy episodes per env as the BC dataset",
     )
+    p.add_argument("--residual-algos", nargs="+", default=["sac"], choices=["sac", "td3", "tqc"],
+                   help="residual learners to train (SAC is the issue's; TQC if it helps)")
     p.add_argument("--throughput-steps", type=int, default=3000)
     p.add_argument("--out", type=Path, default=Path("runs/benchmark"))
     p.add_argument("--no-progress-bar", action="store_true")
@@ -152,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
             progress_bar=not args.no_progress_bar,
         )
         for seed in range(seeds[i]):
-            plan = [("residual_sac", dict(residual=True)), ("sac_scratch", dict(residual=False))]
+            plan = [(f"residual_{a}", dict(residual=True, algo=a)) for a in args.residual_algos]
+            plan += [("sac_scratch", dict(residual=False))]
             if demos and (args.bc_seeds is None or seed < args.bc_seeds):
                 plan += [("bc", dict(bc_dataset=demos, steps=0)), ("bc_sac", dict(bc_dataset=demos))]
             for method, extra in plan:
@@ -169,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                     "test_ci95": res["success_ci95"],
                     "steps_per_s": meta["throughput"]["steps_per_s"],
                 }
-                if method == "residual_sac":
+                if method.startswith("residual_"):
                     n_val = hist[0]["episodes"]
                     val_base = evaluate_base(
                         env_id, args.base, n_val, args.randomization, seed_set="validation"
@@ -184,10 +190,12 @@ def main(argv: list[str] | None = None) -> int:
                 dirs.append(out)
         print(f"-- {env_id}: throughput, residual vs plain SAC, {args.throughput_steps} steps each")
         env_res["throughput"] = throughput(env_id, args.base, args.throughput_steps, root, args.randomization)
-        res_rates = [r["test_success"] for r in env_res["runs"] if r["method"] == "residual_sac"]
         b = base_res["success_rate"]
-        if res_rates and b < 1.0:
-            env_res["residual_gap_closed"] = (sum(res_rates) / len(res_rates) - b) / (1.0 - b)
+        for a in args.residual_algos:
+            rates = [r["test_success"] for r in env_res["runs"] if r["method"] == f"residual_{a}"]
+            if rates and b < 1.0:
+                key = "residual_gap_closed" if a == "sac" else f"residual_{a}_gap_closed"
+                env_res[key] = (sum(rates) / len(rates) - b) / (1.0 - b)
         results["envs"][env_id] = env_res
     cmp = compare(dirs, args.out, title=f"{args.randomization} randomisation, {args.steps} env steps per run")
     results["wall_s"] = time.perf_counter() - t0

@@ -16,13 +16,16 @@ default:
   checkpoint: {freq: 10000}
   ent_coef: auto
   residual:
-    # SAC's measured settings (sac.yaml): the expert's successes survive exploration of ~0.01 action
-    # units in the collide/roll phases only; the pre-gate settings (scale 0.3, every phase) gave 0/300
-    scale: 0.1
+    # measured on `hard` (2026-12-14, eleventh session; README, residual_probes.md): explored over its
+    # whole range (log_std_init 0) at scale 0.03, 3x SAC's authority, the released actor does not collapse
+    # (SAC at these settings fell to 0.10 validation; TQC at scale 0.1 to 0.0 for 5k steps). 50k steps,
+    # 100 test episodes: CatchLow 57, 60, 63 against the expert's 59; GraspLow 72, 67 against 50 (SAC at
+    # scale 0.03: 50). The pre-gate settings (scale 0.3, every phase) gave 0/300
+    scale: 0.03
     phases: [1, 2]
     include_base_action: true
     burn_in_steps: 3000
-    log_std_init: -2.3
+    log_std_init: 0.0
     action_penalty: 1.0
     hyperparams:
       learning_starts: 256
