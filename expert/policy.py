@@ -88,7 +88,7 @@ import numpy as np
 
 from dyngrasp_env.envs.base import DynGraspEnv, wrap_angle
 from dyngrasp_env.tasks import ObjectSpec, TaskSpec, get_task
-from expert.replan import RecedingHorizon, Replan
+from expert.replan import RecedingHorizon, Replan, warm_start_for
 from expert.tracking import FX, ApproachGains
 
 _PLAN_CACHE: dict[tuple, Any] = {}
@@ -713,8 +713,6 @@ class ExpertPolicy:
     @staticmethod
     def _approach_gains(result: Any, key: tuple) -> ApproachGains:
         """The approach gains of ``result`` (FT-CDDP's own, or of an FT-CDDP solve from its solution)."""
-        from expert.replan import warm_start_for
-
         return ApproachGains(warm_start_for(result, key))
 
     def _ddp_offset(self, obs: np.ndarray, t: float) -> float:
