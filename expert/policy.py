@@ -447,7 +447,7 @@ class ExpertPolicy:
         self.last_replan_wait_s = 0.0  # of the last act(): excluded from latencies_s and rollout latency
         self._rh: RecedingHorizon | None = None
         if replan:
-            self._rh = RecedingHorizon(self.result, (u.task.name, obj, solver))
+            self._rh = RecedingHorizon(self.result, self._plan_key)  # the gains' warm-start cache key too
             self.replan_period = float(replan_period)
             steps = math.ceil((replan_period if replan_latency is None else replan_latency) / self.dt - 1e-9)
             self.replan_latency = max(steps, 1) * self.dt
