@@ -28,7 +28,9 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
   table the palm target also moves along the palm normal so that the gap to the object's lowest
   corner (predicted one step ahead, ballistically) shrinks at ``gap_gain`` · gap (≤ ``gap_speed``):
   a flying object is met instead of dropping onto the palm (and the env's angle-only landing is not
-  taken while the object floats centimetres above the palm);
+  taken while the object floats centimetres above the palm); with ``gap_on_table`` also while the object
+  still stands on the table (grasp-low: the finger, which closes at the law's landing switch, otherwise
+  slaps an object standing up to 6 mm off the palm face onto it at 3–7 rad/s);
 * catch/grasp (|φ| < ``landing_tol``) — a quintic from the observed landing state (γ_L = palm angle,
   ω_L = object spin, which the two share after a matched landing) to Table I's final attitude at rest
   over T = 2 (γ_f − γ_L)/ω_L (the constant-deceleration time, for which the quintic is monotone: no
@@ -114,6 +116,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
     "strike_hold": 0.0, "approach_speed": 1.0, "corotate": False, "corotate_x_tau": 0.095,
+    "gap_on_table": False,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -185,13 +188,14 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
     # precision. The previous gains (approach_speed 0.73) came from --random 50 --local 400 --search-seed 7 on
     # 40 episodes.
     "grasp-low": {
-        "closing_decel": 15.030804311219367, "closing_offset": 0.012049709792623178,
-        "closing_knee": 0.09526971386765307, "closing_gain": 16.63279991587085,
-        "max_upward_spin": 7.097767984146995, "max_tilt": 3.0648825786177114,
-        "slide_gain": 1.3059296456300358, "slide_target": 0.0656454439381621,
-        "strike_time_constant": 0.06240630122327141, "gap_gain": 25.41179793362507,
-        "gap_speed": 0.08937811397970583, "landing_tol": 0.01955650066239009, "max_spin": 6.077604714386657,
-        "braking_decel": 239.0193258392452, "approach_speed": 0.322901775344971,
+        "closing_decel": 24.33758071049422, "closing_offset": 0.00891288731625538,
+        "closing_knee": 0.09430774253796104, "closing_gain": 23.65293519511928,
+        "max_upward_spin": 15.356110765873805, "max_tilt": 1.688555916660245,
+        "slide_gain": 1.896340684419287, "slide_target": 0.05070981487137153,
+        "strike_time_constant": 0.06877685497480715, "gap_gain": 66.73055030322197,
+        "gap_speed": 0.054391551739898444, "landing_tol": 0.023054850346514204,
+        "max_spin": 2.4255480417259148, "braking_decel": 185.29290913818772,
+        "approach_speed": 0.509291904208896, "gap_on_table": True,
     },
     # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 250
     # --search-seed 9 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.0 --start <the previous
@@ -795,7 +799,7 @@ class ExpertPolicy:
         x_r = ref[0] + vx * self.dt + th * (math.sin(g_r) - math.sin(ref[2]))
         z_floor = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
         z_r = z_floor
-        if self.gap_gain > 0.0 and obs[22] < 0.5:  # object off the table: close the gap to its lowest corner
+        if self.gap_gain > 0.0 and (self.gap_on_table or obs[22] < 0.5):  # close the gap to its lowest corner
             x_r, z_r = self._close_gap(obs, x_r, z_r, g_r, th)
         return np.array([x_r, max(z_r, z_floor), g_r])
 
