@@ -6,7 +6,7 @@ episode; CatchExp is a narrow tuning point of the gap-closing gain), and the nom
 is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``);
 the nominal CatchHigh and GraspHigh episodes succeed with their tuned, slower strike (``approach_speed``),
 and the nominal GraspExp episode with a plan made at the planner's friction 0.7 (``PLAN_FRICTION``).
-Under ``randomization="default"`` success rates are 41–86 % (README, benchmarks/results/expert_success.txt):
+Under ``randomization="default"`` success rates are 41–93 % (README, benchmarks/results/expert_success.txt):
 not asserted here beyond the effects of single mechanisms (strike hold, co-rotation) on fixed seeds.
 """
 
@@ -186,6 +186,25 @@ def test_the_strike_hold_keeps_the_palm_off_the_table_after_the_strike():
     ok_none, hits_none = _outcomes("dyngrasp/CatchLow-v0", seeds, strike_hold=0.0)
     assert hits_hold <= hits_none // 4, (hits_hold, hits_none)
     assert ok_hold > ok_none, (ok_hold, ok_none)
+
+
+def test_grasp_low_closes_the_gap_to_the_standing_object_before_the_finger_pulls_it_in():
+    # GraspLow's finger closes at the law's landing switch (|φ| < landing_tol); without the gap closing
+    # while the object still stands on the table (gap_on_table), it slapped an object standing up to 6 mm
+    # off the palm face onto it at 3–7 rad/s (measured 2026-12-14 on seeds 100..159 with the re-tuned
+    # gains: 57 successes, 2 hard landings, against 7 and 52 without it)
+    from expert.policy import TUNED_GAINS
+
+    assert TUNED_GAINS["grasp-low"]["gap_on_table"] is True and DEFAULT_GAINS["gap_on_table"] is False
+    seeds = range(100, 160)
+    results = {}
+    for on in (True, False):
+        summary, _ = evaluate("dyngrasp/GraspLow-v0", lambda env, on=on: ExpertPolicy(env, gap_on_table=on),
+                              len(seeds), seed=seeds.start, randomization="default", progress=False)
+        results[on] = (summary.successes, summary.failures.get("hard_landing", 0))
+    (ok_on, hard_on), (ok_off, hard_off) = results[True], results[False]
+    assert ok_on >= ok_off + 30, results
+    assert hard_on <= hard_off // 4, results
 
 
 def _first_contact(env_id: str, **gains) -> tuple[float, float, bool]:
