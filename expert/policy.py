@@ -53,8 +53,9 @@ Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task 
 
 Measured (``benchmarks/expert_success.py``, README, 2026-12-14): every nominal episode with a plan succeeds
 (deterministic scenes); under ``randomization="default"`` CatchLow 86 %, CatchHigh 78 %, CatchExp 73 %,
-GraspLow 57 %, GraspHigh 41 % of seeds 0–99. All but CatchLow strike at ``approach_speed`` < 1 (at the plan's
-speed MuJoCo's strike spins the high tasks' object at ≈ 16 rad/s and every landing is hard).
+GraspLow 93 %, GraspHigh 41 %, GraspExp 94 % of seeds 0–99 (GraspLow and GraspExp with ``gap_on_table``).
+All but CatchLow strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins the high tasks'
+object at ≈ 16 rad/s and every landing is hard).
 
 ``replan=True`` (off by default; README) re-plans the approach in a receding horizon (:mod:`expert.replan`):
 every ``replan_period`` s a warm FT-CDDP re-solve of the task's OCP, from the observed palm x and x velocity
