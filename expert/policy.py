@@ -219,8 +219,9 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
     # --local 150 --search-seed 11 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.2
     # --set gap_on_table=1 --start <the previous grasp-exp gains> (README, 2026-12-14, twelfth session):
     # 98/100 on seeds 1000..1099 (the previous gains 80, 74 with gap_on_table); held out `default` 0..99
-    # 94/100. The approach at 0.35 of the plan's speed. Full precision. The previous gains came from the
-    # same search without gap_on_table, started at the grasp-low gains of the ninth session.
+    # 94/100, 100..299 192/200, `hard` 0..99 80/100, against 84, 159/200 and 70 for the previous gains. The
+    # approach at 0.35 of the plan's speed. Full precision. The previous gains came from the same search
+    # without gap_on_table, started at the grasp-low gains of the ninth session.
     "grasp-exp": {
         "closing_decel": 18.31966844524801, "closing_offset": 0.017702735232419657,
         "closing_knee": 0.07561842437377879, "closing_gain": 15.736543380594917,

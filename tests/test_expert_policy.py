@@ -6,8 +6,9 @@ episode; CatchExp is a narrow tuning point of the gap-closing gain), and the nom
 is grasped (with the expert's palm spin limit at the env's 20 rad/s; see ``expert.policy.MAX_SPIN``);
 the nominal CatchHigh and GraspHigh episodes succeed with their tuned, slower strike (``approach_speed``),
 and the nominal GraspExp episode with a plan made at the planner's friction 0.7 (``PLAN_FRICTION``).
-Under ``randomization="default"`` success rates are 41–93 % (README, benchmarks/results/expert_success.txt):
-not asserted here beyond the effects of single mechanisms (strike hold, co-rotation) on fixed seeds.
+Under ``randomization="default"`` success rates are 41–94 % (README, benchmarks/results/expert_success.txt):
+not asserted here beyond the effects of single mechanisms (strike hold, co-rotation, gap closing on the
+table) on fixed seeds.
 """
 
 import math
