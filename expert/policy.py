@@ -474,6 +474,7 @@ class ExpertPolicy:
         ids = [m.actuator(f"{j}_pos").id for j in ("palm_x", "palm_z", "palm_rot")]
         self._v_lo = np.maximum(m.actuator_ctrlrange[ids, 0], -self.scale)
         self._v_hi = np.minimum(m.actuator_ctrlrange[ids, 1], self.scale)
+        self._v_exec = (self._v_lo.copy(), self._v_hi.copy())  # what the env can execute (any policy's)
         self.max_spin = MAX_SPIN[self.strategy] if max_spin is None else float(max_spin)
         self._v_lo[2] = max(self._v_lo[2], -self.max_spin)
         self._v_hi[2] = min(self._v_hi[2], self.max_spin)
@@ -501,7 +502,8 @@ class ExpertPolicy:
         self._start_offset = np.zeros(3)
         self._start_pose = np.zeros(3)
         self._last_t = -1.0
-        self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what we commanded)
+        self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what was executed)
+        self._last_v: np.ndarray | None = None  # the velocity command of the last act()
         self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
         self._ref_n = 0
         if getattr(self, "_gains", None) is not None:
@@ -586,11 +588,32 @@ class ExpertPolicy:
             self.mpc_choices.append(k)
         if self._ref_dr is not None:
             self._ref_dr = self._ref_dr + v * self.dt
+        self._last_v = v
         a = np.clip(v / self.scale, -1.0, 1.0)
         if self.n_act == 4:
             a = np.append(a, 1.0 if self._mode == 2 else -1.0)
         self.latencies_s.append(time.perf_counter() - t_start)
-        return a.astype(np.float32)
+        self._last_a = a.astype(np.float32)
+        return self._last_a.copy()
+
+    def observe_applied_action(self, action: np.ndarray) -> None:
+        """The action the env executed after the last :meth:`act` (e.g. ours plus a residual, or a DAgger
+        learner's): the dead-reckoned servo reference integrates it instead of our own command. The
+        env's position servos integrate the commanded velocity (MuJoCo ``intvelocity``), so without this
+        any executed difference stays in the reference as a drift that only the episode-long mean of
+        the observed offset (weight 1/n) corrects: on GraspLow ``hard`` a constant per-episode offset of
+        0.006 action units in the collide and roll phases drops the expert from 77 to 5/100, with this
+        call to 69/100 (README, thirteenth session)."""
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape[0] != self.n_act or not np.all(np.isfinite(a)):
+            raise ValueError(f"applied action {a!r}: expected {self.n_act} finite values")
+        if self._ref_dr is None or self._last_v is None:
+            raise RuntimeError("observe_applied_action() before act(): there is no command to replace")
+        if np.array_equal(a[:3], self._last_a[:3]):  # our own action (bit for bit): nothing to replace
+            return
+        v = np.clip(a[:3] * self.scale, *self._v_exec)
+        self._ref_dr = self._ref_dr + (v - self._last_v) * self.dt
+        self._last_v = v
 
     # ------------------------------------------------------------------ receding horizon
     def _replan_step(self, obs: np.ndarray, t: float) -> float:

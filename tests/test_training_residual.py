@@ -234,3 +234,75 @@ def test_untrained_residual_sac_on_the_expert_catches_exactly_as_the_expert() ->
         if dones[0]:
             break
     assert infos[0]["is_success"] and ref_info["is_success"]
+
+
+def test_the_expert_dead_reckons_the_executed_action_so_a_residual_offset_does_not_drift() -> None:
+    """The env's servos integrate the commanded velocity (``intvelocity``). Told the applied action, the
+    expert's dead-reckoned reference equals the env's actual servo reference under a constant residual
+    (and its next command cancels the residual's offset); not told (the control), it is off by the
+    integral of the residual."""
+    from expert.policy import ExpertPolicy
+
+    offset = np.array([0.3, 0.2, -0.4])  # action units, during the approach (phase 0)
+    errs = {}
+    for observe in (True, False):
+        env = gym.make(ENV, randomization="none")
+        u = env.unwrapped
+        expert = ExpertPolicy(env)
+        wrapper = ResidualActionWrapper(env, expert, scale=0.02, include_base_action=False)
+        if not observe:
+            wrapper._observe_applied = None
+        wrapper.reset(seed=0)
+        for _ in range(20):
+            wrapper.step(offset)
+        # the expert has already planned the next step: its reference leads the env's by that command
+        errs[observe] = np.abs(expert._ref_dr - expert._last_v * u.dt - u.data.act[u._act])
+    assert np.all(errs[True] < 1e-9)
+    drift = 20 * 0.02 * offset * u.action_scale * u.dt  # what the residual added to the servo reference
+    np.testing.assert_allclose(errs[False], np.abs(drift), rtol=0.05)
+
+
+def test_the_expert_refuses_an_applied_action_it_cannot_integrate() -> None:
+    from expert.policy import ExpertPolicy
+
+    env = gym.make(ENV)
+    expert = ExpertPolicy(env)
+    obs, info = env.reset(seed=0)
+    expert.reset(obs, info)
+    with pytest.raises(RuntimeError, match="before act"):
+        expert.observe_applied_action(np.zeros(3))
+    expert.act(obs, info)
+    with pytest.raises(ValueError, match="expected 3 finite values"):
+        expert.observe_applied_action(np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="expected 3 finite values"):
+        expert.observe_applied_action(np.zeros(4))
+
+
+def test_a_constant_residual_offset_drifts_the_grasp_expert_unless_it_observes_the_applied_action() -> None:
+    """GraspLow ``hard`` test seeds 0–39, a constant per-episode offset (sd 0.006 action units on the palm's
+    x, z and spin) in the collide and roll phases. Measured: the expert alone 34/40; with the offset,
+    dead-reckoning the executed action 22/40, integrating only its own commands 2/40 (on 100 seeds with
+    other offsets: 77, 69 and 5)."""
+    from expert.policy import ExpertPolicy
+
+    env_id = "dyngrasp/GraspLow-v0"
+    scores = {}
+    for observe in (True, False):
+        env = gym.make(env_id, randomization="hard")
+        wrapper = ResidualActionWrapper(env, ExpertPolicy(env), scale=1.0, phases=[1, 2],
+                                        include_base_action=False)
+        if not observe:
+            wrapper._observe_applied = None
+        rng = np.random.default_rng(0)
+        wins = 0
+        for i in range(40):
+            wrapper.reset(seed=eval_test_seed(i))
+            offset = np.append(rng.normal(0.0, 0.006, 3), 0.0)  # the finger command untouched
+            done = False
+            while not done:
+                _, _, te, tr, info = wrapper.step(offset)
+                done = te or tr
+            wins += bool(info["is_success"])
+        scores[observe] = wins
+    assert scores[True] >= 16 and scores[False] <= 6, scores
+    assert scores[True] - scores[False] >= 12, scores

@@ -240,6 +240,7 @@ def dagger(
     seed_fn = seed_fn or (lambda k: train_seed(999, 9, DAGGER_SEED_OFFSET + k))
     env = gym.make(env_id, randomization=randomization)
     expert = make_base_policy(labeller, env, **(base_kwargs or {})) if isinstance(labeller, str) else labeller
+    observe = getattr(expert, "observe_applied_action", None)
     obs_all = [data["observations"]] if data else []
     act_all = [data["actions"]] if data else []
     rng = np.random.default_rng(0)
@@ -263,6 +264,8 @@ def dagger(
                     a, _ = model.predict(_normalize(venv, obs[None]), deterministic=True)
                     a = np.clip(a[0], env.action_space.low, env.action_space.high)
                 obs, _, te, tr, info = env.step(a)
+                if observe is not None:  # the labeller's servo reference follows the executed action
+                    observe(a)
                 done = te or tr
             succ += bool(info["is_success"])
         obs_all.append(np.array(new_obs))

@@ -22,6 +22,11 @@ gates the residual: in any other phase the base action is applied unchanged, obs
 sd 0.01 only if it is kept out of the approach (a 1 mm skim over the table) and the hold (the env's
 at-rest test, |ω_r| < 0.3 rad/s for 0.2 s): with noise in every phase 0/100, only in collide/roll
 10/100, against 14/100 without noise.
+
+A base policy with ``observe_applied_action(action)`` (the expert, :class:`expert.ExpertPolicy`) is told
+the action actually executed after each step: its dead-reckoned servo reference then integrates the
+composed action, not its own, so a residual offset is corrected by the base in the next step instead of
+accumulating as a drift of the palm (the env's servos integrate the commanded velocity).
 """
 
 from __future__ import annotations
@@ -71,6 +76,7 @@ class ResidualActionWrapper(gym.Wrapper):
         self.phases = None if phases is None else frozenset(int(p) for p in phases)
         self._active = True
         self.base_policy = base_policy
+        self._observe_applied = getattr(base_policy, "observe_applied_action", None)
         self.scale = scale_a
         self.include_base_action = bool(include_base_action)
         self._low, self._high = space.low.astype(np.float64), space.high.astype(np.float64)
@@ -146,6 +152,8 @@ class ResidualActionWrapper(gym.Wrapper):
         applied = self.compose(residual)
         base, active = self._base_action, self._active
         obs, reward, terminated, truncated, info = self.env.step(applied)
+        if self._observe_applied is not None:  # a stateful base (the expert) integrates what was executed
+            self._observe_applied(applied)
         penalty = self.action_penalty * float(residual @ residual) if active else 0.0
         info = dict(
             info,
