@@ -14,7 +14,11 @@ import numpy as np
 
 @runtime_checkable
 class BasePolicy(Protocol):
-    """A (possibly stateful) controller in the env's own action space."""
+    """A (possibly stateful) controller in the env's own action space.
+
+    A stateful base may also define ``observe_applied_action(action)``: the residual wrapper and DAgger
+    then tell it, after every step, the action the env actually executed (the expert dead-reckons its
+    servo reference from it)."""
 
     def reset(self, obs: np.ndarray, info: dict) -> None:
         """New episode: plan from the observed start."""
