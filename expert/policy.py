@@ -602,8 +602,9 @@ class ExpertPolicy:
         env's position servos integrate the commanded velocity (MuJoCo ``intvelocity``), so without this
         any executed difference stays in the reference as a drift that only the episode-long mean of
         the observed offset (weight 1/n) corrects: on GraspLow ``hard`` a constant per-episode offset of
-        0.006 action units in the collide and roll phases drops the expert from 77 to 5/100, with this
-        call to 69/100 (README, thirteenth session)."""
+        sd 0.006 action units on the palm in the collide and roll phases drops the expert from 77 to
+        4/100, with this call to 66/100 (``benchmarks/expert_noise_sensitivity.py --kind constant
+        --observe``, README, thirteenth session)."""
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape[0] != self.n_act or not np.all(np.isfinite(a)):
             raise ValueError(f"applied action {a!r}: expected {self.n_act} finite values")
