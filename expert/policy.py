@@ -10,9 +10,10 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
 * approach — the plan's x(t) on a clock running at ``approach_speed`` (1: the plan's; < 1 strikes later
   and slower, plan time = ``approach_speed`` · t), but *flat and skimming* (z = ``skim_height``, γ_r = 0):
   the plan's tilt at impact gives a weak strike after which the object falls back (DESIGN.md); late strike:
-  keep the planned impact velocity until contact; the palm's observed start height and tilt are
-  blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within one control step drives
-  the rear, 20 cm behind the hinge, into the table);
+  keep the planned impact velocity until contact (with ``average_object_x`` the shift follows the mean of the
+  object's observed x until the strike, not the first observation's); the palm's observed start height and
+  tilt are blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within one control step
+  drives the rear, 20 cm behind the hinge, into the table);
 * strike hold (the first ``strike_hold`` s of contact, 0 = off) — the palm keeps its tilt and the planned
   impact velocity instead of starting the rolling law while the strike contact is still on;
 * roll (from the first contact) — palm spin ω_r = ω_o + c(φ), the observed object spin plus a
@@ -52,8 +53,9 @@ Gains: :data:`DEFAULT_GAINS`, hand-tuned on the nominal episodes, with per-task 
 :data:`TUNED_GAINS` found by random search on tuning seeds (``benchmarks/tune_expert.py``).
 
 Measured (``benchmarks/expert_success.py``, README, 2026-12-14): every nominal episode with a plan succeeds
-(deterministic scenes); under ``randomization="default"`` CatchLow 86 %, CatchHigh 78 %, CatchExp 73 %,
-GraspLow 93 %, GraspHigh 41 %, GraspExp 94 % of seeds 0–99 (GraspLow and GraspExp with ``gap_on_table``).
+(deterministic scenes); under ``randomization="default"`` CatchLow 86 %, CatchHigh 83 %, CatchExp 87 %,
+GraspLow 93 %, GraspHigh 41 %, GraspExp 94 % of seeds 0–99 (GraspLow and GraspExp with ``gap_on_table``,
+CatchHigh and CatchExp with ``average_object_x``).
 All but CatchLow strike at ``approach_speed`` < 1 (at the plan's speed MuJoCo's strike spins the high tasks'
 object at ≈ 16 rad/s and every landing is hard).
 
@@ -117,7 +119,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
     "strike_hold": 0.0, "approach_speed": 1.0, "corotate": False, "corotate_x_tau": 0.095,
-    "gap_on_table": False,
+    "gap_on_table": False, "average_object_x": False,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -153,15 +155,21 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
     # approach_speed 0.5>). The approach replayed at 0.48 of the plan's speed: MuJoCo's strike at the
     # planned speed spins the object at 16 rad/s. The strike hold was chosen on seeds 100..299 (97 against
     # 80/200 with the first gains; seeds 0..99 37 either way). Full precision.
+    # Fourteenth session (README): with the standing object located by its mean observation
+    # (average_object_x), benchmarks/tune_expert.py --env dyngrasp/CatchHigh-v0 --episodes 100 --random 1
+    # --local 250 --search-seed 10 --set strike_hold=0.01 --space approach_speed=0.3:1.0 --start <the previous
+    # catch-high gains>: 78/100 on seeds 1000..1099; held out `default` 0..99 83/100, 100..299 164/200, `hard`
+    # 35/100, against 78, 147/200 and 36 for the previous gains (which scored 67 on the tuning seeds with the
+    # mean, 77 / 141/200 held out). A second round (--search-seed 11) found nothing better. Full precision.
     "catch-high": {
-        "closing_decel": 25.39059848994095, "closing_offset": 0.006595450277171099,
-        "closing_knee": 0.15767114679294572, "closing_gain": 20.74124628191218,
-        "max_upward_spin": 28.162286584927543, "max_tilt": 5.234394429541227,
-        "slide_gain": 9.697275068251665, "slide_target": 0.04997586428205644,
-        "strike_time_constant": 0.06504477365586879, "gap_gain": 5.834614261580973,
-        "gap_speed": 0.08111813921748062, "landing_tol": 0.036968715660274, "max_spin": 17.216070021507154,
-        "braking_decel": 359.28700493537815, "approach_speed": 0.48168841531260265,
-        "strike_hold": 0.01,
+        "closing_decel": 15.850444242025361, "closing_offset": 0.012150061100983359,
+        "closing_knee": 0.15114487426104514, "closing_gain": 41.297024173339146,
+        "max_upward_spin": 24.52897552881783, "max_tilt": 6.804702743677529,
+        "slide_gain": 11.226507666163544, "slide_target": 0.025537402468822096,
+        "strike_time_constant": 0.1195306805379896, "gap_gain": 9.361268876324806,
+        "gap_speed": 0.042587771794951906, "landing_tol": 0.05321795933816518, "max_spin": 6.528240026895218,
+        "braking_decel": 558.7201800143324, "approach_speed": 0.48082259608635297,
+        "strike_hold": 0.01, "average_object_x": True,
     },
     # benchmarks/tune_expert.py --env dyngrasp/CatchExp-v0 --episodes 100 --random 1 --local 250 --search-seed
     # 8 --set corotate=0 --space approach_speed=0.6:1.25 --start <the previous catch-exp gains> (README,
@@ -178,6 +186,11 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_gain": 13.697252240967163, "gap_speed": 0.3255059905053697, "landing_tol": 0.031690521305849303,
         "max_spin": 15.796607439555414, "braking_decel": 140.29004896736805,
         "approach_speed": 0.7528072985061622,
+        # the standing object located by the mean of its observations before the strike (README, fourteenth
+        # session): `default` 0..99 87/100, 100..299 169/200, tuning seeds 1000..1099 89/100, `hard` 0..99
+        # 33/100, against 73, 158/200, 78 and 26 with the first observation (a re-tune from here,
+        # --search-seed 10 --local 250, found nothing better)
+        "average_object_x": True,
     },
     # gap_on_table (the rolling law's gap closing also while the object stands on the table: the finger,
     # closing at the landing switch, slapped an object standing up to 6 mm off the palm onto it), then
@@ -499,6 +512,7 @@ class ExpertPolicy:
         self._corot_vx = 0.0
         self._land_offset = np.zeros(3)
         self._dx = 0.0
+        self._obj_x_sum, self._obj_x_n, self._obj_x_t = 0.0, 0, -1.0
         self._start_offset = np.zeros(3)
         self._start_pose = np.zeros(3)
         self._last_t = -1.0
@@ -533,6 +547,7 @@ class ExpertPolicy:
         if self.episode_plan:
             self._plan_episode(obs, info)
         self._dx = float(obs[6]) - self.plan.object_x0
+        self._obj_x_sum, self._obj_x_n, self._obj_x_t = float(obs[6]), 1, float(obs[24]) * self.t_max
         self._start_offset = np.asarray(obs[0:3], float) - (self.plan.palm_start + [self._dx, 0.0, 0.0])
         self._start_pose = np.asarray(obs[0:3], float).copy()
         self._last_t = float(obs[24]) * self.t_max
@@ -575,6 +590,10 @@ class ExpertPolicy:
             self.reset(obs)
         self._last_t = t
         self._ref = self._reference(obs)
+        if (self.average_object_x and self._mode == 0 and obs[21] < 0.5 and abs(obs[11]) <= 1.0
+                and t > self._obj_x_t + 1e-9):  # a new observation of the standing object
+            self._obj_x_t = t
+            self._update_object_x(float(obs[6]))
         if self._rh is not None:
             # waiting for a re-solve is simulation running faster than real time, not the control step's
             self.last_replan_wait_s = self._replan_step(obs, t)
@@ -595,6 +614,17 @@ class ExpertPolicy:
         self.latencies_s.append(time.perf_counter() - t_start)
         self._last_a = a.astype(np.float32)
         return self._last_a.copy()
+
+    def _update_object_x(self, x_obs: float) -> None:
+        """``average_object_x``: until the strike the object stands still, so where it stands is the mean
+        of every observed centroid x so far, not the first one; the plan's shift ``_dx`` follows the mean
+        (the start offset is kept so the palm's start pose does not jump). A 0.5 mm error in the first
+        observation alone (``default``'s observation noise) took GraspHigh from 100 to 58/100 (README)."""
+        self._obj_x_sum += x_obs
+        self._obj_x_n += 1
+        dx = self._obj_x_sum / self._obj_x_n - self.plan.object_x0
+        self._start_offset[0] -= dx - self._dx
+        self._dx = dx
 
     def observe_applied_action(self, action: np.ndarray) -> None:
         """The action the env executed after the last :meth:`act` (e.g. ours plus a residual, or a DAgger

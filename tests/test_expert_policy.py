@@ -334,3 +334,47 @@ def test_rollout_cli_refuses_episode_plan_for_a_policy_that_does_not_plan_or_wit
               "--episodes", "1"])
     with pytest.raises(SystemExit, match="choose one"):
         main(["rollout", "--env", "catch-low", "--episode-plan", "--replan", "0.1", "--episodes", "1"])
+
+
+def test_the_standing_object_is_located_by_the_mean_of_its_observations_before_the_strike():
+    # `default` adds 0.5 mm of noise to every observed position. Until the strike the object stands still,
+    # so the plan's shift follows the mean of every observed centroid x, not the first one (a 0.5 mm error
+    # in that one alone took GraspHigh's nominal scene from 100 to 58/100, README). CatchExp's tuned gains
+    # do this (TUNED_GAINS); the other tasks keep the first observation (measured no better, README).
+    from expert.policy import TUNED_GAINS
+
+    env = gym.make("dyngrasp/CatchExp-v0", randomization="default")
+    u = env.unwrapped
+    first_err, mean_err = [], []
+    for seed in range(10):
+        pol = ExpertPolicy(env)
+        assert pol.average_object_x
+        obs, info = env.reset(seed=seed)
+        pol.reset(obs, info)
+        x_true = u._snap["po"][0]
+        seen = [float(obs[6])]
+        while True:
+            a = pol.act(obs, info)
+            if pol._mode != 0:
+                break
+            assert u._snap["po"][0] == pytest.approx(x_true, abs=1e-6)  # the object stands still
+            est = pol._dx + pol.plan.object_x0
+            assert est == pytest.approx(sum(seen) / len(seen), abs=1e-12)
+            obs, *_, info = env.step(a)
+            seen.append(float(obs[6]))
+        n = len(seen) - 1  # the observation that saw the strike is not averaged
+        assert n >= 10  # 14 approach steps on CatchExp
+        first_err.append(abs(seen[0] - x_true))
+        mean_err.append(abs(est - x_true))
+        assert mean_err[-1] < 4 * 0.0005 / math.sqrt(n)
+    assert sum(mean_err) < 0.3 * sum(first_err), (mean_err, first_err)
+    assert TUNED_GAINS["catch-exp"]["average_object_x"] and not DEFAULT_GAINS["average_object_x"]
+    env.close()
+
+
+def test_locating_the_object_by_its_mean_observation_raises_catch_exp_under_default_randomisation():
+    # measured on these seeds (README's table): 87 against 73 successes; 169 against 158 on seeds 100..299
+    seeds = range(0, 100)
+    on = _summary("dyngrasp/CatchExp-v0", seeds)
+    off = _summary("dyngrasp/CatchExp-v0", seeds, average_object_x=False)
+    assert on.successes >= off.successes + 10, (on.successes, off.successes)
