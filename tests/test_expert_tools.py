@@ -67,3 +67,55 @@ def test_cli_bad_input_names_the_valid_choices(capsys):
     assert "valid tasks: catch-low" in capsys.readouterr().err
     assert main(["demos", "--env", "catch-low", "--episodes", "1", "--dataset-id", "bad id"]) == 2
     assert "invalid dataset id" in capsys.readouterr().err
+
+
+
+def test_observation_noise_wrapper_perturbs_only_its_block_and_phases_reproducibly():
+    # benchmarks/expert_obs_noise.py: noise in the observation the policy sees, only in the row's block and
+    # phases (or the reset observation), the same stream from the same seed, the physics untouched
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "expert_obs_noise.py"
+    spec = importlib.util.spec_from_file_location("expert_obs_noise", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def episode(env, actions=None):
+        obs, info = env.reset(seed=3)
+        policy = make_policy("slide-under", env)
+        policy.reset(obs, info)
+        seen, phases, acts = [obs], [info["phase"]], []
+        for k in range(60):
+            a = policy.act(obs, info) if actions is None else actions[k]
+            obs, _, term, trunc, info = env.step(a)
+            seen.append(obs)
+            phases.append(info["phase"])
+            acts.append(a)
+            if term or trunc:
+                break
+        return seen, phases, acts
+
+    make = lambda: gym.make("dyngrasp/CatchLow-v0")  # noqa: E731
+    ref, ref_phase, acts = episode(make())
+    noisy_env = mod.ObservationNoise(make(), "object", (1, 2), 0.0005, 0.005)
+    noisy, *_ = episode(noisy_env, acts)
+    again, *_ = episode(noisy_env, acts)
+    first, *_ = episode(mod.ObservationNoise(make(), "object-x", None, 0.0005, 0.005), acts)
+    obj = list(mod.BLOCKS["object"])
+    assert any(p in (1, 2) for p in ref_phase) and any(p not in (1, 2) for p in ref_phase)
+    for o, r, p in zip(noisy, ref, ref_phase, strict=True):
+        diff = o - r
+        assert np.all(np.delete(diff, obj) == 0.0)  # no other block, and the physics is the same
+        if p in (1, 2):
+            assert 0.0 < np.abs(diff[obj]).max() < 0.005
+        else:
+            assert np.all(diff[obj] == 0.0)
+    d0 = first[0] - ref[0]
+    assert d0[6] != 0.0 and np.count_nonzero(d0) == 1
+    assert all(np.array_equal(o, r) for o, r in zip(first[1:], ref[1:], strict=True))
+    assert all(np.array_equal(a, b) for a, b in zip(again, noisy, strict=True))  # seeded
+    with pytest.raises(ValueError, match="unknown block 'wrist'"):
+        mod.ObservationNoise(make(), "wrist", None, 0.0005, 0.005)
+    with pytest.raises(ValueError, match="sd_pos=nan"):
+        mod.ObservationNoise(make(), "all", None, float("nan"), 0.005)
