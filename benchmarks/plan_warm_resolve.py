@@ -8,7 +8,8 @@ restored by any control), warm started from the plan,
 with enough noise draws per point for ``--min-resolves`` re-solves:
 
 * mode ``tail``: at every knot of the plan, ``Problem.tail`` / ``SolverResult.tail``: the elapsed knots
-  dropped, the plan's grid and durations kept (a committed schedule; the plan's tail solves it exactly);
+  dropped, the plan's grid and durations kept (a committed schedule; the plan's tail solves it exactly),
+  except the rolling phase's remaining duration, which stays free (``EVENT_ENDED``: the landing);
 * mode ``remaining``: at every control period (``--period``, 10 ms), ``Problem.remaining`` /
   ``SolverResult.remaining``: the durations free, each phase's knot count kept (the plan resampled).
 
@@ -39,6 +40,10 @@ from expert.solver import FTCDDP, SolverOptions, SolverStatus, transcribe_ipopt
 # the default preset's observation noise (dyngrasp_env.randomization): positions (m), velocities (m/s)
 NOISE_POS, NOISE_VEL = 0.0005, 0.005
 MODES = ("tail", "remaining")
+# in mode tail, phases whose end is the object's event (the landing), not the schedule's: their remaining
+# duration stays free (committed, 45-57 % of rolling tails converged under a shared velocity error; free,
+# 80-100 %); the approach (the strike) and the catch keep the plan's schedule
+EVENT_ENDED = {"roll"}
 IPOPT_MAX_ITER = 500  # IPOPT runs to 3000 iterations (minutes) on some perturbed remaining problems
 PALM_X = 0  # the palm's horizontal position in the state (q = palm x, z, angle, object x, z, angle)
 
@@ -95,12 +100,15 @@ def _points(cold, mode: str, period: float, min_left: float):
 
 def _subproblem(problem, cold, mode: str, phase: int, where, x0):
     if mode == "tail":
-        return problem.tail(phase, where, x0, cold.durations)
+        free = problem.phases[phase].name in EVENT_ENDED
+        return problem.tail(phase, where, x0, cold.durations, free_current=free)
     return problem.remaining(where, x0, phase)
 
 
-def _warm(cold, mode: str, phase: int, where):
-    return cold.tail(phase, where) if mode == "tail" else cold.remaining(where, phase)
+def _warm(problem, cold, mode: str, phase: int, where):
+    if mode == "tail":
+        return cold.tail(phase, where, free_current=problem.phases[phase].name in EVENT_ENDED)
+    return cold.remaining(where, phase)
 
 
 def _resolves(problem, cold, solver: FTCDDP, mode: str, points, draws: int, rng, ipopt_every: int = 0):
@@ -108,7 +116,7 @@ def _resolves(problem, cold, solver: FTCDDP, mode: str, points, draws: int, rng,
     from the plan; a row per re-solve, and IPOPT's rows."""
     out, ipopt, n = [], [], 0
     for phase, where in points:
-        init = _warm(cold, mode, phase, where)
+        init = _warm(problem, cold, mode, phase, where)
         for _ in range(draws):
             sub = _subproblem(problem, cold, mode, phase, where, _perturb(init.xs[0][0], rng, phase))
             r = solver.solve(sub, init=init)

@@ -37,13 +37,21 @@ def test_the_tail_of_an_optimum_is_optimal_on_its_grid(phase, knots):
     assert r.cost == pytest.approx(to_go, rel=1e-9)
 
 
-def test_later_phases_may_stay_free():
+def test_the_current_and_later_phases_may_stay_free():
     problem = impact_problem((30, 30), three_phases=False)
     res = FTCDDP().solve(problem)
     sub = problem.tail(0, 10, res.xs[0][10], res.durations, free_later=True)
     assert not sub.phases[0].free and sub.phases[1].free
     assert (sub.phases[1].t_min, sub.phases[1].t_max) == (problem.phases[1].t_min, problem.phases[1].t_max)
     r = FTCDDP().solve(sub, init=res.tail(0, 10, free_later=True))
+    assert r.converged, r.message
+    # the current phase free: its bounds shrink by the 10 knots' time, its knots keep the plan's step
+    sub = problem.tail(0, 10, res.xs[0][10], res.durations, free_current=True)
+    elapsed = res.durations[0] / 3
+    assert sub.phases[0].free and not sub.phases[1].free
+    assert sub.phases[0].t_max == pytest.approx(problem.phases[0].t_max - elapsed)
+    assert sub.phases[0].duration == pytest.approx(res.durations[0] - elapsed)
+    r = FTCDDP().solve(sub, init=res.tail(0, 10, free_current=True))
     assert r.converged, r.message
 
 

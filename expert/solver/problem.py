@@ -389,13 +389,22 @@ class Problem:
         """Same phases and resets, new initial state (receding horizon)."""
         return Problem(x0, self.phases, self.resets)
 
-    def tail(self, phase: int, knots: int, x0, durations, free_later: bool = False) -> Problem:
+    def tail(
+        self,
+        phase: int,
+        knots: int,
+        x0,
+        durations,
+        free_current: bool = False,
+        free_later: bool = False,
+    ) -> Problem:
         """What is left ``knots`` knots into phase ``phase`` of a plan with ``durations``, from ``x0``, on
         the plan's own time grid: the phases before it dropped, its first ``knots`` knots dropped and its
-        duration fixed at the rest of the plan's, ``(N - knots) T / N`` (the step ``dt`` kept); the later
-        phases fixed at the plan's durations too, or (``free_later``) free within their bounds.
+        duration the rest of the plan's, ``(N - knots) T / N`` (the step ``dt`` kept); the later phases
+        at the plan's durations. ``free_current`` / ``free_later``: those durations free within what is
+        left of their bounds instead of fixed.
 
-        Unlike :meth:`remaining`, the plan's tail is exactly a solution of this problem (the principle of
+        With every duration fixed, the plan's tail is exactly a solution of this problem (the principle of
         optimality holds on a fixed grid; a free ``T`` scales every knot of its phase, elapsed ones too)."""
         if not 0 <= phase < self.n_phases:
             raise ValueError(f"Problem.tail: phase must be in [0, {self.n_phases - 1}], got {phase}")
@@ -406,14 +415,15 @@ class Problem:
         if durations.shape != (self.n_phases,) or not np.all(np.isfinite(durations) & (durations > 0)):
             raise ValueError(f"Problem.tail: durations must be {self.n_phases} finite values > 0")
         knots = int(knots)
-        first = Phase(
-            ph.model,
-            ph.n_knots - knots,
-            float(durations[phase]) * (ph.n_knots - knots) / ph.n_knots,
-            u_lb=ph.u_lb,
-            u_ub=ph.u_ub,
-            name=ph.name,
-        )
+        left = ph.n_knots - knots
+        T = float(durations[phase]) * left / ph.n_knots
+        bounds = (None, None)
+        if free_current and ph.free:
+            elapsed = float(durations[phase]) - T
+            lo, hi = max(ph.t_min - elapsed, MIN_REMAINING * left), ph.t_max - elapsed
+            if lo < hi:
+                bounds, T = (lo, hi), min(max(T, lo), hi)
+        first = Phase(ph.model, left, T, *bounds, u_lb=ph.u_lb, u_ub=ph.u_ub, name=ph.name)
         later = []
         for q, T in zip(self.phases[phase + 1 :], durations[phase + 1 :], strict=True):
             bounds = (q.t_min, q.t_max) if free_later and q.free else (None, None)

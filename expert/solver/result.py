@@ -154,10 +154,12 @@ class SolverResult:
     def _time_shifted(self, n: int) -> SolverResult:
         return self.remaining(n * float(self.durations[0]) / self.us[0].shape[0])
 
-    def tail(self, phase: int, knots: int, free_later: bool = False) -> SolverResult:
-        """Warm start for :meth:`Problem.tail`: the phases before ``phase`` dropped, its first ``knots``
-        knots dropped (no resampling: the same grid), its duration fixed (no duration slack or
-        multiplier), the later phases' kept, or fixed too unless ``free_later``."""
+    def tail(
+        self, phase: int, knots: int, free_current: bool = False, free_later: bool = False
+    ) -> SolverResult:
+        """Warm start for :meth:`Problem.tail` (the same flags): the phases before ``phase`` dropped, its
+        first ``knots`` knots dropped (no resampling: the same grid); a fixed duration has no duration
+        slack or multiplier, a free one keeps them (the solver recomputes the slacks)."""
         if not 0 <= phase < len(self.us):
             raise ValueError(f"SolverResult.tail: phase must be in [0, {len(self.us) - 1}], got {phase}")
         N = self.us[phase].shape[0]
@@ -178,7 +180,7 @@ class SolverResult:
         changed = {f: [getattr(r, f)[0][m:].copy(), *getattr(r, f)[1:]] for f in per_knot if getattr(r, f)}
         durations = r.durations.copy()
         durations[0] *= (N - m) / N
-        fixed = [True] + [not free_later] * (len(durations) - 1)
+        fixed = [not free_current] + [not free_later] * (len(durations) - 1)
         empty = np.zeros(0)
         if r.duration_slacks:
             changed["duration_slacks"] = [
