@@ -1,8 +1,10 @@
 """Demonstration datasets: seeded episodes of a policy written as a Minari dataset.
 
-Episodes run in worker processes (each builds its env and policy once); the parent writes the
-dataset with ``minari.create_dataset_from_buffers`` from ``EpisodeBuffer`` objects — Minari's
-documented path that needs no jax (its ``DataCollector`` pulls ``minari[create]``, ≈0.5 GB).
+Episodes run on the workers of an :mod:`expert.parallel` backend — local processes or Ray, each building
+its env and policy once — and come back to the driver in seed order, so the dataset is the same whatever
+the backend or the number of workers. The driver alone writes the dataset, once, with
+``minari.create_dataset_from_buffers`` from ``EpisodeBuffer`` objects — Minari's documented path that
+needs no jax (its ``DataCollector`` pulls ``minari[create]``, ≈0.5 GB).
 The dataset is written under a temporary root and moved into place only when complete, so an
 interrupted run leaves nothing under the final id. The temporary root holds its writer's pid: a writer
 killed (SIGKILL, power loss) before it could clean up leaves a ``.tmp-*`` folder, which the next
@@ -21,19 +23,18 @@ import subprocess
 import time
 import uuid
 import warnings
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from tqdm.auto import tqdm
 
 import dyngrasp_env  # noqa: F401 - registers the ids
+from expert.episode_tasks import PolicyEpisodes
+from expert.parallel import Backend, run_seeds
 from expert.policies import make_policy
-from expert.rollout import EpisodeResult, run_episode
+from expert.rollout import run_episode
 
 _DATASET_ID = re.compile(r"^[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)*-v\d+$")
 
@@ -56,6 +57,11 @@ class DemoReport:
     workers: int
     wall_time_s: float
     episodes_per_s: float
+    backend: str = "local"
+    retried_episodes: int = 0
+    """Episodes run again because the worker that held them died (each counted once in the dataset)."""
+    startup_s: float = 0.0
+    """Of ``wall_time_s``: starting the backend (a local Ray) or connecting to a cluster."""
     stale_removed: list[str] | None = None
     """Temporary folders of killed writers that this run removed (:func:`remove_stale_tmp`)."""
 
@@ -127,63 +133,6 @@ def remove_stale_tmp(root: Path) -> tuple[list[Path], list[Path]]:
     return removed, unknown
 
 
-# ---------------------------------------------------------------------------- workers
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker_env(env_id: str, randomization: str, env_kwargs: dict[str, Any], policy: str,
-                     policy_kwargs: dict[str, Any]) -> None:
-    env = gym.make(env_id, randomization=randomization, **env_kwargs)
-    _WORKER["env"] = env
-    _WORKER["policy"] = make_policy(policy, env, **policy_kwargs)
-
-
-def _collect(seed: int) -> tuple[dict[str, Any], EpisodeResult]:
-    env, policy = _WORKER["env"], _WORKER["policy"]
-    obs_l: list[np.ndarray] = []
-    act_l: list[np.ndarray] = []
-    rew_l: list[float] = []
-    term_l: list[bool] = []
-    trunc_l: list[bool] = []
-    infos: dict[str, list] = {}
-
-    def on_reset(obs, info):
-        obs_l.append(obs)
-        for k, v in info.items():
-            infos[k] = [v]
-
-    def record(obs, action, reward, terminated, truncated, info):
-        obs_l.append(obs)
-        act_l.append(np.asarray(action, dtype=env.action_space.dtype))
-        rew_l.append(float(reward))
-        term_l.append(bool(terminated))
-        trunc_l.append(bool(truncated))
-        for k, v in info.items():
-            infos[k].append(v)
-
-    result = run_episode(env, policy, seed, record=record, on_reset=on_reset)
-    episode = {
-        "seed": seed,
-        "observations": np.asarray(obs_l),
-        "actions": np.asarray(act_l),
-        "rewards": rew_l,
-        "terminations": term_l,
-        "truncations": trunc_l,
-        "infos": {k: np.asarray(v) for k, v in infos.items()},
-    }
-    return episode, result
-
-
-def _episodes(seeds: list[int], workers: int, initargs: tuple) -> Iterator[tuple[dict, EpisodeResult]]:
-    if workers <= 1:
-        _init_worker_env(*initargs)
-        for s in seeds:
-            yield _collect(s)
-        return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker_env, initargs=initargs) as pool:
-        yield from pool.map(_collect, seeds, chunksize=1)
-
-
 # ---------------------------------------------------------------------------- dataset
 def _git_commit() -> str | None:
     try:
@@ -221,14 +170,19 @@ def generate_demos(
     author: str = "dyngrasp",
     author_email: str = "dyngrasp@users.noreply.github.com",
     progress: bool = True,
+    backend: Backend | None = None,
 ) -> DemoReport:
-    """Run ``episodes`` episodes (seeds ``seed … seed + episodes − 1``) and write them as a Minari dataset."""
+    """Run ``episodes`` episodes (seeds ``seed … seed + episodes − 1``) and write them as a Minari dataset.
+
+    ``backend`` runs them (:class:`expert.parallel.Backend`; default: ``workers`` local processes); the
+    dataset is the same whatever it is."""
     import minari  # the demos extra (h5py and its stack): only when a dataset is written or read
     from minari.data_collector import EpisodeBuffer
 
     check_dataset_id(dataset_id)
     if episodes < 1 or workers < 1:
         raise ValueError(f"episodes and workers must be >= 1, got episodes={episodes}, workers={workers}")
+    backend = backend or Backend("local", workers)
     env_kwargs = dict(env_kwargs or {})
     policy_kwargs = dict(policy_kwargs or {})
     root = datasets_root()
@@ -240,13 +194,18 @@ def generate_demos(
     stale, _ = remove_stale_tmp(root)
 
     t0 = time.perf_counter()
+    task = PolicyEpisodes(env_id, policy, randomization, env_kwargs, policy_kwargs, record=True)
+
+    def postfix(done: list) -> dict[str, Any]:
+        ok = sum(r.success for _, r in done)
+        return {"success": f"{ok}/{len(done)}", "kept": len(done) if not only_success else ok}
+
+    collected, stats = run_seeds(task, range(seed, seed + episodes), backend, progress=progress,
+                                 desc=f"demos {dataset_id}", postfix=postfix)
     buffers: list[EpisodeBuffer] = []
     kept_returns: list[float] = []
     n_run = n_success = n_dropped = n_transitions = 0
-    initargs = (env_id, randomization, env_kwargs, policy, policy_kwargs)
-    seeds = list(range(seed, seed + episodes))
-    bar = tqdm(total=episodes, desc=f"demos {dataset_id}", unit="ep", disable=not progress)
-    for episode, result in _episodes(seeds, workers, initargs):
+    for episode, result in collected:
         n_run += 1
         n_success += result.success
         if only_success and not result.success:
@@ -257,9 +216,6 @@ def generate_demos(
                                         "infos")}))
             kept_returns.append(result.episode_return)
             n_transitions += len(episode["rewards"])
-        bar.update(1)
-        bar.set_postfix(success=f"{n_success}/{n_run}", kept=len(buffers))
-    bar.close()
     if not buffers:
         raise RuntimeError(
             f"no episode to write: {n_run} run, {n_success} successful, {n_dropped} dropped (only_success)"
@@ -300,8 +256,9 @@ def generate_demos(
     return DemoReport(
         dataset_id=dataset_id, path=str(final), env_id=env_id, policy=policy, randomization=randomization,
         seed=seed, episodes_run=n_run, episodes_kept=len(buffers), successes=n_success,
-        dropped_failures=n_dropped, transitions=n_transitions, workers=workers, wall_time_s=wall,
-        episodes_per_s=n_run / wall, stale_removed=[str(p) for p in stale],
+        dropped_failures=n_dropped, transitions=n_transitions, workers=stats.workers, wall_time_s=wall,
+        episodes_per_s=n_run / wall, stale_removed=[str(p) for p in stale], backend=backend.name,
+        retried_episodes=stats.retried_episodes, startup_s=stats.startup_s,
     )
 
 
