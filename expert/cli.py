@@ -3,8 +3,9 @@
     dyngrasp plan --task catch-low [--solver ipopt] [--jit auto|on|off] [--plot FILE] [--json]
     dyngrasp rollout --env dyngrasp/CatchLow-v0 --episodes 20 --seed 0 [--randomization default]
                      [--policy expert|open-loop|slide-under|random|spin-match|zero] [--video FILE] [--json]
+                     [--backend local|ray] [--workers K] [--ray-address ADDR]
     dyngrasp demos --env dyngrasp/CatchLow-v0 --episodes 50 --dataset-id dyngrasp/catch-low/expert-v0
-                   [--randomization default] [--workers 2] [--only-success]
+                   [--randomization default] [--workers 2] [--only-success] [--backend ray [--ray-address A]]
     dyngrasp demo [--out out/demo]
 
 Each is an entry of :data:`COMMANDS` (name → (add_arguments, run, help)).
@@ -18,9 +19,18 @@ from pathlib import Path
 
 from dyngrasp_env.tasks import TASKS, get_task, resolve_env_id
 
-from .cli_args import SEED, check_output_dir, check_output_file, integer, real
+from .cli_args import (
+    SEED,
+    add_backend_arguments,
+    backend_from_args,
+    check_output_dir,
+    check_output_file,
+    integer,
+    real,
+)
 from .cli_output import print_json
 from .demos import generate_demos
+from .episode_tasks import PolicyEpisodes, evaluate_on
 from .plan import plan
 from .policies import POLICIES, make_policy
 from .rollout import evaluate
@@ -98,6 +108,7 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
                    help="expert only: add FT-CDDP's feedback gains in the approach (expert.tracking)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("--no-progress", action="store_true")
+    add_backend_arguments(p, "episodes at once")
 
 
 def _replan_kwargs(a: argparse.Namespace) -> dict:
@@ -128,14 +139,30 @@ def _replan_kwargs(a: argparse.Namespace) -> dict:
 def _run_rollout(a: argparse.Namespace) -> int:
     env_id = _env_id(a.env)
     kw = _replan_kwargs(a)
+    backend = backend_from_args(a)
+    in_process = backend.name == "local" and backend.local_workers == 1
+    if not in_process and (a.video or a.replan is not None):
+        flag = "--video" if a.video else "--replan"
+        raise SystemExit(f"{flag} runs in this process only: leave out --backend ray and --workers (a "
+                         "re-planning expert's solve statistics and the video's frames stay in the worker)")
     if a.video:
         check_output_file(a.video, "--video", ("mp4", "gif"))
-    summary, _ = evaluate(env_id, lambda env: make_policy(a.policy, env, **kw), a.episodes, seed=a.seed,
-                          randomization=a.randomization, policy_name=a.policy,
-                          progress=not a.no_progress, video=Path(a.video) if a.video else None)
-    print(summary.table(), file=sys.stderr if a.json else sys.stdout)
+    if in_process:
+        summary, _ = evaluate(env_id, lambda env: make_policy(a.policy, env, **kw), a.episodes, seed=a.seed,
+                              randomization=a.randomization, policy_name=a.policy,
+                              progress=not a.no_progress, video=Path(a.video) if a.video else None)
+        doc = summary.to_dict()
+    else:
+        task = PolicyEpisodes(env_id, a.policy, a.randomization, policy_kwargs=kw)
+        summary, _, stats = evaluate_on(task, a.episodes, a.seed, backend, progress=not a.no_progress)
+        doc = {**summary.to_dict(), "parallel": stats.to_dict()}
+    out = sys.stderr if a.json else sys.stdout
+    print(summary.table(), file=out)
+    if not in_process:
+        print(f"  backend        {backend.label}: {doc['parallel']['retried_episodes']} episode(s) retried "
+              "after a worker died", file=out)
     if a.json:
-        print_json(summary.to_dict())
+        print_json(doc)
     return 0
 
 
@@ -146,7 +173,7 @@ def _add_demos(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--randomization", default="none", help="none | default | hard")
     p.add_argument("--policy", default="expert", choices=list(POLICIES))
-    p.add_argument("--workers", type=integer(1), default=1, help="worker processes (2 cores here: 1 or 2)")
+    add_backend_arguments(p, "episodes at once")
     p.add_argument("--only-success", action="store_true", help="drop failed episodes (they are counted)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset of that id")
     p.add_argument("--code-permalink", default=None, help="link to the code version, stored in metadata")
@@ -154,17 +181,19 @@ def _add_demos(p: argparse.ArgumentParser) -> None:
 
 
 def _run_demos(a: argparse.Namespace) -> int:
+    backend = backend_from_args(a)
     rep = generate_demos(_env_id(a.env), a.episodes, a.dataset_id, seed=a.seed,
-                         randomization=a.randomization, workers=a.workers, only_success=a.only_success,
-                         policy=a.policy, overwrite=a.overwrite, code_permalink=a.code_permalink)
+                         randomization=a.randomization, only_success=a.only_success, policy=a.policy,
+                         overwrite=a.overwrite, code_permalink=a.code_permalink, backend=backend)
     out = sys.stderr if a.json else sys.stdout
     for stale in rep.stale_removed or []:
         print(f"removed {stale}: the temporary folder of a killed dataset writer", file=out)
     print(f"dataset {rep.dataset_id} written to {rep.path}", file=out)
     print(f"  {rep.episodes_run} episodes run ({rep.successes} successful), {rep.episodes_kept} kept, "
           f"{rep.dropped_failures} failures dropped, {rep.transitions} transitions", file=out)
-    print(f"  {rep.wall_time_s:.1f} s with {rep.workers} worker(s): {rep.episodes_per_s:.2f} episodes/s",
-          file=out)
+    print(f"  {rep.wall_time_s:.1f} s on {backend.label} ({rep.workers} worker(s); start-up "
+          f"{rep.startup_s:.1f} s): {rep.episodes_per_s:.2f} episodes/s; {rep.retried_episodes} episode(s) "
+          "retried after a worker died", file=out)
     if a.json:
         print_json(rep.to_dict())
     return 0

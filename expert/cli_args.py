@@ -11,6 +11,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from expert.parallel import BACKENDS, Backend
+
 
 def integer(low: int, high: int | None = None) -> Callable[[str], int]:
     """An ``int`` in ``[low, high]`` (``high`` None: no upper bound)."""
@@ -88,3 +90,27 @@ def check_output_file(path: str | Path, flag: str, suffixes: tuple[str, ...] | N
     if path.exists() and not os.access(path, os.W_OK):
         raise ValueError(f"{flag} {path}: the file exists and is not writable")
     check_output_dir(path.parent, flag, shown=path)
+
+
+def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str = "workers") -> None:
+    """``--backend local|ray``, ``--workers K`` and ``--ray-address ADDR``
+    (:class:`expert.parallel.Backend`)."""
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="local: worker processes on this machine; ray: Ray tasks (the ray extra)")
+    p.add_argument("--workers", type=integer(1), default=None,
+                   help=f"{workers_help}: local processes (default 1), or the CPUs of the Ray started "
+                        "for the run (default: this machine's), or with --ray-address the tasks at once "
+                        "(default: the cluster's CPUs)")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --backend ray: the cluster's head (HOST:PORT, ray://HOST:PORT or auto); "
+                        "default: a local Ray started for the run")
+
+
+def backend_from_args(a: argparse.Namespace) -> Backend:
+    """The :class:`~expert.parallel.Backend` of :func:`add_backend_arguments`' flags; a bad combination is a
+    ``ValueError`` naming the flag."""
+    try:
+        return Backend(a.backend, a.workers, a.ray_address)
+    except ValueError as e:
+        flags = f"--backend {a.backend}" + (f" --ray-address {a.ray_address}" if a.ray_address else "")
+        raise ValueError(f"{flags}: {e}") from None

@@ -23,6 +23,7 @@ import math
 import multiprocessing as mp
 import os
 import re
+import socket
 import time
 import traceback
 import uuid
@@ -315,6 +316,8 @@ def ray_connect(backend: Backend) -> bool:
 
     if ray.is_initialized():
         return False
+    if backend.address not in (None, "auto"):
+        check_reachable(backend.address)
     try:
         if backend.address is None:
             ray.init(num_cpus=backend.workers or os.cpu_count() or 1, include_dashboard=False,
@@ -324,6 +327,17 @@ def ray_connect(backend: Backend) -> bool:
     except (ConnectionError, TimeoutError) as exc:
         raise RuntimeError(f"cannot reach the Ray cluster at {backend.address!r}: {exc}") from exc
     return True
+
+
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A TCP connection to the head's ``HOST:PORT`` opens, or a clear error: ``ray.init`` itself retries an
+    unreachable address for minutes and ignores SIGTERM while it does (measured with 127.0.0.1:1)."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise RuntimeError(f"cannot reach the Ray cluster at {address!r}: {exc.strerror or exc} (is "
+                           "`ray start --head` running there, and is the port open?)") from None
 
 
 def _run_ray(task: SeedTask, seeds: list[int], backend: Backend, size: int | None, retries: int,

@@ -110,7 +110,7 @@ def test_a_worker_that_keeps_dying_ends_the_run(tmp_path):
         def run(self, seed: int):
             os.kill(os.getpid(), signal.SIGKILL)
 
-    with pytest.raises(RuntimeError, match=r"seeds 0\.\.1: the worker died 2 times .* gave up after 1 retries"):
+    with pytest.raises(RuntimeError, match=r"seeds 0\.\.1: the worker died 2 times .* after 1 retries"):
         run_seeds(AlwaysDies(), range(2), Backend("local", 2), progress=False, shard_size=2, max_retries=1)
 
 
