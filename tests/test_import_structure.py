@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("dyngrasp", "training", "expert", "dyngrasp_env")
 
 HEAVY = {"torch", "stable_baselines3", "sb3_contrib", "minari", "matplotlib", "imageio", "imageio_ffmpeg",
-         "tensorboard"}
+         "tensorboard", "ray", "optuna"}
 """Optional heavy dependencies that may be imported inside a function (only where they are used)."""
 PULLS_HEAVY = {"training.train", "training.evaluate", "training.compare", "expert.plotting"}
 """Project modules that import a :data:`HEAVY` one at module level (SB3 and torch; matplotlib's Agg)."""

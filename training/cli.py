@@ -4,6 +4,7 @@ through :func:`register`)::
     dyngrasp train --env dyngrasp/CatchLow-v0 --algo sac --residual --steps 50000 --seed 0 --out runs/res0
     dyngrasp train --resume runs/res0 [--steps 80000]
     dyngrasp eval --env dyngrasp/CatchLow-v0 --model runs/res0 --episodes 100 --randomization hard --json
+    dyngrasp eval --env catch-low --model runs/res0 --episodes 1000 --backend ray --ray-address HOST:6379
     dyngrasp eval --env dyngrasp/CatchLow-v0 --base expert --episodes 100 --out runs/expert
     dyngrasp compare runs/expert runs/res* runs/sac* --out runs/compare
 """
@@ -17,7 +18,7 @@ from typing import Any
 import yaml
 
 from dyngrasp_env.tasks import resolve_env_id
-from expert.cli_args import check_output_dir, integer
+from expert.cli_args import add_backend_arguments, backend_from_args, check_output_dir, integer
 from expert.cli_output import print_json
 from training import ALGOS
 from training.base_policy import BASE_POLICIES
@@ -111,6 +112,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     if (args.model is None) == (args.base is None):
         raise SystemExit("dyngrasp eval: give exactly one of --model DIR or --base NAME")
+    backend = backend_from_args(args)
+    if backend.name == "local" and backend.local_workers == 1:
+        backend = None  # this process, as before: the same episodes
     env_id = resolve_env_id(args.env)
     if args.out:
         if args.model is not None:
@@ -118,11 +122,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         check_output_dir(args.out)
     if args.model is not None:
         res = evaluate_run(
-            args.model, env_id, args.episodes, args.randomization, which=args.which, seed_set=args.seed_set
+            args.model, env_id, args.episodes, args.randomization, which=args.which, seed_set=args.seed_set,
+            backend=backend,
         )
     else:
         res = evaluate_base(
-            env_id, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set
+            env_id, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set,
+            backend=backend,
         )
         if args.label:
             res["label"] = args.label
@@ -144,6 +150,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             f"[{lo:.2f}, {hi:.2f}] (Wilson 95 %)"
         )
         print(f"  failures     : {res['failures']}")
+        if "parallel" in res:
+            par = res["parallel"]
+            print(f"  backend      : {par['backend']}, {par['workers']} worker(s), "
+                  f"{par['retried_episodes']} episode(s) retried after a worker died")
         print(
             f"  landing spin : {spin:.2f} rad/s (mean over landed)"
             if spin is not None
@@ -233,6 +243,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--label", help="with --base: method name (default '<base> alone')")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-episode", action="store_true", help="with --json: include every episode")
+    add_backend_arguments(p, "episodes at once")
     p.set_defaults(func=_cmd_eval)
 
     p = subparsers.add_parser("compare", help="table and learning-curve plot of runs and base policies")

@@ -1,9 +1,11 @@
 """Evaluation on held-out seeds: success rate with a Wilson 95 % interval, and catch quality from ``info``.
 
 Episodes are reset with the validation or test seeds of :mod:`training.envs` (never training seeds)
-and run with deterministic actions through SB3's ``evaluate_policy``. The base policy alone ("expert
-alone") is evaluated through the same residual wrapper with a zero residual, which is what a
-zero-initialised residual policy does at step 0.
+and run with deterministic actions through SB3's ``evaluate_policy``, in this process or, with a
+``backend``, on the workers of :mod:`expert.parallel` (local processes or Ray: each loads the model once,
+:class:`HeldOutEpisodes`); an episode depends on its seed alone, so both give the same per-episode results.
+The base policy alone ("expert alone") is evaluated through the same residual wrapper with a zero
+residual, which is what a zero-initialised residual policy does at step 0.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +21,12 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.tasks import resolve_env_id
+from expert.parallel import Backend, run_seeds
 from training.algos import algo_class
 from training.envs import (
     EpisodeSeedWrapper,
@@ -68,8 +73,8 @@ def reset_seed_counters(venv: VecEnv) -> None:
         find_wrapper(e, EpisodeSeedWrapper).episode = 0
 
 
-def run_episodes(agent: Any, venv: VecEnv, n_episodes: int) -> dict[str, Any]:
-    """``n_episodes`` deterministic episodes with ``evaluate_policy``; per-episode outcomes and a summary."""
+def _episodes_of(agent: Any, venv: VecEnv, n_episodes: int) -> list[dict[str, Any]]:
+    """``n_episodes`` deterministic episodes with ``evaluate_policy``, from the venv's next seed on."""
     episodes: list[dict[str, Any]] = []
 
     def collect(locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
@@ -90,11 +95,62 @@ def run_episodes(agent: Any, venv: VecEnv, n_episodes: int) -> dict[str, Any]:
                 }
             )
 
+    evaluate_policy(agent, venv, n_eval_episodes=n_episodes, deterministic=True, callback=collect, warn=False)
+    return episodes
+
+
+def run_episodes(agent: Any, venv: VecEnv, n_episodes: int) -> dict[str, Any]:
+    """``n_episodes`` deterministic episodes with ``evaluate_policy``; per-episode outcomes and a summary."""
     reset_seed_counters(venv)
     t0 = time.perf_counter()
-    evaluate_policy(agent, venv, n_eval_episodes=n_episodes, deterministic=True, callback=collect, warn=False)
-    wall = time.perf_counter() - t0
-    return summarize(episodes, wall_s=wall)
+    episodes = _episodes_of(agent, venv, n_episodes)
+    return summarize(episodes, wall_s=time.perf_counter() - t0)
+
+
+@dataclass
+class HeldOutEpisodes:
+    """A task of :mod:`expert.parallel`: held-out episodes, by seed, of a trained run (``run_dir``, ``which``)
+    or of the base policy ``base`` alone; each worker loads the model and builds its eval env once."""
+
+    env_id: str
+    run_dir: str | None = None
+    which: str | int = "final"
+    base: str | None = None
+    randomization: Any = None
+    seed_set: str = "test"
+    base_kwargs: dict | None = None
+
+    def __getstate__(self) -> dict[str, Any]:  # what travels to a worker: the settings, not a live model
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def setup(self) -> None:
+        import torch  # the train extra, already loaded by SB3 here: one thread per worker
+
+        torch.set_num_threads(1)
+        if self.run_dir is not None:
+            self._agent, self._venv, _ = load_trained(self.run_dir, self.env_id, self.which,
+                                                      self.randomization, self.seed_set)
+        else:
+            self._venv = make_eval_env(self.env_id, residual={"scale": 0.0, "include_base_action": True},
+                                       base=str(self.base), randomization=self.randomization,
+                                       seed_set=self.seed_set, base_kwargs=self.base_kwargs)
+            self._agent = ZeroResidualAgent(self._venv.action_space.shape)
+        (self._seeds,) = [find_wrapper(e, EpisodeSeedWrapper) for e in inner_envs(self._venv)]
+
+    def run(self, seed: int) -> dict[str, Any]:
+        self._seeds.seed_fn, self._seeds.episode = (lambda _k: seed), 0
+        (episode,) = _episodes_of(self._agent, self._venv, 1)
+        return episode
+
+
+def run_sharded(task: HeldOutEpisodes, n_episodes: int, backend: Backend, progress: bool = False
+                ) -> dict[str, Any]:
+    """:func:`run_episodes` of ``task`` on ``backend``: the same held-out seeds and per-episode results, and
+    the run's :class:`~expert.parallel.RunStats` under ``parallel``."""
+    fn = seed_fn(task.seed_set)
+    episodes, stats = run_seeds(task, [fn(k) for k in range(n_episodes)], backend, progress=progress,
+                                desc=f"eval {task.env_id}")
+    return {**summarize(episodes, wall_s=stats.wall_s), "parallel": stats.to_dict()}
 
 
 def summarize(episodes: list[dict[str, Any]], wall_s: float | None = None) -> dict[str, Any]:
@@ -167,20 +223,27 @@ def evaluate_base(
     randomization: Any = "hard",
     seed_set: str = "test",
     base_kwargs: dict | None = None,
+    backend: Backend | None = None,
 ) -> dict[str, Any]:
-    """The base policy alone (zero residual) on held-out seeds."""
+    """The base policy alone (zero residual) on held-out seeds (``backend``: on its workers)."""
     env_id = resolve_env_id(env_id)
     _check_episodes(n_episodes)
-    venv = make_eval_env(
-        env_id,
-        residual={"scale": 0.0, "include_base_action": True},
-        base=base,
-        randomization=randomization,
-        seed_set=seed_set,
-        base_kwargs=base_kwargs,
-    )
-    res = run_episodes(ZeroResidualAgent(venv.action_space.shape), venv, n_episodes)
-    venv.close()
+    seed_fn(seed_set)
+    if backend is not None:
+        task = HeldOutEpisodes(env_id, base=base, randomization=randomization, seed_set=seed_set,
+                               base_kwargs=base_kwargs)
+        res = run_sharded(task, n_episodes, backend)
+    else:
+        venv = make_eval_env(
+            env_id,
+            residual={"scale": 0.0, "include_base_action": True},
+            base=base,
+            randomization=randomization,
+            seed_set=seed_set,
+            base_kwargs=base_kwargs,
+        )
+        res = run_episodes(ZeroResidualAgent(venv.action_space.shape), venv, n_episodes)
+        venv.close()
     return {
         "env_id": env_id,
         "label": f"{base} alone",
@@ -231,13 +294,26 @@ def evaluate_run(
     which: str | int = "final",
     seed_set: str = "test",
     write: bool = True,
+    backend: Backend | None = None,
 ) -> dict[str, Any]:
     """Evaluate a trained run on held-out seeds; on the test seeds (``write``) the result is written to the
-    run's first free ``test_eval*.json`` (:func:`~training.runs.write_test_eval`), named in ``written_to``."""
+    run's first free ``test_eval*.json`` (:func:`~training.runs.write_test_eval`), named in ``written_to``.
+    ``backend``: on its workers (the same per-episode results)."""
     _check_episodes(n_episodes)
-    model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
-    res = run_episodes(model, venv, n_episodes)
-    venv.close()
+    if backend is not None:
+        meta = read_run(run_dir)
+        check_env_id(meta, None if env_id is None else resolve_env_id(env_id), run_dir)
+        seed_fn(seed_set)
+        model_zip = model_files(run_dir, which)["model"]
+        timesteps = int(load_from_zip_file(str(model_zip), load_data=True)[0]["num_timesteps"])
+        task = HeldOutEpisodes(meta["env_id"], run_dir=str(run_dir), which=which, randomization=randomization,
+                               seed_set=seed_set)
+        res = run_sharded(task, n_episodes, backend)
+    else:
+        model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
+        res = run_episodes(model, venv, n_episodes)
+        timesteps = int(model.num_timesteps)
+        venv.close()
     out = {
         "env_id": meta["env_id"],
         "label": meta.get("label"),
@@ -246,7 +322,7 @@ def evaluate_run(
         "residual": meta["residual"] is not None,
         "base": meta["base"],
         "model": str(which),
-        "timesteps": int(model.num_timesteps),
+        "timesteps": timesteps,
         "seed_set": seed_set,
         "randomization": meta["randomization"] if randomization is None else randomization,
         **res,
