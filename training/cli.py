@@ -7,6 +7,7 @@ through :func:`register`)::
     dyngrasp eval --env catch-low --model runs/res0 --episodes 1000 --backend ray --ray-address HOST:6379
     dyngrasp eval --env dyngrasp/CatchLow-v0 --base expert --episodes 100 --out runs/expert
     dyngrasp compare runs/expert runs/res* runs/sac* --out runs/compare
+    dyngrasp sweep training/configs/sweeps/residual_scale.yaml --out runs/sweep [--ray-address HOST:6379]
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import yaml
 from dyngrasp_env.tasks import resolve_env_id
 from expert.cli_args import add_backend_arguments, backend_from_args, check_output_dir, integer
 from expert.cli_output import print_json
+from expert.parallel import Backend
 from training import ALGOS
 from training.base_policy import BASE_POLICIES
 from training.runs import write_test_eval
@@ -177,6 +179,29 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from training.sweep import load_sweep, sweep  # Ray Tune (the ray extra) and SB3 (the train extra)
+
+    backend = Backend("ray", args.workers, args.ray_address)
+    cfg = load_sweep(args.config)  # a bad config is named before Ray starts
+    check_output_dir(args.out)
+    print(f"sweep {args.config}: {cfg.n_trials} trial(s) in {args.out}", file=sys.stderr)
+    res = sweep(args.config, args.out, backend, verbose=0 if args.json else 1)
+    if res["resumed"]:
+        print(f"resumed the sweep in {args.out}: finished trials kept, the others continued", file=sys.stderr)
+    for err in res["errors"]:
+        print(f"error: {err}", file=sys.stderr)
+    if args.json:
+        print_json({k: v for k, v in res.items() if k not in ("table", "trials_table")})
+    else:
+        print(res["trials_table"])
+        if res.get("table"):
+            print()
+            print(res["table"])
+            print(f"plot: {res['plot']}")
+    return 1 if res["errors"] else 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Register ``train``, ``eval`` and ``compare`` on an argparse subparsers object."""
     p = subparsers.add_parser(
@@ -252,4 +277,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--title")
     p.add_argument("--json", action="store_true", help="print rows, table, plot and notes as one JSON object")
     p.set_defaults(func=_cmd_compare)
+
+    p = subparsers.add_parser("sweep", help="a grid or search over training configs and seeds (Ray Tune)",
+                              description="Each trial a `dyngrasp train` run in DIR/trials/<name>, then "
+                              "a test evaluation; DIR/results/ the tables and the learning curves. Run it "
+                              "again to resume it.")
+    p.add_argument("config", help="sweep YAML (e.g. training/configs/sweeps/residual_scale.yaml)")
+    p.add_argument("--out", required=True, help="the sweep's folder (trials, Tune state, results)")
+    p.add_argument("--workers", type=integer(1), default=None,
+                   help="CPUs of the Ray started for the sweep (default: this machine's)")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="run the trials on the cluster at ADDR (HOST:PORT or auto) instead")
+    p.add_argument("--json", action="store_true", help="print the trials and the results as one JSON object")
+    p.set_defaults(func=_cmd_sweep)
 
