@@ -58,6 +58,7 @@ nav:
   - Expert: expert.md
   - Datasets: datasets.md
   - Training: training.md
+  - Scale-out (Ray): scale-out.md
   - Reliability: reliability.md
   - Benchmarks:
       - benchmarks/index.md

@@ -274,6 +274,27 @@ def _move_into_place(tmp_root: Path, root: Path, dataset_id: str) -> None:
     os.replace(tmp_root / dataset_id, root / dataset_id)
 
 
+EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
+
+
+def episode_differences(a: Any, b: Any) -> list[str]:
+    """Where two Minari datasets' episodes differ (ids, arrays and infos, bit for bit); empty if nowhere."""
+    if a.total_episodes != b.total_episodes:
+        return [f"{a.total_episodes} episodes against {b.total_episodes}"]
+    diffs = []
+    for ea, eb in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):
+        arrays = [(name, getattr(ea, name), getattr(eb, name)) for name in EPISODE_FIELDS]
+        if ea.infos.keys() != eb.infos.keys():
+            diffs.append(f"episode {ea.id}: info keys {sorted(ea.infos)} against {sorted(eb.infos)}")
+        else:
+            arrays += [(f"infos[{k!r}]", ea.infos[k], eb.infos[k]) for k in ea.infos]
+        if ea.id != eb.id:
+            diffs.append(f"episode {ea.id} against {eb.id}")
+        diffs += [f"episode {ea.id}: {name}" for name, x, y in arrays
+                  if np.shape(x) != np.shape(y) or not np.array_equal(x, y)]
+    return diffs
+
+
 def load_demos(dataset_id: str, env_id: str | None = None):
     """``minari.load_dataset`` with clear errors for a missing or corrupt dataset, or wrong spaces."""
     import minari  # the demos extra (h5py and its stack): only when a dataset is written or read

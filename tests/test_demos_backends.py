@@ -11,7 +11,7 @@ import pytest
 from test_cli_json import dyngrasp, one_document
 
 from dyngrasp.cli import main
-from expert.demos import generate_demos, load_demos
+from expert.demos import episode_differences, generate_demos, load_demos
 from expert.episode_tasks import PolicyEpisodes, evaluate_on
 from expert.parallel import Backend
 from expert.policies import make_policy
@@ -25,11 +25,10 @@ FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 def _assert_same_episodes(a, b) -> None:
     assert a.total_episodes == b.total_episodes == N and a.total_steps == b.total_steps
-    for ea, eb in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):
-        assert ea.id == eb.id
+    assert episode_differences(a, b) == []
+    for ea, eb in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):  # the helper's work, by hand
         for name in FIELDS:
             np.testing.assert_array_equal(getattr(ea, name), getattr(eb, name), err_msg=name)
-        assert ea.infos.keys() == eb.infos.keys()
         for key in ea.infos:
             np.testing.assert_array_equal(ea.infos[key], eb.infos[key], err_msg=f"infos[{key!r}]")
 
@@ -51,9 +50,12 @@ def test_local_1_local_2_and_ray_2_cpus_write_the_same_dataset(tmp_path, monkeyp
     local1 = load_demos("dyngrasp/catch-low/local1-v0")
     _assert_same_episodes(local1, load_demos("dyngrasp/catch-low/local2-v0"))
     _assert_same_episodes(local1, load_demos("dyngrasp/catch-low/ray2-v0"))
-    # not a vacuous comparison: randomised episodes differ from each other
+    # not a vacuous comparison: randomised episodes differ from each other, and another seed's dataset differs
     eps = list(local1.iterate_episodes())
     assert not np.array_equal(eps[0].observations[0], eps[1].observations[0])
+    generate_demos(ENV, N, "dyngrasp/catch-low/other-v0", **{**kw, "seed": SEED + 1})
+    other = episode_differences(local1, load_demos("dyngrasp/catch-low/other-v0"))
+    assert "episode 0: observations" in other and "episode 0: infos['object_mass']" in other
 
 
 def test_rollout_on_ray_gives_the_episodes_of_this_process(tmp_path):

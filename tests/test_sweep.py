@@ -90,16 +90,17 @@ def test_trial_names_are_stable_and_sorted():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 def test_an_interrupted_sweep_resumes_the_unfinished_trial_from_its_checkpoint(tmp_path):
     # one trial at a time; the second is interrupted (SIGINT, as Ctrl-C) once it has a checkpoint
-    cfg = _write(tmp_path / "two.yaml", {**TWO_SEEDS, "steps": 3000, "max_concurrent": 1, "test_episodes": 1,
-                                         "set": {**SMALL, "checkpoint.freq": 200}})
+    cfg = _write(tmp_path / "two.yaml", {**TWO_SEEDS, "steps": 600, "max_concurrent": 1, "test_episodes": 1,
+                                         "set": {**SMALL, "checkpoint.freq": 100}})
     out = tmp_path / "sweep"
     env = {**os.environ, "MUJOCO_GL": "egl", "OPENBLAS_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "dyngrasp", "sweep", str(cfg), "--out", str(out), "--workers", "2"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     first, second = (out / "trials" / f"seed={s}" for s in (0, 1))
-    deadline = time.monotonic() + 400
+    deadline = time.monotonic() + 600
     while time.monotonic() < deadline and proc.poll() is None:
         done = [d for d in (first, second) if (d / "run.json").is_file() and read_run(d)["status"] == "done"]
         running = [d for d in (first, second) if d not in done and list((d / "checkpoints").glob("*state*"))]
@@ -121,6 +122,6 @@ def test_an_interrupted_sweep_resumes_the_unfinished_trial_from_its_checkpoint(t
     assert doc["resumed"] and [t["status"] for t in doc["trials"]] == ["done", "done"]
     assert (finished / "run.json").stat().st_mtime_ns == stamp  # the finished trial was not trained again
     meta = read_run(unfinished)
-    assert meta["timesteps"] == 3000
+    assert meta["timesteps"] == 600
     # the unfinished trial continued from a checkpoint (its second log folder starts past step 0)
     assert any(int(d.name.removeprefix("from_")) > 0 for d in (unfinished / "logs").iterdir())

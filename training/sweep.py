@@ -309,8 +309,11 @@ def sweep(config_path: str | Path, out: str | Path, backend: Backend | None = No
             tuner = ray.tune.Tuner(
                 trainable, param_space=_param_space(cfg),
                 tune_config=ray.tune.TuneConfig(
-                    num_samples=cfg.num_samples, max_concurrent_trials=cfg.max_concurrent,
-                    search_alg=BasicVariantGenerator(random_state=cfg.search_seed),
+                    num_samples=cfg.num_samples,
+                    # the limit goes to the generator itself: Tune ignores max_concurrent_trials (with a
+                    # warning) when it is given a BasicVariantGenerator
+                    search_alg=BasicVariantGenerator(random_state=cfg.search_seed,
+                                                     max_concurrent=cfg.max_concurrent or 0),
                     trial_dirname_creator=lambda trial: trial_name(trial.config)),
                 run_config=ray.tune.RunConfig(
                     name=TUNE_DIR, storage_path=str(out), verbose=verbose,
