@@ -4,8 +4,10 @@ through :func:`register`)::
     dyngrasp train --env dyngrasp/CatchLow-v0 --algo sac --residual --steps 50000 --seed 0 --out runs/res0
     dyngrasp train --resume runs/res0 [--steps 80000]
     dyngrasp eval --env dyngrasp/CatchLow-v0 --model runs/res0 --episodes 100 --randomization hard --json
+    dyngrasp eval --env catch-low --model runs/res0 --episodes 1000 --backend ray --ray-address HOST:6379
     dyngrasp eval --env dyngrasp/CatchLow-v0 --base expert --episodes 100 --out runs/expert
     dyngrasp compare runs/expert runs/res* runs/sac* --out runs/compare
+    dyngrasp sweep training/configs/sweeps/residual_scale.yaml --out runs/sweep [--ray-address HOST:6379]
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from typing import Any
 import yaml
 
 from dyngrasp_env.tasks import resolve_env_id
-from expert.cli_args import check_output_dir, integer
+from expert.cli_args import add_backend_arguments, backend_from_args, check_output_dir, integer
 from expert.cli_output import print_json
+from expert.parallel import Backend
 from training import ALGOS
 from training.base_policy import BASE_POLICIES
 from training.runs import write_test_eval
@@ -111,6 +114,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     if (args.model is None) == (args.base is None):
         raise SystemExit("dyngrasp eval: give exactly one of --model DIR or --base NAME")
+    backend = backend_from_args(args)
+    if backend.name == "local" and backend.local_workers == 1:
+        backend = None  # this process, as before: the same episodes
     env_id = resolve_env_id(args.env)
     if args.out:
         if args.model is not None:
@@ -118,11 +124,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         check_output_dir(args.out)
     if args.model is not None:
         res = evaluate_run(
-            args.model, env_id, args.episodes, args.randomization, which=args.which, seed_set=args.seed_set
+            args.model, env_id, args.episodes, args.randomization, which=args.which, seed_set=args.seed_set,
+            backend=backend,
         )
     else:
         res = evaluate_base(
-            env_id, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set
+            env_id, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set,
+            backend=backend,
         )
         if args.label:
             res["label"] = args.label
@@ -144,6 +152,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             f"[{lo:.2f}, {hi:.2f}] (Wilson 95 %)"
         )
         print(f"  failures     : {res['failures']}")
+        if "parallel" in res:
+            par = res["parallel"]
+            print(f"  backend      : {par['backend']}, {par['workers']} worker(s), "
+                  f"{par['retried_episodes']} episode(s) retried after a worker died")
         print(
             f"  landing spin : {spin:.2f} rad/s (mean over landed)"
             if spin is not None
@@ -165,6 +177,29 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         print(res["table"])
         print(f"plot: {res['plot']}")
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from training.sweep import load_sweep, sweep  # Ray Tune (the ray extra) and SB3 (the train extra)
+
+    backend = Backend("ray", args.workers, args.ray_address)
+    cfg = load_sweep(args.config)  # a bad config is named before Ray starts
+    check_output_dir(args.out)
+    print(f"sweep {args.config}: {cfg.n_trials} trial(s) in {args.out}", file=sys.stderr)
+    res = sweep(args.config, args.out, backend, verbose=0 if args.json else 1)
+    if res["resumed"]:
+        print(f"resumed the sweep in {args.out}: finished trials kept, the others continued", file=sys.stderr)
+    for err in res["errors"]:
+        print(f"error: {err}", file=sys.stderr)
+    if args.json:
+        print_json({k: v for k, v in res.items() if k not in ("table", "trials_table")})
+    else:
+        print(res["trials_table"])
+        if res.get("table"):
+            print()
+            print(res["table"])
+            print(f"plot: {res['plot']}")
+    return 1 if res["errors"] else 0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -233,6 +268,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--label", help="with --base: method name (default '<base> alone')")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-episode", action="store_true", help="with --json: include every episode")
+    add_backend_arguments(p, "episodes at once")
     p.set_defaults(func=_cmd_eval)
 
     p = subparsers.add_parser("compare", help="table and learning-curve plot of runs and base policies")
@@ -241,4 +277,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--title")
     p.add_argument("--json", action="store_true", help="print rows, table, plot and notes as one JSON object")
     p.set_defaults(func=_cmd_compare)
+
+    p = subparsers.add_parser("sweep", help="a grid or search over training configs and seeds (Ray Tune)",
+                              description="Each trial a `dyngrasp train` run in DIR/trials/<name>, then "
+                              "a test evaluation; DIR/results/ the tables and the learning curves. Run it "
+                              "again to resume it.")
+    p.add_argument("config", help="sweep YAML (e.g. training/configs/sweeps/residual_scale.yaml)")
+    p.add_argument("--out", required=True, help="the sweep's folder (trials, Tune state, results)")
+    p.add_argument("--workers", type=integer(1), default=None,
+                   help="CPUs of the Ray started for the sweep (default: this machine's)")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="run the trials on the cluster at ADDR (HOST:PORT or auto) instead")
+    p.add_argument("--json", action="store_true", help="print the trials and the results as one JSON object")
+    p.set_defaults(func=_cmd_sweep)
 
