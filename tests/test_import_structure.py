@@ -17,7 +17,7 @@ PACKAGES = ("dyngrasp", "training", "expert", "dyngrasp_env")
 HEAVY = {"torch", "stable_baselines3", "sb3_contrib", "minari", "matplotlib", "imageio", "imageio_ffmpeg",
          "tensorboard", "ray", "optuna"}
 """Optional heavy dependencies that may be imported inside a function (only where they are used)."""
-PULLS_HEAVY = {"training.train", "training.evaluate", "training.compare", "expert.plotting"}
+PULLS_HEAVY = {"training.train", "training.evaluate", "training.compare", "training.sweep", "expert.plotting"}
 """Project modules that import a :data:`HEAVY` one at module level (SB3 and torch; matplotlib's Agg)."""
 NOT_YET: set[str] = set()
 """Folders whose function-local imports are not yet checked (none: the solver's rewrite cleared its own)."""
