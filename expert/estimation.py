@@ -58,6 +58,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import yaml
+from scipy.stats import chi2
 
 from dyngrasp_env.envs.base import OBS_INDEX, OBS_SLICE
 
@@ -107,6 +108,7 @@ class EstimatorSettings:
     noise_floor_pos: float
     noise_floor_vel: float
     initial_sd: tuple[float, float, float]
+    model_gate: float
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -115,6 +117,9 @@ class EstimatorSettings:
                 object.__setattr__(self, f.name, _triple(f.name, v))
             elif not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"estimator setting {f.name} must be a finite positive number, got {v!r}")
+        if not self.model_gate < 1.0:
+            raise ValueError(f"estimator setting model_gate must be a probability below 1, got "
+                             f"{self.model_gate!r}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> EstimatorSettings:
@@ -179,6 +184,8 @@ class StateEstimator:
         h = self.dt
         q = a**2 * h  # the spectral density that gives Var(Δv) = (a Δt)²
         self._q_pp, self._q_pv, self._q_vv = q * h**3 / 3, q * h**2 / 2, q * h
+        self._gate_nis = float(chi2.ppf(s.model_gate, 3))
+        self.gated = 0  # velocity priors widened by the model-failure gate (this episode)
         self._x: np.ndarray | None = None
         self._P = np.zeros((12, 12))
         self._ref = np.zeros(3)
@@ -242,6 +249,7 @@ class StateEstimator:
         self._c = self._ref - e
         self._t = float(z[OBS_INDEX["time"]])
         self.phase = STANDING
+        self.gated = 0
         s = np.asarray(self.settings.initial_sd)
         self._x = np.zeros(12)
         self._x[VR] = self.servo_ratio * e  # the palm at the servo model's velocity for a zero command
@@ -345,7 +353,24 @@ class StateEstimator:
         H[17, 11], H[17, 5] = 1.0, -1.0
         return hz, H
 
+    def _gate(self, z: np.ndarray) -> None:
+        """Model failure: where a velocity's innovation ``y`` (palm; object once struck) has a normalised
+        square ``yᵀ S⁻¹ y`` above the χ²(3) quantile ``model_gate``, the prior of that velocity (the object's:
+        and of its pose, which an impulse within the step moves too) is widened by that square over 3
+        (``P ← D P D``, ``D`` = its square root on those entries), so the measurement carries the step."""
+        blocks = ((VR, VR), (VO, slice(6, 12))) if self.phase == STRUCK else ((VR, VR),)
+        for blk, widen in blocks:
+            y = z[blk] - self._x[blk]  # the velocity entries of z and x have the same indices (3–5, 9–11)
+            S = self._P[blk, blk] + self.vel_sd**2 * np.eye(3)
+            nis = float(y @ np.linalg.solve(S, y))
+            if nis > self._gate_nis:
+                d = np.ones(12)
+                d[widen] = math.sqrt(nis / 3.0)
+                self._P = self._P * np.outer(d, d)
+                self.gated += 1
+
     def _update(self, z: np.ndarray) -> None:
+        self._gate(z)
         x, P = self._x, self._P
         hz, H = self.measure(x)
         y = z[:NZ] - hz

@@ -33,3 +33,8 @@ noise_floor_vel: 1.0e-5
 # Prior sd of the palm's servo-reference offset and of the standing object's pose at reset (m, m, rad):
 # broad, so that the first observation sets them.
 initial_sd: [1.0, 1.0, 3.0]
+
+# Model failure (the palm on the table, a servo at its force limit, the object's contacts changing within a
+# step): a velocity innovation beyond this chi-square(3) quantile widens that velocity's prior until the
+# innovation is typical, so the measurement carries the step (a statistical level, not a tuned gain).
+model_gate: 0.999
