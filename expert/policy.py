@@ -76,6 +76,12 @@ rolling law's command, while |φ| < ``mpc_phi_max``, by the best of a few candid
 rollouts (predictive sampling, :mod:`expert.mpc`): the law run in closed loop on the predicted state with
 its spin offset by ``mpc_candidates``, scored by the predicted landing spin over ``mpc_horizon``.
 
+``estimate_state=True`` (a gain: per task in :data:`TUNED_GAINS` or a keyword) runs the law on the state
+estimate of :class:`expert.estimation.StateEstimator` instead of the raw observation: every pose and velocity
+entry of palm, object and object-in-palm is the filter's (the palm from the servo model, the standing object
+static, so it is located by its estimate as with ``average_object_x``, the struck object constant-velocity),
+and the servo reference is the filter's. Measured: ``docs/notes/2026-12-22-state-estimation.md``.
+
 Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
 and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
 """
@@ -93,6 +99,7 @@ import numpy as np
 
 from dyngrasp_env.envs.base import OBS_INDEX, OBS_SLICE, DynGraspEnv, wrap_angle
 from dyngrasp_env.tasks import ObjectSpec, TaskSpec, get_task
+from expert.estimation import StateEstimator
 from expert.mpc import RollingMPC
 from expert.plan import plan
 from expert.replan import RecedingHorizon, Replan, warm_start_for
@@ -121,7 +128,7 @@ DEFAULT_GAINS: dict[str, Any] = {
     "max_slide_speed": 0.4, "strike_time_constant": 0.015, "braking_decel": 400.0,
     "final_duration": (0.03, 0.25), "gap_gain": 10.0, "gap_speed": 0.5, "start_blend": 0.05,
     "strike_hold": 0.0, "approach_speed": 1.0, "corotate": False, "corotate_x_tau": 0.095,
-    "gap_on_table": False, "average_object_x": False,
+    "gap_on_table": False, "average_object_x": False, "estimate_state": False,
     # predictive sampling in the rolling phase (``mpc=True``, :mod:`expert.mpc`)
     "mpc_horizon": 0.06, "mpc_phi_max": 0.6, "mpc_no_landing_cost": 2.5, "mpc_margin": 0.5,
     # (δω rad/s, α rad/s², δn m/s) per candidate; spin offsets only: the measured best set (README)
@@ -496,6 +503,7 @@ class ExpertPolicy:
                                    landing_tol=self.landing_tol, no_landing_cost=self.mpc_no_landing_cost,
                                    margin=self.mpc_margin)
         self.mpc_choices: list[int] = []
+        self._estimator = StateEstimator.for_env(env) if self.estimate_state else None
         self._reset_state()
 
     # ------------------------------------------------------------------ episode
@@ -514,6 +522,7 @@ class ExpertPolicy:
         self._last_t = -1.0
         self._ref_dr: np.ndarray | None = None  # dead-reckoned servo reference (what was executed)
         self._last_v: np.ndarray | None = None  # the velocity command of the last act()
+        self._exec_v = np.zeros(3)  # the palm velocity the env executes after the last act()
         self._ref_bias = np.zeros(3)  # running mean of (observed reference − dead-reckoned)
         self._ref_n = 0
         if getattr(self, "_gains", None) is not None:
@@ -541,6 +550,9 @@ class ExpertPolicy:
     def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
         """New episode: shift the plan to the observed object, note the palm's start offset."""
         self._reset_state()
+        if self._estimator is not None:
+            self._estimator.reset(obs)
+            obs = self._estimator.observation(obs)
         if self.episode_plan:
             self._plan_episode(obs, info)
         x_o, t = float(obs[OBS_INDEX["object_x"]]), float(obs[OBS_INDEX["time"]]) * self.t_max
@@ -589,12 +601,22 @@ class ExpertPolicy:
         if t < self._last_t - 1e-9:  # a new episode we were not told about (SB3 predict)
             self.reset(obs)
         self._last_t = t
-        self._ref = self._reference(obs)
-        if (self.average_object_x and self._mode == 0 and obs[OBS_INDEX["contact_palm_object"]] < 0.5
-                and abs(obs[OBS_INDEX["object_spin"]]) <= 1.0
+        est = self._estimator
+        if est is not None:  # the law acts on the estimate; the command is the one the env executed
+            est.update(obs, self._exec_v)
+            self._reference(obs)  # the dead-reckoned reference stays in step (observe_applied_action)
+            obs = est.observation(obs)
+            self._ref = est.reference
+        else:
+            self._ref = self._reference(obs)
+        if ((self.average_object_x or est is not None) and self._mode == 0
+                and obs[OBS_INDEX["contact_palm_object"]] < 0.5 and abs(obs[OBS_INDEX["object_spin"]]) <= 1.0
                 and t > self._obj_x_t + 1e-9):  # a new observation of the standing object
             self._obj_x_t = t
-            self._update_object_x(float(obs[OBS_INDEX["object_x"]]))
+            if est is not None:  # the estimate of the standing object is already the mean
+                self._locate_object(float(obs[OBS_INDEX["object_x"]]))
+            else:
+                self._update_object_x(float(obs[OBS_INDEX["object_x"]]))
         if self._rh is not None:
             # waiting for a re-solve is simulation running faster than real time, not the control step's
             self.last_replan_wait_s = self._replan_step(obs, t)
@@ -615,6 +637,8 @@ class ExpertPolicy:
             a = np.append(a, 1.0 if self._mode == 2 else -1.0)
         self.latencies_s.append(time.perf_counter() - t_start)
         self._last_a = a.astype(np.float32)
+        # what the env will execute: the float32 action times the scale (the estimator's servo model input)
+        self._exec_v = np.clip(self._last_a[:3].astype(float) * self.scale, *self._v_exec)
         return self._last_a.copy()
 
     def _update_object_x(self, x_obs: float) -> None:
@@ -624,7 +648,11 @@ class ExpertPolicy:
         observation alone (``default``'s observation noise) took GraspHigh from 100 to 58/100 (README)."""
         self._obj_x_sum += x_obs
         self._obj_x_n += 1
-        dx = self._obj_x_sum / self._obj_x_n - self.plan.object_x0
+        self._locate_object(self._obj_x_sum / self._obj_x_n)
+
+    def _locate_object(self, x_o: float) -> None:
+        """The standing object is at ``x_o``: shift the plan there, keeping the palm's start pose."""
+        dx = x_o - self.plan.object_x0
         self._start_offset[0] -= dx - self._dx
         self._dx = dx
 
@@ -646,7 +674,7 @@ class ExpertPolicy:
             return
         v = np.clip(a[:3] * self.scale, *self._v_exec)
         self._ref_dr = self._ref_dr + (v - self._last_v) * self.dt
-        self._last_v = v
+        self._last_v = self._exec_v = v
 
     # ------------------------------------------------------------------ receding horizon
     def _replan_step(self, obs: np.ndarray, t: float) -> float:
