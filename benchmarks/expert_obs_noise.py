@@ -18,6 +18,13 @@ first observation and by the mean of its observations before the strike
     python benchmarks/expert_obs_noise.py --env dyngrasp/GraspHigh-v0 [--episodes 100] [--sd-pos 0.0005]
         [--sd-vel 0.005] [--rows first all approach collide+roll catch] [--no-progress]
 
+``--sweep MM [MM ...]`` instead runs the noise sweep of issue 25: the env's own observation noise set to each
+position sd (mm; the velocity sd 10 times it per second, the presets' ratio) on ``--randomization``'s
+scene, the expert without and with its state estimator (``ExpertPolicy(estimate_state=...)``, which reads
+the noise from the env's spec), each over the same seeds:
+
+    python benchmarks/expert_obs_noise.py --env dyngrasp/GraspHigh-v0 --sweep 0 0.25 0.5 1 2 [--episodes 100]
+
 Prints a table and one JSON line.
 """
 
@@ -109,6 +116,46 @@ def run_row(env_id: str, randomization: str, row: str, sd_pos: float, sd_vel: fl
     return wins, failures
 
 
+def run_sweep(env_id: str, randomization: str, sd_mm: list[float], episodes: int, seed: int,
+              progress: bool = True) -> list[dict[str, Any]]:
+    """``--sweep``: successes of the expert without and with the state estimator at each noise sd (mm)."""
+    rows = []
+    for mm in sd_mm:
+        noise = {"preset": randomization, "obs_noise_pos": mm / 1000.0, "obs_noise_vel": mm / 100.0}
+        row: dict[str, Any] = {"sd_pos_mm": mm, "sd_vel_mm_s": 10.0 * mm}
+        for key, est in (("raw", False), ("estimator", True)):
+            env = gym.make(env_id, randomization=noise)
+            policy = ExpertPolicy(env, estimate_state=est)
+            wins, failures = 0, Counter()
+            bar = tqdm(range(episodes), desc=f"{mm:g} mm {key}", unit="ep", leave=False, disable=not progress)
+            for k in bar:
+                res = run_episode(env, policy, seed + k)
+                wins += res.success
+                if not res.success:
+                    failures[res.failure] += 1
+            env.close()
+            row[key] = {"successes": wins, "ci95": list(wilson_interval(wins, episodes)),
+                        "failures": dict(failures.most_common())}
+        rows.append(row)
+    return rows
+
+
+def print_sweep(env_id: str, randomization: str, episodes: int, seed: int,
+                rows: list[dict[str, Any]]) -> None:
+    print(f"\n{env_id}, randomization={randomization!r} with its observation noise set to each row's sd; "
+          f"seeds {seed}..{seed + episodes - 1}")
+    print("| noise sd (mm, mm/s) | raw observation | 95 % CI | state estimator | 95 % CI "
+          "| failures (raw / estimator) |")
+    print("|---|---:|---:|---:|---:|---|")
+    for r in rows:
+        a, b = r["raw"], r["estimator"]
+        fa = ", ".join(f"{k} {v}" for k, v in a["failures"].items()) or "—"
+        fb = ", ".join(f"{k} {v}" for k, v in b["failures"].items()) or "—"
+        print(f"| {r['sd_pos_mm']:g}, {r['sd_vel_mm_s']:g} | {a['successes']}/{episodes} | "
+              f"{100 * a['ci95'][0]:.0f}–{100 * a['ci95'][1]:.0f} % | {b['successes']}/{episodes} | "
+              f"{100 * b['ci95'][0]:.0f}–{100 * b['ci95'][1]:.0f} % | {fa} / {fb} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="dyngrasp/GraspHigh-v0")
@@ -118,11 +165,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sd-pos", type=float, default=0.0005, help="position noise sd (m, rad); default's")
     p.add_argument("--sd-vel", type=float, default=0.005, help="velocity noise sd (m/s, rad/s); default's")
     p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS))
+    p.add_argument("--sweep", type=float, nargs="+", metavar="MM", default=None,
+                   help="the env's own noise at each position sd (mm), the expert without and with its "
+                        "estimator")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes}")
     t0 = time.perf_counter()
+    if args.sweep is not None:
+        if not all(np.isfinite(v) and v >= 0 for v in args.sweep):
+            p.error(f"--sweep sd must be finite and >= 0, got {args.sweep}")
+        rows = run_sweep(args.env, args.randomization, args.sweep, args.episodes, args.seed,
+                         not args.no_progress)
+        print_sweep(args.env, args.randomization, args.episodes, args.seed, rows)
+        print(json.dumps({"benchmark": "expert_obs_noise_sweep", "env": args.env,
+                          "randomization": args.randomization, "episodes": args.episodes, "seed": args.seed,
+                          "rows": rows, "wall_s": time.perf_counter() - t0}))
+        return 0
     rows = []
     for row in args.rows:
         out: dict[str, Any] = {"row": row, "block": ROWS[row][0], "phases": ROWS[row][1]}

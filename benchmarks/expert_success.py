@@ -14,7 +14,9 @@ interval, landing spin, peak contact force, failure modes and the expert's act l
 ``expert+replan``, with re-solve counts and solve times). ``--episode-plan`` plans every expert episode for
 its own randomised object (``ExpertPolicy(episode_plan=True)``; rows ``expert+episode-plan``).
 ``--ddp-gains`` adds the FT-CDDP solution's feedback gains to the approach (``ExpertPolicy(ddp_gains=True)``,
-``expert.tracking``; rows ``expert+ddp-gains``).
+``expert.tracking``; rows ``expert+ddp-gains``). ``--estimate-state on off`` runs the expert with and without
+the state estimator (``ExpertPolicy(estimate_state=...)``, ``expert.estimation``; rows ``expert+estimator``
+and ``expert+raw-obs``; default: each task's shipped setting, rows ``expert``).
 
 Prints a table and one JSON line.
 """
@@ -43,6 +45,8 @@ def main() -> None:
                    help="the expert plans every episode for its own object (rows named expert+episode-plan)")
     p.add_argument("--ddp-gains", action="store_true",
                    help="the expert adds FT-CDDP's gains in the approach (rows named expert+ddp-gains)")
+    p.add_argument("--estimate-state", nargs="+", choices=["on", "off"], default=None,
+                   help="expert rows with the state estimator on and/or off (default: each task's setting)")
     p.add_argument("--seed", type=int, default=0, help="first episode seed (held-out checks: 100)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args()
@@ -52,14 +56,21 @@ def main() -> None:
         replan["episode_plan"] = True
     if a.ddp_gains:
         replan["ddp_gains"] = True
+    variants = [(name, None) for name in a.policies if name != "expert" or a.estimate_state is None]
+    if "expert" in a.policies and a.estimate_state is not None:
+        i = a.policies.index("expert")
+        variants[i:i] = [("expert", v == "on") for v in a.estimate_state]
     rows = []
     for env_id in a.envs:
         for preset in a.presets:
-            for name in a.policies:
+            for name, est in variants:
                 kw = replan if name == "expert" else {}
+                if est is not None:
+                    kw = {**kw, "estimate_state": est}
                 label = (name + ("+replan" if kw.get("replan") else "")
                          + ("+episode-plan" if kw.get("episode_plan") else "")
-                         + ("+ddp-gains" if kw.get("ddp_gains") else ""))
+                         + ("+ddp-gains" if kw.get("ddp_gains") else "")
+                         + ("" if est is None else "+estimator" if est else "+raw-obs"))
                 try:
                     s, _ = evaluate(env_id, lambda env, n=name, kw=kw: make_policy(n, env, **kw), a.episodes,
                                     seed=a.seed, randomization=preset, policy_name=label,
