@@ -179,11 +179,27 @@ class StateEstimator:
         self.act_high = np.asarray(act_range[1], float).reshape(3)
         sd = np.full(NZ, self.vel_sd)
         sd[_POS_Z] = self.pos_sd
-        self._R = np.diag(sd * sd)
+        self._r = sd * sd
+        self._R = np.diag(self._r)
+        self._R_vel3 = self.vel_sd**2 * np.eye(3)
+        self._I12 = np.eye(12)
         a = np.asarray(s.object_accel_sd)
         h = self.dt
         q = a**2 * h  # the spectral density that gives Var(Δv) = (a Δt)²
-        self._q_pp, self._q_pv, self._q_vv = q * h**3 / 3, q * h**2 / 2, q * h
+        self._Q_object = np.block([[np.diag(q * h**3 / 3), np.diag(q * h**2 / 2)],
+                                   [np.diag(q * h**2 / 2), np.diag(q * h)]])
+        self._Q_servo = {STANDING: np.diag(np.square(s.servo_velocity_sd_standing)),
+                         STRUCK: np.diag(np.square(s.servo_velocity_sd_moving))}
+        self._F_hold = np.eye(12)  # standing, and the strike's own step
+        self._F_hold[VR, VR] = 0.0
+        self._F_hold[VO, VO] = 0.0
+        self._F_struck = np.eye(12)
+        self._F_struck[VR, VR] = 0.0
+        self._F_struck[PO, VO] = h * np.eye(3)
+        self._H0 = np.zeros((NZ, 12))
+        self._H0[0:12, 0:12] = np.eye(12)
+        self._H0[14, 8], self._H0[14, 2] = 1.0, -1.0
+        self._H0[17, 11], self._H0[17, 5] = 1.0, -1.0
         self._gate_nis = float(chi2.ppf(s.model_gate, 3))
         self.gated = 0  # velocity priors widened by the model-failure gate (this episode)
         self._x: np.ndarray | None = None
@@ -291,17 +307,12 @@ class StateEstimator:
         strike = self.phase == STANDING and self._struck(z)
         if strike:
             self.phase = STRUCK
-        F = np.eye(12)
-        F[VR, VR] = 0.0
-        if self.phase == STRUCK and not strike:
-            F[PO, VO] = h * np.eye(3)
-        if self.phase == STANDING:
-            F[VO, VO] = 0.0
+        # F: identity on b and p_o, zero on v_r; v_o ← v_o (struck), 0 (standing); p_o += Δt v_o (struck)
+        F = self._F_struck if self.phase == STRUCK and not strike else self._F_hold
         x = F @ x
         P = F @ P @ F.T
         x[VR] = u + self.servo_ratio * e
-        sd = s.servo_velocity_sd_standing if self.phase == STANDING else s.servo_velocity_sd_moving
-        P[VR, VR] += np.diag(np.square(sd))
+        P[VR, VR] += self._Q_servo[self.phase]
         if strike:  # re-initialisation: a broad prior that the next measurements set
             x[VO] = 0.0
             P[VO, :] = 0.0
@@ -309,49 +320,43 @@ class StateEstimator:
             P[VO, VO] = np.diag(np.square(s.impact_velocity_sd))
             P[PO, PO] += np.diag(np.square(s.impact_position_sd))
         elif self.phase == STRUCK:
-            i = np.arange(3)
-            P[6 + i, 6 + i] += self._q_pp
-            P[6 + i, 9 + i] += self._q_pv
-            P[9 + i, 6 + i] += self._q_pv
-            P[9 + i, 9 + i] += self._q_vv
+            P[6:12, 6:12] += self._Q_object
         self._x, self._P = x, P
+
+    def _h(self, x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        c = self._c
+        prx, prz, g = float(c[0] + x[0]), float(c[1] + x[1]), float(c[2] + x[2])
+        vrx, vrz, w, pox, poz, go, vox, voz, wo = (float(v) for v in x[3:12])
+        C, S = math.cos(g), math.sin(g)
+        dx, dz = pox - prx, poz - prz
+        dvx, dvz = vox - vrx + w * dz, voz - vrz - w * dx
+        rx, rz = C * dx + S * dz, -S * dx + C * dz
+        rvx, rvz = C * dvx + S * dvz, -S * dvx + C * dvz
+        hz = np.array([prx, prz, g, vrx, vrz, w, pox, poz, go, vox, voz, wo,
+                       rx, rz, go - g, rvx, rvz, wo - w])
+        if not jacobian:
+            return hz, None
+        H = self._H0.copy()  # the constant entries: identities on the absolute blocks, ±1 on the angles
+        # relative pose: ∂/∂(dx, dz) is the rotation, ∂/∂γ_r the rotation's derivative; dx = x_o − x_r
+        H[12, 6], H[12, 7], H[13, 6], H[13, 7] = C, S, -S, C
+        H[12, 0], H[12, 1], H[13, 0], H[13, 1] = -C, -S, S, -C
+        H[12, 2], H[13, 2] = rz, -rx
+        # relative velocity: dv = v_o − v_r + ω_r × (p_o − p_r), rotated
+        H[15, 9], H[15, 10], H[16, 9], H[16, 10] = C, S, -S, C
+        H[15, 3], H[15, 4], H[16, 3], H[16, 4] = -C, -S, S, -C
+        H[15, 5], H[16, 5] = C * dz - S * dx, -S * dz - C * dx  # R · ∂dv/∂ω_r, ∂dv/∂ω_r = (dz, −dx)
+        # R · ∂dv/∂(dx, dz), ∂dv/∂(dx, dz) = [[0, ω_r], [−ω_r, 0]]
+        a, b, cc, d = -S * w, C * w, -C * w, -S * w
+        H[15, 6], H[15, 7], H[16, 6], H[16, 7] = a, b, cc, d
+        H[15, 0], H[15, 1], H[16, 0], H[16, 1] = -a, -b, -cc, -d
+        H[15, 2], H[16, 2] = rvz, -rvx
+        return hz, H
 
     def measure(self, x: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(h(x), H)``: the observation's entries 0–17 that the state ``x`` (default the estimate) predicts,
         and their Jacobian ``∂h/∂x`` (18 × 12)."""
-        x = self._require() if x is None else x
-        c = self._c
-        b, vr, po, vo = x[B], x[VR], x[PO], x[VO]
-        pr = c + b
-        g = pr[2]
-        C, S = math.cos(g), math.sin(g)
-        dx, dz = po[0] - pr[0], po[1] - pr[1]
-        w = vr[2]
-        dvx, dvz = vo[0] - vr[0] + w * dz, vo[1] - vr[1] - w * dx
-        rx, rz = C * dx + S * dz, -S * dx + C * dz
-        rvx, rvz = C * dvx + S * dvz, -S * dvx + C * dvz
-        hz = np.concatenate([pr, vr, po, vo, [rx, rz, po[2] - g, rvx, rvz, vo[2] - w]])
-        H = np.zeros((NZ, 12))
-        H[0:3, B] = np.eye(3)
-        H[3:6, VR] = np.eye(3)
-        H[6:9, PO] = np.eye(3)
-        H[9:12, VO] = np.eye(3)
-        # relative pose: ∂/∂(dx, dz) is the rotation, ∂/∂γ_r the rotation's derivative; dx = x_o − x_r
-        rot = np.array([[C, S], [-S, C]])
-        H[12:14, 6:8] = rot
-        H[12:14, 0:2] = -rot
-        H[12:14, 2] = (rz, -rx)
-        H[14, 8], H[14, 2] = 1.0, -1.0
-        # relative velocity: dv = v_o − v_r + ω_r × (p_o − p_r), rotated
-        H[15:17, 9:11] = rot
-        H[15:17, 3:5] = -rot
-        H[15:17, 5] = rot @ np.array([dz, -dx])  # ∂dv/∂ω_r
-        dv_dp = np.array([[0.0, w], [-w, 0.0]])  # ∂dv/∂(dx, dz)
-        H[15:17, 6:8] = rot @ dv_dp
-        H[15:17, 0:2] = -rot @ dv_dp
-        H[15:17, 2] = (rvz, -rvx)
-        H[17, 11], H[17, 5] = 1.0, -1.0
-        return hz, H
+        hz, H = self._h(self._require() if x is None else np.asarray(x, float), True)
+        return hz, H  # type: ignore[return-value]
 
     def _gate(self, z: np.ndarray) -> None:
         """Model failure: where a velocity's innovation ``y`` (palm; object once struck) has a normalised
@@ -361,7 +366,7 @@ class StateEstimator:
         blocks = ((VR, VR), (VO, slice(6, 12))) if self.phase == STRUCK else ((VR, VR),)
         for blk, widen in blocks:
             y = z[blk] - self._x[blk]  # the velocity entries of z and x have the same indices (3–5, 9–11)
-            S = self._P[blk, blk] + self.vel_sd**2 * np.eye(3)
+            S = self._P[blk, blk] + self._R_vel3
             nis = float(y @ np.linalg.solve(S, y))
             if nis > self._gate_nis:
                 d = np.ones(12)
@@ -372,15 +377,15 @@ class StateEstimator:
     def _update(self, z: np.ndarray) -> None:
         self._gate(z)
         x, P = self._x, self._P
-        hz, H = self.measure(x)
+        hz, H = self._h(x, True)
         y = z[:NZ] - hz
         y[_ANGLE_Z] = _wrap(y[_ANGLE_Z])
         PHt = P @ H.T
         Sm = H @ PHt + self._R
         K = np.linalg.solve(Sm, PHt.T).T
         self._x = x + K @ y
-        A = np.eye(12) - K @ H
-        self._P = A @ P @ A.T + K @ self._R @ K.T
+        A = self._I12 - K @ H
+        self._P = A @ P @ A.T + (K * self._r) @ K.T
 
     # ------------------------------------------------------------------ output
     def observation(self, obs: Any) -> np.ndarray:
@@ -388,7 +393,7 @@ class StateEstimator:
         the estimate's (angles wrapped to [−π, π) as the env's); flags, servo error, force, time and the
         finger's entries are the observation's."""
         z = self._check_obs(obs).copy()
-        hz, _ = self.measure()
+        hz, _ = self._h(self._require(), False)
         hz[_ANGLE_Z] = _wrap(hz[_ANGLE_Z])
         z[:NZ] = hz
         return z
