@@ -219,6 +219,10 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_speed": 0.054391551739898444, "landing_tol": 0.023054850346514204,
         "max_spin": 2.4255480417259148, "braking_decel": 185.29290913818772,
         "approach_speed": 0.509291904208896, "gap_on_table": True,
+        # the law on the state estimate (expert.estimation; notes 2026-12-22-state-estimation): held out
+        # (seeds 2000..2199, never used for a choice) `default` 200/200 against 189/200 on the raw
+        # observation, `hard` 178/200 against 133/200; no gain changed
+        "estimate_state": True,
     },
     # benchmarks/tune_expert.py --env dyngrasp/GraspHigh-v0 --episodes 100 --random 1 --local 250
     # --search-seed 9 --space approach_speed=0.15:1.25 --space max_tilt=0.8:3.0 --start <the previous
@@ -235,6 +239,10 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "strike_time_constant": 0.034680482503606426, "gap_gain": 13.822111903005306,
         "gap_speed": 0.19248552182085235, "landing_tol": 0.07476706361651955, "max_spin": 35.06437950338531,
         "braking_decel": 1011.8381219457787, "approach_speed": 0.2832734421814678,
+        # the law on the state estimate (expert.estimation; notes 2026-12-22-state-estimation): held out
+        # (seeds 2000..2199, never used for a choice) `hard` 64/200 against 36/200 on the raw observation,
+        # `default` 73/200 against 64/200 (within noise); no gain changed
+        "estimate_state": True,
     },
     # The planner's friction PLAN_FRICTION["grasp-exp"] (0.7; the task's own OCP is infeasible) and
     # gap_on_table, then benchmarks/tune_expert.py --env dyngrasp/GraspExp-v0 --episodes 100 --random 1
@@ -253,6 +261,10 @@ TUNED_GAINS: dict[str, dict[str, Any]] = {
         "gap_speed": 0.1645589790533945, "landing_tol": 0.04249246367784535,
         "max_spin": 4.756215704926909, "braking_decel": 295.6617725981914,
         "approach_speed": 0.34788990688720123, "gap_on_table": True,
+        # the law on the state estimate (expert.estimation; notes 2026-12-22-state-estimation): held out
+        # (seeds 2000..2199, never used for a choice) `hard` 190/200 against 166/200 on the raw observation,
+        # `default` 193/200 against 190/200 (within noise); no gain changed
+        "estimate_state": True,
     },
 }
 """Per-task overrides of :data:`DEFAULT_GAINS` found by ``benchmarks/tune_expert.py`` (full precision: the
