@@ -70,6 +70,7 @@ nav:
       - expert.solver: reference/expert_solver.md
       - expert.plan: reference/expert_plan.md
       - expert.ocp: reference/expert_ocp.md
+      - expert.estimation: reference/expert_estimation.md
       - training: reference/training.md
   - Notes:
       - notes/index.md
@@ -80,6 +81,7 @@ nav:
       - 2026-12-13 FT-CDDP, the AL loop: notes/2026-12-13-ftcddp-augmented-lagrangian.md
       - 2026-12-13 Expert, strike and landing: notes/2026-12-13-expert-strike-and-landing.md
       - 2026-12-14 Expert, gains: notes/2026-12-14-expert-tuning.md
+      - 2026-12-22 Expert, state estimation: notes/2026-12-22-state-estimation.md
       - 2026-12-14 Expert, planner in the loop: notes/2026-12-14-expert-replanning-and-feedback-gains.md
       - 2026-12-13 Residual RL, phase gate: notes/2026-12-13-residual-rl-phase-gate.md
       - 2026-12-14 Residual RL, exploration and drift: notes/2026-12-14-residual-rl-exploration-and-drift.md

@@ -192,3 +192,32 @@ def test_tracks_logged_expert_episodes_within_its_covariance(env_id, preset):
         dof = (3 if key == "standing" else 12) * len(v)
         assert chi2.ppf(0.0005, dof) < sum(v) < chi2.ppf(0.9995, dof), (key, sum(v) / len(v))
     assert est_sq < 0.5 * obs_sq
+
+
+def test_expert_estimator_follows_the_executed_command():
+    """The expert's estimator dead-reckons the servo reference from the command the env executed: with a
+    residual added to the expert's x action and reported through ``observe_applied_action`` its reference
+    stays on the env's (``data.act``) to within the observation noise's σ/√n (after 10 steps); not
+    reported, it drifts away."""
+    errors = {}
+    for observe in (True, False):
+        env = gym.make("dyngrasp/GraspLow-v0", randomization="default")
+        u = env.unwrapped
+        pol = ExpertPolicy(env, estimate_state=True)
+        obs, info = env.reset(seed=3)
+        pol.reset(obs, info)
+        rng = np.random.default_rng(0)
+        worst = 0.0
+        for k in range(60):
+            a = pol.act(obs, info)  # the estimator has taken obs: its reference is the env's now
+            if k >= 10:
+                worst = max(worst, abs(float(pol._estimator.reference[0] - u.data.act[0])))
+            a[0] = np.clip(a[0] + rng.normal(0.0, 0.01), -1.0, 1.0)  # on x: a drifting z hits the table
+            if observe:
+                pol.observe_applied_action(a)
+            obs, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        errors[observe] = worst
+        env.close()
+    assert errors[True] < 5e-4 and errors[False] > 5 * errors[True], errors
