@@ -278,19 +278,22 @@ def test_the_expert_refuses_an_applied_action_it_cannot_integrate() -> None:
         expert.observe_applied_action(np.zeros(4))
 
 
-def test_a_constant_residual_offset_drifts_the_grasp_expert_unless_it_observes_the_applied_action() -> None:
+@pytest.mark.parametrize(("estimate_state", "floor", "ceiling"), [(False, 16, 6), (True, 16, 20)])
+def test_a_constant_residual_offset_drifts_the_grasp_expert_unless_it_observes_the_applied_action(
+        estimate_state: bool, floor: int, ceiling: int) -> None:
     """GraspLow ``hard`` test seeds 0–39, a constant per-episode offset (sd 0.006 action units on the palm's
-    x, z and spin) in the collide and roll phases. Measured: the expert alone 34/40; with the offset,
-    dead-reckoning the executed action 22/40, integrating only its own commands 2/40 (on 100 seeds with
-    other offsets: 77, 69 and 5)."""
+    x, z and spin) in the collide and roll phases. Measured, raw observation: the expert alone 34/40; with
+    the offset, dead-reckoning the executed action 22/40, integrating only its own commands 2/40 (on 100
+    seeds with other offsets: 77, 69 and 5). With the state estimator (shipped on for GraspLow), whose palm
+    model integrates the same commands: 32/40 and 11/40 (its measurements pull part of the drift back)."""
     from expert.policy import ExpertPolicy
 
     env_id = "dyngrasp/GraspLow-v0"
     scores = {}
     for observe in (True, False):
         env = gym.make(env_id, randomization="hard")
-        wrapper = ResidualActionWrapper(env, ExpertPolicy(env), scale=1.0, phases=[1, 2],
-                                        include_base_action=False)
+        wrapper = ResidualActionWrapper(env, ExpertPolicy(env, estimate_state=estimate_state), scale=1.0,
+                                        phases=[1, 2], include_base_action=False)
         if not observe:
             wrapper._observe_applied = None
         rng = np.random.default_rng(0)
@@ -304,5 +307,5 @@ def test_a_constant_residual_offset_drifts_the_grasp_expert_unless_it_observes_t
                 done = te or tr
             wins += bool(info["is_success"])
         scores[observe] = wins
-    assert scores[True] >= 16 and scores[False] <= 6, scores
+    assert scores[True] >= floor and scores[False] <= ceiling, scores
     assert scores[True] - scores[False] >= 12, scores
