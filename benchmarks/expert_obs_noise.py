@@ -104,10 +104,16 @@ def run_row(env_id: str, randomization: str, row: str, sd_pos: float, sd_vel: fl
     """Successes and failure modes of the expert over ``episodes`` seeded episodes with ``row``'s noise."""
     block, phases = ROWS[row]
     env = ObservationNoise(gym.make(env_id, randomization=randomization), block, phases, sd_pos, sd_vel)
-    policy = ExpertPolicy(env, average_object_x=average)
+    return _score(env, ExpertPolicy(env, average_object_x=average), episodes, seed,
+                  f"{row} mean={average}", progress)
+
+
+def _score(env: gym.Env, policy: ExpertPolicy, episodes: int, seed: int, desc: str,
+           progress: bool) -> tuple[int, Counter]:
+    """Successes and failure modes of ``policy`` on seeds ``seed`` .. ``seed + episodes - 1``; closes ``env``.
+    """
     wins, failures = 0, Counter()
-    bar = tqdm(range(episodes), desc=f"{row} mean={average}", unit="ep", leave=False, disable=not progress)
-    for k in bar:
+    for k in tqdm(range(episodes), desc=desc, unit="ep", leave=False, disable=not progress):
         res = run_episode(env, policy, seed + k)
         wins += res.success
         if not res.success:
@@ -125,15 +131,8 @@ def run_sweep(env_id: str, randomization: str, sd_mm: list[float], episodes: int
         row: dict[str, Any] = {"sd_pos_mm": mm, "sd_vel_mm_s": 10.0 * mm}
         for key, est in (("raw", False), ("estimator", True)):
             env = gym.make(env_id, randomization=noise)
-            policy = ExpertPolicy(env, estimate_state=est)
-            wins, failures = 0, Counter()
-            bar = tqdm(range(episodes), desc=f"{mm:g} mm {key}", unit="ep", leave=False, disable=not progress)
-            for k in bar:
-                res = run_episode(env, policy, seed + k)
-                wins += res.success
-                if not res.success:
-                    failures[res.failure] += 1
-            env.close()
+            wins, failures = _score(env, ExpertPolicy(env, estimate_state=est), episodes, seed,
+                                    f"{mm:g} mm {key}", progress)
             row[key] = {"successes": wins, "ci95": list(wilson_interval(wins, episodes)),
                         "failures": dict(failures.most_common())}
         rows.append(row)
