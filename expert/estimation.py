@@ -152,8 +152,8 @@ class StateEstimator:
 
     Args:
         dt: the control period (s): the time between observations.
-        pos_sd, vel_sd: the observation noise sd on poses (m, rad) and velocities (m/s, rad/s); zero is
-            replaced by the settings' noise floor.
+        pos_sd: the observation noise sd on poses (m, rad); zero is replaced by the settings' noise floor.
+        vel_sd: the observation noise sd on velocities (m/s, rad/s); zero likewise.
         servo_ratio: ``k_p / k_v`` of the palm's x, z and hinge servos (1/s).
         act_range: ``(low, high)`` of the servo references (the position actuators' ``actrange``).
         settings: default :meth:`EstimatorSettings.load`.
