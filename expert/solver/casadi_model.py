@@ -173,10 +173,11 @@ class CasadiActionModel(ActionModel):
         return fun
 
     def _compiled_longer(self, kind: str, n: int) -> Fast | None:
-        """The compiled map of the shortest knot count above ``n`` this model has built, if ``n`` itself
-        is not compiled (a shrinking horizon would otherwise compile every knot count, or fall back to
-        casadi's virtual machine)."""
-        if self.jit is False or codegen.is_cached(self._mapped_fun(kind, n)):
+        """The compiled map of the shortest knot count above ``n`` this model has built: a shrinking
+        horizon would otherwise compile every knot count, or fall back to casadi's virtual machine. It is
+        taken without asking the disk cache for ``n`` itself, whose key serialises the mapped function
+        (≈ 10 ms, once per knot count: the whole of a warm re-solve's budget)."""
+        if self.jit is False:
             return None
         longer = sorted(m for m in self._compiled_n.get(kind, ()) if m > n)
         return self._maps[(kind, longer[0])] if longer else None
