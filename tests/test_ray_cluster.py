@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import ast
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -80,8 +82,11 @@ def cluster(tmp_path: Path) -> Iterator[tuple[str, subprocess.Popen]]:
     """``ray start --head`` and ``ray start --address=HEAD`` on this machine; the head's address."""
     port = _free_port()
     address = f"127.0.0.1:{port}"
+    # a short temp dir: Ray's sockets live below it and an AF_UNIX path may not exceed 107 bytes
+    # (tmp_path's /tmp/pytest-of-root/pytest-NN/<test name>/ leaves too little room)
+    temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")
     head = _start(["--head", f"--port={port}", "--include-dashboard=false",
-                   f"--ray-client-server-port={_free_port()}", f"--temp-dir={tmp_path / 'ray'}"],
+                   f"--ray-client-server-port={_free_port()}", f"--temp-dir={temp}"],
                   tmp_path / "head.log")
     worker = None
     try:
@@ -104,6 +109,7 @@ def cluster(tmp_path: Path) -> Iterator[tuple[str, subprocess.Popen]]:
         for proc in (worker, head):
             if proc is not None:
                 _stop(proc)
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 @pytest.mark.slow
