@@ -25,13 +25,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 from pathlib import Path
 
 from tqdm import tqdm
 
 from dyngrasp_env.tasks import TASKS, get_task
+from expert.cli_output import print_json
 from expert.ocp import TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
 from expert.plan import plan
 from expert.solver import FTCDDP, SolverOptions
@@ -171,20 +171,14 @@ def main() -> None:
             free.append(_row(task, ocp, a.repeats, options))
             if not a.no_fixed:
                 fixed.append(_row(task, _fixed(ocp, free[-1]["ipopt"]["durations"]), a.repeats, options))
-        doc = _finite(
-            {
-                "benchmark": "plan_tasks",
-                "repeats": a.repeats,
-                "free_durations": free,
-                "fixed_durations": fixed,
-            }
-        )
+        doc = {"benchmark": "plan_tasks", "repeats": a.repeats,
+               "free_durations": free, "fixed_durations": fixed}
     free, fixed = doc["free_durations"], doc["fixed_durations"]
     if a.md:
         (Path(a.md) / "plan_tasks.md").write_text(_summary(free))
         (Path(a.md) / "switching_times.md").write_text(_switching_times(free))
     if a.json:
-        print(json.dumps(doc, allow_nan=False))
+        print_json(doc)
         return
     print(_table("Free durations (the Table I OCPs)", free))
     if fixed:
@@ -197,18 +191,8 @@ def main() -> None:
         f"\nfree durations: all converged {all(r['ftcddp']['status'] == 'converged' for r in free)}, "
         f"max iterations {its}, worst time ratio FT-CDDP/IPOPT {worst:.2f} (SX), {worst_mx:.2f} (MX)"
     )
-    print(json.dumps(doc, allow_nan=False))
+    print_json(doc)
 
-
-def _finite(obj):
-    """NaN/inf → null, so strict JSON readers accept the line."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 if __name__ == "__main__":

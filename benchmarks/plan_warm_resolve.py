@@ -25,14 +25,13 @@ the same run. Times are the solvers' own (``solve_time_s``), compiled code and n
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 
 import numpy as np
 from tqdm import tqdm
 
 from dyngrasp_env.tasks import TASKS, get_task
+from expert.cli_output import print_json
 from expert.model.dynamics import NQ
 from expert.ocp import build_ocp, initial_guess, to_solver_problem
 from expert.solver import FTCDDP, SolverOptions, SolverStatus, transcribe_ipopt
@@ -237,9 +236,8 @@ def main() -> None:
                 "ipopt": _ipopt_summary(ipopt),
             }
         )
-    doc = _finite(doc)
     if a.json:
-        print(json.dumps(doc, allow_nan=False))
+        print_json(doc)
         return
     print("### Warm re-solves from perturbed states (FT-CDDP to convergence)\n")
     print(
@@ -273,18 +271,8 @@ def main() -> None:
                 f"| {r['median_feasibility']:.1e} | {r['p99_feasibility']:.1e} "
                 f"| {r['median_stationarity']:.1e} |"
             )
-    print(json.dumps(doc, allow_nan=False))
+    print_json(doc)
 
-
-def _finite(obj):
-    """NaN/inf → null, so strict JSON readers accept the document."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 if __name__ == "__main__":

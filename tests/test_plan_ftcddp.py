@@ -15,6 +15,19 @@ from expert.solver.result import SolverResult, SolverStatus
 FEASIBLE = ("catch-low", "catch-high", "grasp-low", "grasp-high", "catch-exp")
 
 
+@pytest.fixture(scope="module")
+def catch_high():
+    """catch-high's problem, a solver with default options and its cold solution, shared by the warm tests
+    (none of them changes either: ``remaining``/``tail`` return new problems and results)."""
+    ocp = build_ocp("catch-high")
+    X, U, T = initial_guess(ocp)
+    prob = to_solver_problem(ocp, durations=T, jit="auto")
+    solver = FTCDDP()
+    res = solver.solve(prob, init=(X, U))
+    assert res.converged
+    return prob, solver, res
+
+
 def test_grasp_exp_is_infeasible_for_ftcddp_with_the_impact_named():
     r = plan("grasp-exp")  # default solver: FT-CDDP
     assert r.status == "infeasible"
@@ -126,15 +139,10 @@ def test_ftcddp_started_at_ipopts_optimum_certifies_it():
     assert abs(r.cost - ri.cost) <= 1e-5 * abs(ri.cost)
 
 
-def test_warm_shrinking_horizon_resolve_at_the_optimum_returns_it():
+def test_warm_shrinking_horizon_resolve_at_the_optimum_returns_it(catch_high):
     """The remaining horizon 30 ms into the approach, solved once; re-solved from its own solution it is
     certified again within two iterations and does not move."""
-    ocp = build_ocp("catch-high")
-    X, U, T = initial_guess(ocp)
-    prob = to_solver_problem(ocp, durations=T, jit="auto")
-    solver = FTCDDP()
-    res = solver.solve(prob, init=(X, U))
-    assert res.converged
+    prob, solver, res = catch_high
     t = 0.03
     sub = prob.remaining(t, res.remaining(t).xs[0][0])
     first = solver.solve(sub, init=res.remaining(t))
@@ -146,16 +154,11 @@ def test_warm_shrinking_horizon_resolve_at_the_optimum_returns_it():
     np.testing.assert_allclose(again.durations, first.durations, rtol=0, atol=1e-6)
 
 
-def test_shrinking_horizon_enters_the_next_phase_after_its_reset():
+def test_shrinking_horizon_enters_the_next_phase_after_its_reset(catch_high):
     """10 ms into the rolling phase (the approach and its impact behind): the warm start keeps the later
     phases' plan and the re-solve from the planned state converges near it (not in one iteration: with
     ``dt = T / N`` the remaining duration's optimality condition is not the tail of the full plan's)."""
-    ocp = build_ocp("catch-high")
-    X, U, T = initial_guess(ocp)
-    prob = to_solver_problem(ocp, durations=T, jit="auto")
-    solver = FTCDDP()
-    res = solver.solve(prob, init=(X, U))
-    assert res.converged
+    prob, solver, res = catch_high
     init = res.remaining(0.01, phase=1)
     assert len(init.us) == len(init.durations) == 2
     np.testing.assert_allclose(init.durations, [res.durations[1] - 0.01, res.durations[2]])
@@ -167,16 +170,11 @@ def test_shrinking_horizon_enters_the_next_phase_after_its_reset():
     assert abs(r.durations[1] - res.durations[2]) <= 5e-3
 
 
-def test_the_plans_tails_are_re_certified_at_once():
+def test_the_plans_tails_are_re_certified_at_once(catch_high):
     """On the plan's own grid with its durations committed (``Problem.tail``), what is left of a Table I
     plan anywhere in any phase is already optimal: one iteration (the free-duration shrinking horizon of
     :meth:`Problem.remaining` is not, see the solver notes)."""
-    ocp = build_ocp("catch-high")
-    X, U, T = initial_guess(ocp)
-    prob = to_solver_problem(ocp, durations=T, jit="auto")
-    solver = FTCDDP()
-    res = solver.solve(prob, init=(X, U))
-    assert res.converged
+    prob, solver, res = catch_high
     for phase, knots in ((0, 3), (0, 15), (1, 0), (1, 10), (2, 5), (2, 20)):
         init = res.tail(phase, knots)
         r = solver.solve(prob.tail(phase, knots, init.xs[0][0], res.durations), init=init)
