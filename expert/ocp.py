@@ -38,6 +38,7 @@ from .model import constraints as cs
 from .model import spatial as sp
 from .model.dynamics import NQ, NX, TwoBody, initial_state
 from .model.impact import impact_map
+from .model.strike import StrikeMap, load_strike_map
 from .solver import CasadiActionModel, Phase, Problem, ResetMap
 
 ROBOT_LIMITS = {"force": 60.0, "torque": 6.0, "palm_spin": 18.0}
@@ -50,13 +51,54 @@ OBJECT_WRENCH_BOX = {"force": 100.0, "torque": 10.0}
 CONTACT_FORCE_BOX = 100.0
 """Loose box on contact-force controls; the real bounds are Eq. 8's inequalities."""
 
-KNOTS = {"approach": 20, "roll": 20, "catch": 25, "grasp": 25}
+KNOTS = {"approach": 20, "coast": 5, "collide": 6, "roll": 20, "flight": 20, "catch": 25, "grasp": 25}
 DURATION_BOUNDS = {
     "approach": (0.05, 0.40),
+    "coast": (0.015, 0.015),
+    "collide": (0.018, 0.018),
     "roll": (0.04, 0.30),
+    "flight": (0.02, 0.30),
     "catch": (0.10, 0.60),
     "grasp": (0.10, 0.60),
 }
+
+
+CONTACT_MODELS = ("pinned", "flight")
+
+
+@dataclass(frozen=True)
+class Margins:
+    """What keeps an optimum off the edge of the model: table clearances (m), the palm's gap to the flying
+    object's face, the landing funnel and the rolling contact's force floor and friction margin.
+
+    The servos track to 1–3 mm, and a plan with zero margin scrapes the table in simulation: before the
+    first contact the palm's leading corner keeps ``palm_before_contact`` (the skimming height), after
+    it ``palm_after_contact``; the rear corner always ``palm_rear``; the flying object ``object``."""
+
+    palm_before_contact: float = 0.0
+    palm_after_contact: float = 0.0
+    palm_rear: float = cs.PALM_REAR_CLEARANCE
+    object: float = 0.0
+    face_gap: float = 0.0
+    """Flight: the gap the palm's edge keeps from the struck face between strike and landing
+    (:func:`~.model.constraints.palm_edge_outside_face`)."""
+    landing_spin: float = 0.5
+    landing_slope: float = 10.0
+    landing_curvature: float = 20.0
+    """Flight: the landing funnel ``|φ̇| ≤ landing_spin + landing_slope · φ + landing_curvature · φ²``
+    (:func:`~.model.constraints.landing_funnel`): ≤ 1 rad/s where the env starts to call it a landing
+    (φ < 0.05), loose (≈ 30 rad/s) a radian before."""
+    touchdown_angle: float = 0.15
+    """Flight model: the relative angle φ the flight keeps above (rad), so the last of the face's way onto
+    the palm is a pinned roll, not a fall."""
+    touchdown_speed: float = 0.02
+    touchdown_rate: float = 20.0
+    """Flight model: the touchdown funnel, closing speed ≤ ``touchdown_speed + touchdown_rate · d`` (m/s, 1/s;
+    :func:`~.model.constraints.touchdown_funnel`)."""
+    roll_normal_force: float = cs.NORMAL_FORCE_MIN
+    """Flight model: the rolling contact's normal-force floor ``f^L`` of Eq. 8 (N)."""
+    friction_margin: float = 1.0
+    """Flight model: the rolling contact's cone ``|f_t| ≤ friction_margin · μ f_n``."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +113,11 @@ class Weights:
     qf_angle: float = 100.0
     qf_velocity: float = 1.0
     qf_angular_velocity: float = 0.1
+    qf_impact_velocity: float = 10.0
+    """Flight model: Table I's palm velocity at impact, soft (``ż_r`` and ``|ẋ_r|`` are free there)."""
+    q_post_impact_spin: float = 1.0
+    """Flight model: Table I's post-impact object spin ``ẋ̄^[2]``, soft (running cost over the flight,
+    where the free object's spin is the post-impact one)."""
 
 
 @dataclass
@@ -111,7 +158,15 @@ class TaskOCP:
     resets: list[tuple[ca.SX, ca.SX, str] | None]
     weights: Weights
     impact_speed: float | None = None
-    """``|ẋ_r|`` the approach's terminal equality imposes at impact (Table I's, or the override)."""
+    """``|ẋ_r|`` the approach's terminal equality imposes at impact (Table I's, or the override); the
+    flight model's soft target."""
+    contact_model: str = "pinned"
+    """``"pinned"``: the paper's rolling about the palm's edge (Case II); ``"flight"``: the separated case,
+    the struck object flies until the landing guard (:func:`build_ocp`)."""
+    restitution: float = 0.0
+    """The impact map's normal restitution ``e``."""
+    strike_map: StrikeMap | None = None
+    """The flight model's measured strike (:mod:`expert.model.strike`)."""
 
 
 def _stack(blocks):
@@ -141,8 +196,25 @@ def build_ocp(
     weights: Weights | None = None,
     knots: dict | None = None,
     impact_speed: float | None = None,
+    contact_model: str = "pinned",
+    restitution: float = 0.0,
+    clearance: Margins | None = None,
+    impact_offset: np.ndarray | None = None,
+    strike_map: StrikeMap | None = None,
 ) -> TaskOCP:
-    """The OCP of Eq. 9 for one Table I column. ``impact_speed`` overrides Table I's ``|ẋ_r|`` at impact."""
+    """The OCP of Eq. 9 for one Table I column. ``impact_speed`` overrides Table I's ``|ẋ_r|`` at impact.
+
+    ``contact_model="pinned"``: approach, impact, rolling about the palm's edge (Case II), catch/grasp.
+    ``"flight"``: the separated case of Sec. IV-A, approach, impact (restitution ``e``), flight (the object
+    ballistic, the palm free and outside its face), landing guard (:func:`~.model.constraints.landing_match`),
+    catch/grasp; Table I's impact velocity and post-impact spin are soft there, so the strike's speed and
+    lift can meet them as far as the flight allows. ``clearance``: table margins (:class:`Margins`).
+    """
+    if contact_model not in CONTACT_MODELS:
+        raise ValueError(f"unknown contact_model {contact_model!r}; valid: {', '.join(CONTACT_MODELS)}")
+    if not (math.isfinite(restitution) and 0.0 <= restitution <= 1.0):
+        raise ValueError(f"restitution must be in [0, 1], got {restitution!r}")
+    clr = clearance or Margins()
     task = get_task(task) if isinstance(task, str) else task
     W = weights or Weights()
     kn = {**KNOTS, **(knots or {})}
@@ -154,8 +226,15 @@ def build_ocp(
 
     phases: list[PhaseOCP] = []
     final = task.strategy  # "catch" | "grasp"
-    for pname in ("approach", "roll", final):
-        case = {"approach": "I", "roll": "II", "catch": "III", "grasp": "III"}[pname]
+    if contact_model == "pinned":
+        smap, names_ = None, ("approach", "roll", final)
+    else:
+        smap = strike_map or load_strike_map(task.name)
+        names_ = ("approach", "coast", "collide", "flight", "roll", final)
+        body = TwoBody.from_task(task, object_name, strike_height=smap.strike_height)
+    cases = {"approach": "I", "coast": "I", "collide": "F", "roll": "II", "flight": "F", "catch": "III", "grasp": "III"}
+    for pname in names_:
+        case = cases[pname]
         x = ca.SX.sym("x", NX)
         dt = ca.SX.sym("dt")
         q, v = x[:NQ], x[NQ:]
@@ -163,9 +242,24 @@ def build_ocp(
         lb, ub, names = _palm_bounds()
         ucost = W.r_torque * f_r[0] ** 2 + W.r_force * (f_r[1] ** 2 + f_r[2] ** 2)
         eq_blocks, ineq_blocks, te_blocks = [], [], []
-        if case == "I":
+        if case in ("I", "F"):
             u = f_r
-            x_next = body.step("I", x, f_r, None, dt)
+            x_next = body.step(case, x, f_r, None, dt)
+            if pname in ("coast", "collide"):
+                eq_blocks.append(("strike_hold", (x_next[NQ : NQ + 3] - v[:3]) / dt))
+            if pname == "coast":
+                vn, qn_ = x_next[NQ:], x_next[:NQ]
+                box = [(-vn[0], smap.ranges["speed"]), (vn[1], smap.ranges["lift"]), (qn_[2], smap.ranges["tilt"])]
+                ineq_blocks.append(("strike_in_measured_range", ca.vertcat(*[e for y, (lo, hi) in box for e in (lo - y, y - hi)])))
+            if pname == "flight":
+                qn = x_next[:NQ]
+                ineq_blocks.append(("object_above_table", cs.object_above_table(body, qn, clr.object)))
+                ineq_blocks.append(("palm_edge_outside_face", cs.palm_edge_outside_face(body, qn, clr.face_gap)))
+                ineq_blocks.append(("flight_angle_bounds", cs.roll_angle_bounds(qn, lower=clr.touchdown_angle)))
+                ineq_blocks.append(("touchdown_funnel", cs.touchdown_funnel(
+                    body, qn, x_next[NQ:], clr.touchdown_speed, clr.touchdown_rate)))
+                ineq_blocks.append(("landing_funnel", cs.landing_funnel(
+                    qn, x_next[NQ:], clr.landing_spin, clr.landing_slope, clr.landing_curvature)))
         else:
             f_o = ca.SX.sym("f_o", 3)
             olb, oub, onames = _object_bounds()
@@ -202,35 +296,58 @@ def build_ocp(
                         ),
                     )
                 )
+                robust = smap is not None and pname == "roll"
+                mu_c = mu * (clr.friction_margin if robust else 1.0)
+                f_lo = clr.roll_normal_force if robust else cs.NORMAL_FORCE_MIN
                 for (cname, _), fc in zip(contacts, fcs, strict=True):
-                    ineq_blocks.append((f"friction_cone_eq8_{cname}", cs.friction_cone(fc, mu)))
+                    ineq_blocks.append((f"friction_cone_eq8_{cname}", cs.friction_cone(fc, mu_c, f_lo)))
             ineq_blocks.append(("object_above_table", cs.object_above_table(body, qn)))
             if pname == "roll":
                 ineq_blocks.append(("roll_angle_bounds", cs.roll_angle_bounds(qn)))
+                if smap is not None:
+                    ineq_blocks.append(("landing_funnel", cs.landing_funnel(
+                        qn, x_next[NQ:], clr.landing_spin, clr.landing_slope, clr.landing_curvature)))
         qn = x_next[:NQ]
-        ineq_blocks.insert(0, ("palm_above_table", cs.palm_above_table(body, qn)))
+        front = clr.palm_before_contact if pname == "approach" else clr.palm_after_contact
+        ineq_blocks.insert(
+            0, ("palm_above_table", cs.palm_above_table(body, qn, max(clr.palm_rear, front), front))
+        )
         w_max = ROBOT_LIMITS["palm_spin"]
         ineq_blocks.append(("palm_spin_limit", ca.vertcat(x_next[NQ + 2] - w_max, -x_next[NQ + 2] - w_max)))
 
         # ---- costs (Eq. 9): running x̃ᵀQx̃ + uᵀRu (integral: × Δt), terminal x̃ᵀQ_f x̃
-        stage = {"approach": 0, "roll": 2, "catch": 3, "grasp": 3}[pname]
+        stage = {"approach": 0, "coast": 0, "collide": 1, "flight": 2, "roll": 2, "catch": 3, "grasp": 3}[pname]
         pose, vel = bc[stage]
         xbar = [q[0], q[1], q[2], q[5]]
         vbar = [v[0], v[1], v[2], v[5]]
         running = dt * (
             ucost + _soft([(q[2], pose[2], W.q_angle), (q[5], pose[3], W.q_angle if case != "I" else 0)])
         )
-        if pname == "approach":
+        if case == "F":
+            running = dt * (ucost + _soft([(v[5], bc[1][1][3], W.q_post_impact_spin)]))
+        if pname == "approach" and contact_model == "pinned":
             cr = body.palm_point(q, body.palm_contact_local)
             te_blocks.append(
                 ("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height))
             )
             te_blocks.append(("impact_velocity", ca.vertcat(v[0] + v_imp, v[1], v[2])))
             term = _soft([(q[2], pose[2], W.qf_angle)])
-        elif pname == "roll":
-            te_blocks.append(("landing_attitude", ca.vertcat(q[5] - q[2])))
-            te_blocks.append(("landing_relative_spin", ca.vertcat(v[5] - v[2])))
-            term = _soft(
+        elif pname == "approach":
+            term = _soft([(q[2], pose[2], W.qf_angle)])
+        elif pname == "coast":
+            cr = body.palm_point(q, body.palm_contact_local)
+            te_blocks.append(
+                ("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height))
+            )
+            te_blocks.append(("impact_palm_spin", ca.vertcat(v[2])))
+            term = _soft([(q[2], pose[2], W.qf_angle), (v[0], -v_imp, W.qf_impact_velocity)])
+        elif pname in ("roll", "flight"):
+            if pname == "roll":
+                te_blocks.append(("landing_attitude", ca.vertcat(q[5] - q[2])))
+                te_blocks.append(("landing_relative_spin", ca.vertcat(v[5] - v[2])))
+            else:
+                te_blocks.append(("touchdown_guard", cs.touchdown_match(body, q, v)))
+            term = ca.SX(0) if pname == "flight" else _soft(
                 [
                     (q[2], pose[2], W.qf_angle),
                     (v[0], vel[0], W.qf_velocity),
@@ -238,6 +355,8 @@ def build_ocp(
                     (v[2], vel[2], W.qf_angular_velocity),
                 ]
             )
+        elif pname == "collide":
+            term = ca.SX(0)
         else:
             te_blocks.append(("at_rest", ca.vertcat(v[0], v[1], v[2])))
             term = _soft([(q[2], pose[2], W.qf_angle)])
@@ -247,8 +366,10 @@ def build_ocp(
         te, te_names = _stack(te_blocks)
         tmin, tmax = DURATION_BOUNDS[pname]
         dur = task.paper_switching_times[stage] - (task.paper_switching_times[stage - 1] if stage else 0.0)
-        if pname != "approach":
-            dur = task.paper_switching_times[stage] - task.paper_switching_times[stage - 1]
+        if smap is not None and pname in ("coast", "collide"):
+            tmin = tmax = dur = smap.coast if pname == "coast" else smap.hold
+        elif smap is not None and pname == "approach":
+            dur -= smap.coast
         phases.append(
             PhaseOCP(
                 pname,
@@ -276,8 +397,16 @@ def build_ocp(
         )
 
     xi = ca.SX.sym("x", NX)
-    resets = [None, (xi, impact_map(body, xi), "impact"), None]
-    return TaskOCP(task, body, x0, phases, resets, W, float(v_imp))
+    x_plus = impact_map(body, xi, restitution) if smap is None else smap.reset_map(body, xi, kn["collide"])
+    if impact_offset is not None:
+        off = np.asarray(impact_offset, float).reshape(NX)
+        if not np.all(np.isfinite(off)):
+            raise ValueError(f"impact_offset must be {NX} finite numbers, got {impact_offset!r}")
+        x_plus = x_plus + ca.DM(off)
+    k_imp = 1 if smap is None else 2  # the impact enters the phase after the approach (and the coast)
+    resets: list = [None] * len(phases)
+    resets[k_imp] = (xi, x_plus, "impact")
+    return TaskOCP(task, body, x0, phases, resets, W, float(v_imp), contact_model, float(restitution), smap)
 
 
 # --------------------------------------------------------------------------- initial guess
@@ -300,18 +429,30 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
         s = np.linspace(0.0, 1.0, N + 1)
         Q = np.zeros((N + 1, NQ))
         if ph.name == "approach":
-            g1 = float(np.clip(bc[0][0][2], 0.0, 0.9))
+            v, lift, g1 = task.impact_speed, 0.0, float(np.clip(bc[0][0][2], 0.0, 0.9))
             xr1, zr1 = body.impact_palm_pose(g1)
-            v = task.impact_speed
+            if ocp.contact_model == "flight":  # the approach ends where the coast into the strike begins
+                coast = ocp.phases[1]
+                v = float(np.clip(v, *_range(ocp, "speed")))
+                lift = float(np.mean(_range(ocp, "lift")))
+                g1 = float(np.clip(bc[0][0][2], *_range(ocp, "tilt")))
+                xr1, zr1 = body.impact_palm_pose(g1)
+                xr1, zr1 = xr1 + v * coast.duration, zr1 - lift * coast.duration
             # x(s) reaches the impact point with speed v: quadratic in s
             xs0 = x[0]
             d = xr1 - xs0
             a2 = -v * T - d  # x = xs0 + b s + a2 s^2 with x(1) = xr1, dx/ds(1) = -v T
             b = d - a2
             Q[:, 0] = xs0 + b * s + a2 * s * s
-            Q[:, 1] = x[1] + (zr1 - x[1]) * _smooth(s)
+            dz = zr1 - x[1]  # cubic in s from rest to the lift speed
+            Q[:, 1] = x[1] + (3 * dz - lift * T) * s * s + (lift * T - 2 * dz) * s**3
             Q[:, 2] = x[2] + (g1 - x[2]) * _smooth(s)
             Q[:, 3:6] = x[3:6]
+        elif ph.name == "coast":
+            Q = np.hstack([x[:3] + np.outer(s * T, x[NQ : NQ + 3]), np.tile(x[3:6], (N + 1, 1))])
+        elif ph.name in ("collide", "flight"):
+            Q, V, T = _flight_guess(body, ph, x, T, hold=ph.name == "collide")
+            dt = T / N
         else:
             pose, vel = bc[2] if ph.name == "roll" else bc[3]
             gr0 = x[2]
@@ -345,10 +486,11 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
                 gx = np.cos(Q[n, 5]) * lx - np.sin(Q[n, 5]) * lz
                 gz = np.sin(Q[n, 5]) * lx + np.cos(Q[n, 5]) * lz
                 Q[n, 3], Q[n, 4] = co[0] - gx, co[1] - gz
-        Q[0] = x[:NQ]
-        V = np.zeros((N + 1, NQ))
-        V[0] = x[NQ:]
-        V[1:] = np.diff(Q, axis=0) / dt
+        if ph.name not in ("collide", "flight"):
+            Q[0] = x[:NQ]
+            V = np.zeros((N + 1, NQ))
+            V[0] = x[NQ:]
+            V[1:] = np.diff(Q, axis=0) / dt
         X = np.hstack([Q, V])
         U = np.zeros((N, ph.nu))
         for n in range(N):
@@ -362,6 +504,58 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
     return Xs, Us, Ts
 
 
+TOUCHDOWN_ANGLE_GUESS = 0.3
+"""Relative angle φ (rad) at which the guess's flight puts the struck point on the palm's edge."""
+
+
+def _range(ocp: TaskOCP, name: str) -> tuple[float, float]:
+    lo, hi = ocp.strike_map.ranges[name]
+    return lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)
+
+
+def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bool = False):
+    """The object ballistic from the post-impact state ``x`` (the discrete dynamics, exactly); the palm on a
+    cubic from its post-impact pose and velocity to the touchdown guard's (its edge on the struck point,
+    moving with it, :data:`TOUCHDOWN_ANGLE_GUESS` below the face) at ``T``; ``hold``: the palm keeps its
+    velocity (the strike)."""
+    N = ph.n_knots
+
+    def ballistic(t_end):
+        h = t_end / N
+        q, v = x[:NQ].copy(), x[NQ:].copy()
+        Qo, Vo = [q[3:6].copy()], [v[3:6].copy()]
+        for _ in range(N):
+            v[4] -= 9.81 * h
+            q[3:6] += h * v[3:6]
+            Qo.append(q[3:6].copy())
+            Vo.append(v[3:6].copy())
+        return np.array(Qo), np.array(Vo)
+
+    Qo, Vo = ballistic(T)
+    if hold:
+        h = T / N
+        V = np.tile(x[NQ:], (N + 1, 1))
+        V[:, 3:] = Vo
+        Qr = x[:3] + np.arange(N + 1)[:, None] * h * x[NQ : NQ + 3]
+        return np.hstack([Qr, Qo]), V, T
+    g, w = Qo[-1, 2] - TOUCHDOWN_ANGLE_GUESS, Vo[-1, 2]
+    ox, oz = sp.rotate(g, body.palm_contact_local)
+    co = body.object_point(np.r_[0, 0, 0, Qo[-1]], body.object_contact_local)
+    vco = body.object_point_velocity(np.r_[0, 0, 0, Qo[-1]], np.r_[0, 0, 0, Vo[-1]], body.object_contact_local)
+    p1 = np.array([co[0] - ox, co[1] - oz, g])
+    v1 = np.array([vco[0] + w * oz, vco[1] - w * ox, w])
+    p0, v0 = x[:3], x[NQ : NQ + 3]
+    s = np.linspace(0.0, 1.0, N + 1)[:, None]
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    Qr = h00 * p0 + h10 * T * v0 + h01 * p1 + h11 * T * v1
+    Q = np.hstack([Qr, Qo])
+    V = np.zeros((N + 1, NQ))
+    V[0] = x[NQ:]
+    V[1:, :3] = np.diff(Qr, axis=0) / (T / N)
+    V[:, 3:] = Vo
+    return Q, V, T
+
+
 def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):
     """Controls that produce ``qdd`` through Eq. 18–19 (object wrench split on the contacts by least
     squares)."""
@@ -371,7 +565,7 @@ def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):
 
     a_r = a_hat((q[0], q[1]), (v[0], v[1]), v[2], qdd[:2], qdd[2])
     I_r, p_r = body.spatial_inertia_r(q), body.bias_r(q, v)
-    if ph.case == "I":
+    if ph.case in ("I", "F"):
         F_r = I_r @ a_r + p_r
         F_o = np.zeros(3)
     else:
@@ -379,7 +573,7 @@ def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):
         F_o = body.spatial_inertia_o(q) @ a_o + body.bias_o(q, v)
         F_r = I_r @ a_r + p_r + F_o
     f_r = np.array([F_r[0] - sp.cross2((q[0], q[1]), (F_r[1], F_r[2])), F_r[1], F_r[2]])
-    if ph.case == "I":
+    if ph.case in ("I", "F"):
         return f_r
     f_o = np.array([F_o[0] - sp.cross2((q[3], q[4]), (F_o[1], F_o[2])), F_o[1], F_o[2]])
     out = [f_r, f_o]

@@ -12,7 +12,8 @@ from dyngrasp_env.tasks import TaskSpec, get_task
 
 from .model.dynamics import NQ, TwoBody
 from .model.impact import impulse
-from .ocp import TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
+from .model.strike import StrikeMap
+from .ocp import Margins, TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
 from .solver import FTCDDP, SolverOptions, SolverResult, SolverStatus
 
 FEAS_TOL = 1e-6
@@ -141,6 +142,11 @@ def plan(
     ocp: TaskOCP | None = None,
     jit: bool | str = "auto",
     options: SolverOptions | None = None,
+    contact_model: str = "pinned",
+    restitution: float = 0.0,
+    clearance: Margins | None = None,
+    impact_offset: np.ndarray | None = None,
+    strike_map: StrikeMap | None = None,
 ) -> PlanResult:
     """Solve one task with FT-CDDP (``solver="ftcddp"``, cold from :func:`~expert.ocp.initial_guess`) or
     the IPOPT transcription (``"ipopt"``, from the same guess).
@@ -155,9 +161,13 @@ def plan(
         raise ValueError(f"plan: max_iterations must be a positive integer, got {max_iterations!r}")
     if impact_speed is not None and not (np.isfinite(impact_speed) and impact_speed > 0):
         raise ValueError(f"plan: impact_speed must be a finite speed > 0 (m/s), got {impact_speed!r}")
-    ocp = ocp or build_ocp(task, object_name=object_name, impact_speed=impact_speed)
+    ocp = ocp or build_ocp(
+        task, object_name=object_name, impact_speed=impact_speed, contact_model=contact_model,
+        restitution=restitution, clearance=clearance, impact_offset=impact_offset, strike_map=strike_map,
+    )
+    pinned = ocp.contact_model == "pinned"
     Xs, Us, Ts = initial_guess(ocp)
-    if solver == "ftcddp":
+    if solver == "ftcddp" and pinned:
         need = required_sticking_friction(ocp)
         if need > ocp.body.obj.friction:
             # decided by the task data before any iteration: no trajectory can start the rolling phase
@@ -182,12 +192,14 @@ def plan(
     else:
         raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")
     report = constraint_report(ocp, xs, us, T)
-    eqv = max(v for n, v in report if "above" not in n and "cone" not in n and "bounds" not in n)
-    inv = max([v for n, v in report if "above" in n or "cone" in n or "bounds" in n] or [0.0])
+    ineq = {f"{ph.name}: {nm}" for ph in ocp.phases for nm, _ in ph.ineq_names}
+    ineq |= {f"{ph.name}: control bounds" for ph in ocp.phases}
+    eqv = max(v for n, v in report if n not in ineq)
+    inv = max([v for n, v in report if n in ineq] or [0.0])
     worst = max(report, key=lambda nv: nv[1])
     feasible = max(eqv, inv) <= FEAS_TOL
-    (rx, rz), _, stick = impulse(ocp.body, np.asarray(xs[0][-1], float))
-    if not stick and (ok or solver_infeasible or solver == "ipopt"):
+    (rx, rz), _, stick = impulse(ocp.body, np.asarray(xs[0][-1], float), ocp.restitution) if pinned else ((0, 0), 0, 1)
+    if pinned and not stick and (ok or solver_infeasible or solver == "ipopt"):
         # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the
         # rolling phase (Eq. 5) cannot start from it, whatever the solver reports.
         n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])
@@ -208,11 +220,12 @@ def plan(
         status, violated = "not_converged", f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
     cum = np.cumsum(T)
     extras = {}
+    k_imp = next(i for i, r in enumerate(ocp.resets) if r is not None)
     if r is not None:
         extras["stationarity"] = float(r.stationarity)  # the KKT residual the solver certified
     if status == "converged":
-        extras["post_impact_object_spin"] = round(float(xs[1][0, 11]), 4)
-        extras["landing_spin"] = round(float(xs[1][-1, 11]), 4)
+        extras["post_impact_object_spin"] = round(float(xs[k_imp][-1 if k_imp > 1 else 0, 11]), 4)
+        extras["landing_spin"] = round(float(xs[-2][-1, 11]), 4)
     return PlanResult(
         task.name,
         solver,
@@ -220,7 +233,7 @@ def plan(
         int(it),
         float(cost),
         [float(t) for t in T],
-        [float(cum[0]), float(cum[0]), float(cum[1]), float(cum[2])],
+        _switching_times(ocp, cum),
         float(eqv),
         float(inv),
         float(st),
@@ -235,6 +248,14 @@ def plan(
         xs_any=xs,
         us_any=us,
     )
+
+
+def _switching_times(ocp: TaskOCP, cum) -> list[float]:
+    """Table I's four switching times ``t_f`` from the phases' cumulative durations: the pinned model's
+    colliding phase takes no time; the flight model's approach is its ``approach`` and ``coast``, its
+    rolling phase its ``flight`` and ``roll``."""
+    c = [float(t) for t in cum]
+    return [c[0], c[0], c[1], c[2]] if len(c) == 3 else [c[1], c[2], c[4], c[5]]
 
 
 def required_sticking_friction(ocp: TaskOCP, n_angles: int = 13) -> float:

@@ -19,7 +19,9 @@ to the object frame", Eq. 8).
   ``f_t − μ f_n ≤ 0``, ``−f_t − μ f_n ≤ 0``, ``f^L − f_n ≤ 0``, ``f_n − f^R ≤ 0``.
 * **Non-penetration.** The palm's bottom corners and the object's corners stay above the table; while
   rolling the object's face stays on the palm's side of its top surface and in front of its leading face:
-  ``0 ≤ γ_o − γ_r ≤ π/2 + margin``.
+  ``0 ≤ γ_o − γ_r ≤ π/2 + margin``. In flight the palm's edge ``C_r`` also stays outside the face's line.
+* **Touchdown guard (flight).** The flight ends with the struck point on the palm's edge, the two moving
+  together: ``C_r = C_o``, ``ṙ_{C_r} = ṙ_{C_o}`` (the state the pinned roll starts from).
 """
 
 from __future__ import annotations
@@ -103,17 +105,68 @@ PALM_REAR_CLEARANCE = 0.003
 plan that grazes the table with zero margin scrapes it in simulation (measured)."""
 
 
-def palm_above_table(body: TwoBody, q, rear_clearance: float = PALM_REAR_CLEARANCE):
-    """``−z ≤ 0`` for the palm's leading bottom corner, ``−z + rear_clearance ≤ 0`` for its rear one."""
+def palm_above_table(body: TwoBody, q, rear_clearance: float = PALM_REAR_CLEARANCE, front_clearance: float = 0.0):
+    """``−z + front_clearance ≤ 0`` for the palm's leading bottom corner, ``−z + rear_clearance ≤ 0`` for its
+    rear one."""
     (front, rear) = body.palm_bottom_corners_local
-    return ca.vertcat(-body.palm_point(q, front)[1], -body.palm_point(q, rear)[1] + rear_clearance)
+    return ca.vertcat(
+        -body.palm_point(q, front)[1] + front_clearance, -body.palm_point(q, rear)[1] + rear_clearance
+    )
 
 
-def object_above_table(body: TwoBody, q):
-    return ca.vertcat(*[-body.object_point(q, p)[1] for p in body.object_corners_local])
+def object_above_table(body: TwoBody, q, clearance: float = 0.0):
+    """``−z + clearance ≤ 0`` for the object's four corners."""
+    return ca.vertcat(*[-body.object_point(q, p)[1] + clearance for p in body.object_corners_local])
 
 
-def roll_angle_bounds(q, margin=ROLL_ANGLE_MARGIN):
-    """``0 ≤ φ = γ_o − γ_r ≤ π/2 + margin`` as two ``≤ 0`` entries."""
+def palm_edge_outside_face(body: TwoBody, q, gap: float = 0.0, opening: float = 0.05, closing: float = 0.3):
+    """``(C_r − C_o) · n + g ≤ 0``: the palm's edge on the outer side of the struck face's line (``n`` the
+    face's inward normal), at least ``g = gap · tanh((π/2 − γ_o)/opening) · tanh(φ/closing)`` from it.
+
+    The margin opens as the struck object turns away from upright (a soft contact pressed after the impact
+    keeps pushing: the strike is not the impact map's any more) and closes as the face comes down onto the
+    palm (``φ = γ_o − γ_r`` → 0 at the landing guard)."""
+    cr = body.palm_point(q, body.palm_contact_local)
+    co = body.object_point(q, body.object_contact_local)
+    n, _ = contact_frame(q)
+    g = gap * ca.tanh((math.pi / 2 - q[5]) / opening) * ca.tanh((q[5] - q[2]) / closing) if gap else 0.0
+    return ca.vertcat((cr[0] - co[0]) * n[0] + (cr[1] - co[1]) * n[1] + g)
+
+
+def landing_funnel(q, v, spin0: float, slope: float, curvature: float = 0.0):
+    """``|γ̇_o − γ̇_r| ≤ spin0 + slope · φ + curvature · φ²`` (2 entries): the relative spin shrinks with the relative angle
+    ``φ = γ_o − γ_r`` as the face comes down onto the palm, so it is small over the last part of the
+    approach, not only at the contact (the env measures a landing's spin once ``φ`` is below its
+    ``landing_angle``)."""
+    phi, dphi = q[5] - q[2], v[5] - v[2]
+    bound = spin0 + slope * phi + curvature * phi * phi
+    return ca.vertcat(dphi - bound, -dphi - bound)
+
+
+def touchdown_funnel(body: TwoBody, q, v, speed0: float, rate: float, eps: float = 1e-4):
+    """``−ḋ ≤ speed0 + rate · d`` (1 entry), ``d = |C_o − C_r|``: the struck point may close in on the palm's
+    edge only as fast as it is far from it, so a millimetre's error meets it at millimetres per second, not
+    at the flight's speed. Written ``−Δ·Δ̇ ≤ (speed0 + rate d) d`` with ``d = √(Δ·Δ + eps²)``; separating
+    (``ḋ > 0``) is free."""
+    cr = body.palm_point(q, body.palm_contact_local)
+    co = body.object_point(q, body.object_contact_local)
+    vr = body.palm_point_velocity(q, v, body.palm_contact_local)
+    vo = body.object_point_velocity(q, v, body.object_contact_local)
+    dx, dz, dvx, dvz = co[0] - cr[0], co[1] - cr[1], vo[0] - vr[0], vo[1] - vr[1]
+    d = ca.sqrt(dx * dx + dz * dz + eps * eps)
+    return ca.vertcat(-(dx * dvx + dz * dvz) - (speed0 + rate * d) * d)
+
+
+def touchdown_match(body: TwoBody, q, v):
+    """The touchdown guard at the end of a flight (4 entries): the struck point ``C_o`` arrives on the palm's
+    edge ``C_r`` moving with it, ``C_r − C_o = 0`` and ``ṙ_{C_r} − ṙ_{C_o} = 0``, the state the pinned roll
+    (Eq. 5) starts from."""
+    vr = body.palm_point_velocity(q, v, body.palm_contact_local)
+    vo = body.object_point_velocity(q, v, body.object_contact_local)
+    return ca.vertcat(motion_linkage_roll(body, q), vr[0] - vo[0], vr[1] - vo[1])
+
+
+def roll_angle_bounds(q, margin=ROLL_ANGLE_MARGIN, lower: float = 0.0):
+    """``lower ≤ φ = γ_o − γ_r ≤ π/2 + margin`` as two ``≤ 0`` entries."""
     phi = q[5] - q[2]
-    return ca.vertcat(-phi, phi - (math.pi / 2 + margin))
+    return ca.vertcat(lower - phi, phi - (math.pi / 2 + margin))

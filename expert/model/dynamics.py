@@ -15,6 +15,8 @@ where ``p̂_j = v̂_j ×* Î_j v̂_j − f̂_{g,j}`` is the bias force including
 
 * **Case I** (separated, approach): the palm is free, ``f̂_o = 0``, and the object stands at rest on the
   table (the table's reaction cancels its weight), so ``â_o = 0``.
+* **Flight** (``"F"``, the paper's separated case of Sec. IV-A, ``v_o⁺ > v_r⁺``): the palm is free as in
+  Case I and the struck object flies, ``â_o`` gravity's alone (``f̂_o = 0``, no table contact).
 * **Case II** (rolling) and **Case III** (catching/grasping): Eq. 18–19 with ``f̂_o`` a control; the
   motion linkage (Eq. 5) and the force linkage (Eq. 7) are equality constraints of the OCP
   (:mod:`.constraints`). :func:`articulated_case_iii` / :func:`articulated_case_ii` give the
@@ -51,10 +53,13 @@ class TwoBody:
 
     palm: PalmSpec
     obj: ObjectSpec
+    strike_height: float | None = None
+    """Height of the struck point ``C_o`` above the table (m); ``None``: the skimming palm's top edge,
+    ``clearance + thickness``."""
 
     @classmethod
-    def from_task(cls, task: TaskSpec, object_name: str | None = None) -> TwoBody:
-        return cls(task.palm, get_object(task, object_name))
+    def from_task(cls, task: TaskSpec, object_name: str | None = None, strike_height: float | None = None) -> TwoBody:
+        return cls(task.palm, get_object(task, object_name), strike_height)
 
     # ----------------------------------------------------------------- geometry (body-frame points)
     @property
@@ -69,8 +74,9 @@ class TwoBody:
 
     @property
     def contact_height(self) -> float:
-        """Height above the table at which ``C_r`` strikes the object (palm skimming at ``clearance``)."""
-        return self.palm.clearance + self.palm.thickness
+        """Height above the table at which ``C_r`` strikes the object (default: the palm skimming at
+        ``clearance``)."""
+        return self.palm.clearance + self.palm.thickness if self.strike_height is None else self.strike_height
 
     @property
     def object_contact_local(self) -> tuple[float, float]:
@@ -169,13 +175,14 @@ class TwoBody:
         return [ac[0], ac[1], a_hat[0]]
 
     def accelerations(self, case: str, q, v, f_r, f_o=None):
-        """``q̈`` (6 entries, a list) for Case ``"I"``, ``"II"`` or ``"III"`` (Eq. 18–20)."""
+        """``q̈`` (6 entries, a list) for Case ``"I"``, ``"F"`` (flight), ``"II"`` or ``"III"`` (Eq. 18–20)."""
         I_r = self.spatial_inertia_r(q)
         F_r = self.spatial_force_r(q, f_r)
-        if case == "I":
+        if case in ("I", "F"):
             a_r = sp.solve3(I_r, F_r - self.bias_r(q, v))
             zero = 0.0 * q[0]
-            return self._qdd_palm(q, v, a_r) + [zero, zero, zero]
+            obj = [zero, zero, zero] if case == "I" else [zero, zero - GRAVITY, zero]
+            return self._qdd_palm(q, v, a_r) + obj
         if case not in ("II", "III"):
             raise ValueError(f"unknown case {case!r}")
         F_o = self.spatial_force_o(q, f_o)

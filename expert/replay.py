@@ -1,0 +1,202 @@
+"""Open-loop replay of a plan through the environment's action interface (the first check of any plan).
+
+:class:`PlanReplay` is a policy: every control step it moves the palm servos' reference onto the planned
+palm pose at the end of that step,
+
+    a = (p̄(t + Δt) − r) / (Δt · s),
+
+with ``p̄`` the plan's palm pose ``(x_r, z_r, γ_r)`` linear between knots (exact for the semi-implicit
+Euler steps of Eq. 1, whose velocity is constant over a knot interval), ``r`` the servo reference
+(dead-reckoned from the plan's start pose, ``r ← r + a Δt s``: the servos integrate the command exactly),
+``Δt`` the env's control period and ``s`` its action scale. Nothing is fed back: only the observation's
+clock is read, so every episode gets the same command sequence. Strategy II closes its finger from the planned
+landing on. A command beyond the action box is clipped by the env, which says so (``info["action_clipped"]``);
+:attr:`PlanReplay.clipped_steps` counts them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dyngrasp_env.envs.base import OBS_INDEX
+
+def plan_timeline(result: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Knot times (s, from t = 0) and palm poses ``(x_r, z_r, γ_r)`` of a converged plan, all phases in
+    order (a phase's first knot repeats the previous one's last: the impact moves no position)."""
+    ts, poses, t0 = [], [], 0.0
+    for X, T in zip(result.xs, result.durations, strict=True):
+        n = len(X) - 1
+        ts.append(t0 + np.linspace(0.0, T, n + 1))
+        poses.append(np.asarray(X)[:, :3])
+        t0 += T
+    return np.concatenate(ts), np.vstack(poses)
+
+
+class PlanReplay:
+    """Drive the env with a plan's palm trajectory, open loop (module docstring for the command)."""
+
+    name = "plan-replay"
+
+    def __init__(self, env: gym.Env, result: Any) -> None:
+        if getattr(result, "status", None) != "converged" or not result.xs:
+            raise ValueError(f"PlanReplay needs a converged plan, got status {getattr(result, 'status', None)!r}")
+        u = env.unwrapped
+        self.t, self.pose = plan_timeline(result)
+        self.t_landing = float(result.phase_end_times[2])
+        self.dt = float(u.dt)
+        self.scale = np.asarray(u.action_scale, float)
+        self.t_max = float(u.max_episode_seconds)
+        self.n_action = int(env.action_space.shape[0])
+        self.clipped_steps = 0
+        self.reference = self.pose[0].copy()
+
+    def pose_at(self, t: float) -> np.ndarray:
+        """Planned palm pose at time ``t`` (held at its last knot after the plan ends)."""
+        return np.array([np.interp(t, self.t, self.pose[:, j]) for j in range(3)])
+
+    def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
+        self.clipped_steps = 0
+        self.reference = self.pose[0].copy()
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        t = float(obs[OBS_INDEX["time"]]) * self.t_max
+        a = (self.pose_at(t + self.dt) - self.reference) / (self.dt * self.scale)
+        if np.any(np.abs(a) > 1.0):
+            self.clipped_steps += 1
+            a = np.clip(a, -1.0, 1.0)
+        self.reference = self.reference + a * self.dt * self.scale
+        if self.n_action == 4:  # strategy II: the finger closes from the planned landing
+            a = np.r_[a, 1.0 if t >= self.t_landing else -1.0]
+        return a.astype(np.float32)
+
+
+STRIKE_WINDOW = 0.01
+"""Time after the first palm–object contact (s) at which plan and simulation are compared for the strike:
+MuJoCo's soft contact spreads the impact over ≈ 5–8 ms, the plan's impact map over none, so the two are
+compared after the same elapsed time, the plan's rolling dynamics included."""
+
+
+@dataclass
+class ReplayReport:
+    """Plan against simulation, phase by phase, for one open-loop episode (:func:`replay_episode`)."""
+
+    task: str
+    randomization: str
+    seed: int
+    success: bool
+    failure: str
+    impact_time_plan: float
+    impact_time_sim: float
+    spin_plan: float
+    """Object spin ``STRIKE_WINDOW`` after the impact, plan and simulation (rad/s)."""
+    spin_sim: float
+    velocity_plan: list[float]
+    """Object centroid velocity ``(ẋ_o, ż_o)`` ``STRIKE_WINDOW`` after the impact (m/s)."""
+    velocity_sim: list[float]
+    contact_window: list[float]
+    """The planned palm–object contact between impact and landing (s): the pinned model's whole rolling
+    phase ``[t^[2], t^[3]]``, the flight model's roll from the touchdown to the landing."""
+    contact_fraction: float
+    """Fraction of the window's 1 ms substeps with palm–object contact in the simulation."""
+    flight_window: list[float]
+    """The flight model's planned flight, from the end of the strike to the touchdown (s; empty otherwise)."""
+    flight_error_max_mm: float
+    """Largest distance between the simulated and the planned object centroid over the flight (mm)."""
+    pin_residual_median_mm: float
+    """``|C_r − C_o|`` in the simulation over the window (mm): the plan's pin (Eq. 5) holds it at 0."""
+    pin_residual_max_mm: float
+    landing_time_plan: float
+    landing_time_sim: float
+    """When the env detected the landing (NaN: it never did)."""
+    landing_spin_sim: float
+    """``|ω_o − ω_r|`` at the landing (rad/s, the plan's is 0 by Eq. 5's terminal condition; NaN: no landing)."""
+    final_palm_plan: list[float]
+    final_palm_sim: list[float]
+    final_object_plan: list[float]
+    final_object_sim: list[float]
+    peak_palm_table_force: float
+    clipped_steps: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def _state_at(t: float, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
+    return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])])
+
+
+def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str = "none") -> ReplayReport:
+    """Run one episode of :class:`PlanReplay` on ``env`` (best built with ``frame_skip=1``, the plan's
+    timing resolved at 1 ms) and measure it against the plan."""
+    u = env.unwrapped
+    body = result.ocp.body
+    policy = PlanReplay(env, result)
+    obs, info = env.reset(seed=seed)
+    policy.reset(obs, info)
+    t_c0, t_land = float(result.phase_end_times[0]), float(result.phase_end_times[2])
+    rows: list[tuple[float, ...]] = []
+    done = False
+    while not done:
+        obs, _, term, trunc, info = env.step(policy.act(obs, info))
+        done = term or trunc
+        (pr, vr), (po, vo) = u.palm_state(), u.object_state()
+        rows.append((info["time"], *pr, *vr, *po, *vo, float(u._snap["c_po"])))
+    sim = np.array(rows)
+    ts_sim, c_po = sim[:, 0], sim[:, 13]
+    X_sim = sim[:, [1, 2, 3, 7, 8, 9, 4, 5, 6, 10, 11, 12]]  # the model's order: q_r, q_o, q̇_r, q̇_o
+    # the plan's state on its own time line (positions are continuous; the impact jumps the velocities)
+    ts_plan, X_plan = [], []
+    t0 = 0.0
+    for X, T in zip(result.xs, result.durations, strict=True):
+        ts_plan.append(t0 + np.linspace(0.0, T, len(X)))
+        X_plan.append(np.asarray(X))
+        t0 += T
+    t_c_sim = u._first_contact_time if u._first_contact_time is not None else math.nan
+    k_imp = next(i for i, r in enumerate(result.ocp.resets) if r is not None)
+    after = slice(k_imp, None)  # the phases after the impact, on one time line
+    xp = _state_at(t_c0 + STRIKE_WINDOW, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
+    if math.isfinite(t_c_sim):
+        xs_ = _state_at(t_c_sim + STRIKE_WINDOW, ts_sim, X_sim)
+        spin_sim, vel_sim = float(xs_[11]), [float(xs_[9]), float(xs_[10])]
+    else:
+        spin_sim, vel_sim = math.nan, [math.nan, math.nan]
+    ends = np.cumsum(result.durations)
+    names = [ph.name for ph in result.ocp.phases]
+    if "flight" in names:
+        i = names.index("flight")
+        flight_w, contact_w = [float(ends[i - 1]), float(ends[i])], [float(ends[i]), t_land]
+        fw = (ts_sim > flight_w[0] + 1e-9) & (ts_sim <= flight_w[1] + 1e-9)
+        t_pl, X_pl = np.concatenate(ts_plan), np.vstack(X_plan)
+        planned = np.array([_state_at(t, t_pl, X_pl)[3:5] for t in ts_sim[fw]])
+        flight_err = float(np.max(np.hypot(*(X_sim[fw, 3:5] - planned).T)) * 1e3) if fw.any() else math.nan
+    else:
+        flight_w, contact_w, flight_err = [], [t_c0, t_land], math.nan
+    window = (ts_sim > contact_w[0] + 1e-9) & (ts_sim <= contact_w[1] + 1e-9)
+    frac = float(c_po[window].mean()) if window.any() else math.nan
+    pin = []
+    for q in X_sim[window, :6]:
+        cr = body.palm_point(q, body.palm_contact_local)
+        co = body.object_point(q, body.object_contact_local)
+        pin.append(math.hypot(cr[0] - co[0], cr[1] - co[1]))
+    pin_a = np.array(pin) * 1e3 if pin else np.array([math.nan])
+    last = np.asarray(result.xs[-1])[-1]
+    landed = bool(u._landed)
+    return ReplayReport(
+        task=result.task, randomization=randomization, seed=int(seed),
+        success=bool(info["is_success"]), failure=u.failure_name,
+        impact_time_plan=t_c0, impact_time_sim=float(t_c_sim),
+        spin_plan=float(xp[11]), spin_sim=spin_sim,
+        velocity_plan=[float(xp[9]), float(xp[10])], velocity_sim=vel_sim,
+        contact_window=contact_w, contact_fraction=frac, flight_window=flight_w, flight_error_max_mm=flight_err,
+        pin_residual_median_mm=float(np.median(pin_a)), pin_residual_max_mm=float(np.max(pin_a)),
+        landing_time_plan=t_land, landing_time_sim=float(u._landing_time) if landed else math.nan,
+        landing_spin_sim=float(info["landing_spin"]) if landed else math.nan,
+        final_palm_plan=[float(v) for v in last[:3]], final_palm_sim=[float(v) for v in X_sim[-1, :3]],
+        final_object_plan=[float(v) for v in last[3:6]], final_object_sim=[float(v) for v in X_sim[-1, 3:6]],
+        peak_palm_table_force=float(u._palm_table_peak), clipped_steps=policy.clipped_steps,
+    )
