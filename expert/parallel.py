@@ -19,11 +19,15 @@ each, on a Ray started for the run with ``workers`` CPUs or on the cluster at ``
 
 from __future__ import annotations
 
+import ctypes
 import math
 import multiprocessing as mp
 import os
 import re
+import signal
 import socket
+import sys
+import threading
 import time
 import traceback
 import uuid
@@ -175,8 +179,37 @@ def _run_local(task: SeedTask, seeds: list[int], workers: int, size: int | None,
     return _Pool(task, workers, shards, retries, stats, advance).run(), stats
 
 
-def _local_worker(conn: Connection, task: SeedTask) -> None:
-    """A pool process: set up on its first shard, then run shards until told to stop (``None``)."""
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Make this (worker) process end when the process ``parent_pid`` that started it ends, however that
+    ends (SIGKILL included): Linux's parent-death signal (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), and
+    everywhere a daemon thread that exits the process once ``os.getppid()`` is no longer ``parent_pid``
+    (an orphan is re-parented). Without it a killed driver's workers live on under PID 1, blocked on
+    their pipes. Ctrl-C is the driver's to handle: the worker ignores SIGINT (a terminal sends it to the
+    whole process group) and is stopped by the driver."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl in this C library: the watchdog below alone
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _local_worker(conn: Connection, task: SeedTask, parent_pid: int) -> None:
+    """A pool process: set up on its first shard, then run shards until told to stop (``None``); it dies
+    with its driver (:func:`die_with_parent`)."""
+    die_with_parent(parent_pid)
     ready = False
     while True:
         msg = conn.recv()
@@ -211,7 +244,7 @@ class _Pool:
 
     def _start(self) -> None:
         parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_local_worker, args=(child, self.task), daemon=True)
+        proc = self.ctx.Process(target=_local_worker, args=(child, self.task, os.getpid()), daemon=True)
         proc.start()
         child.close()
         self.procs[self.next_id] = (proc, parent)
@@ -235,9 +268,12 @@ class _Pool:
                     wid, kind = by_handle[handle]
                     if wid in self.procs:
                         self._receive(wid) if kind == "conn" else self._lost(wid)
-            return [self.results[i] for i in range(len(self.shards))]
-        finally:
-            self._close()
+            out = [self.results[i] for i in range(len(self.shards))]
+        except BaseException:  # Ctrl-C or a task's error: nothing more to wait for, stop the workers now
+            self._close(wait_s=0.0)
+            raise
+        self._close()
+        return out
 
     def _receive(self, wid: int) -> None:
         try:
@@ -273,16 +309,21 @@ class _Pool:
             self.pending.appendleft(index)
         self._start()
 
-    def _close(self) -> None:
-        for _proc, conn in self.procs.values():
-            try:
-                conn.send(None)
-            except OSError:
-                pass
+    def _close(self, wait_s: float = 5.0) -> None:
+        """Tell idle workers to stop and wait ``wait_s`` for them, then kill the rest (``wait_s`` 0: kill
+        them at once, e.g. on Ctrl-C, where a worker may be in the middle of a shard)."""
+        if wait_s > 0:
+            for _proc, conn in self.procs.values():
+                try:
+                    conn.send(None)
+                except OSError:
+                    pass
+        deadline = time.monotonic() + wait_s
+        for proc, _conn in self.procs.values():
+            proc.join(timeout=max(0.0, deadline - time.monotonic()))
         for proc, conn in self.procs.values():
-            proc.join(timeout=5)
             if proc.is_alive():
-                proc.terminate()
+                proc.kill()
                 proc.join(timeout=5)
             conn.close()
         self.procs.clear()
