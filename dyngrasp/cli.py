@@ -11,17 +11,19 @@
 
 This module only builds the parser: each package registers its own subcommands
 (:func:`expert.cli.register`, :func:`training.cli.register`), so no package imports the one above it.
-``python -m dyngrasp`` runs the same.
+``python -m dyngrasp`` runs the same. Ctrl-C (SIGINT) ends any subcommand within about a second with one
+line on stderr and exit code 130, its worker processes stopped.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
-from expert import cli as expert_cli
-from expert.cli_output import json_stdout
-from training import cli as training_cli
+INTERRUPTED = 130
+"""Exit code of a run stopped by Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
 class Parser(argparse.ArgumentParser):
@@ -46,6 +48,9 @@ class UsageError(SystemExit):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``dyngrasp`` parser with every package's subcommands (each sets ``func``)."""
+    from expert import cli as expert_cli  # here, not at import: a Ctrl-C while they load is handled by main
+    from training import cli as training_cli
+
     parser = Parser(prog="dyngrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     expert_cli.register(sub)
@@ -54,11 +59,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one subcommand; a bad input it reports as an exception ends with exit code 2 and one line.
+    """Run one subcommand; a bad input it reports as an exception ends with exit code 2 and one line,
+    Ctrl-C with exit code 130 and one line (``dyngrasp demos: interrupted``).
 
     With ``--json`` everything the work prints goes to stderr and stdout carries the subcommand's one
     JSON document (:mod:`expert.cli_output`)."""
-    a = build_parser().parse_args(argv)
+    command = "dyngrasp"
+    try:
+        a = build_parser().parse_args(argv)
+        command = f"dyngrasp {a.command}"
+        return _run(a)
+    except KeyboardInterrupt as e:
+        if threading.current_thread() is threading.main_thread():  # a second Ctrl-C does not stop the exit
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print(f"{command}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
+        return INTERRUPTED
+
+
+def _run(a: argparse.Namespace) -> int:
+    from expert.cli_output import json_stdout
+
     try:
         with json_stdout(getattr(a, "json", False)):
             return a.func(a)
