@@ -11,6 +11,7 @@ algorithm's kwargs when learning a residual). An env's entry is deep-merged over
 from __future__ import annotations
 
 import copy
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +95,20 @@ def algo_kwargs(cfg: dict[str, Any], residual: bool) -> dict[str, Any]:
     return kw
 
 
+def check_hyperparameters(algo: str, cfg: dict[str, Any], residual: bool) -> None:
+    """Refuse a config entry (or ``--set``) that is neither one of our config keys nor a constructor
+    argument of the SB3 class, naming it, before any env or model is built."""
+    cls = algo_class(algo)
+    params = inspect.signature(cls.__init__).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return  # the class takes any keyword: SB3 itself is the judge
+    bad = sorted(set(algo_kwargs(cfg, residual)) - set(params))
+    if bad:
+        valid = sorted(set(params) - {"self", "policy", "env"})
+        raise ValueError(f"{cls.__name__} has no hyperparameter {', '.join(map(repr, bad))} (from the config "
+                         f"or --set); valid: {', '.join(valid)}, and our keys {', '.join(_META_KEYS)}")
+
+
 def build_model(
     algo: str,
     env: VecEnv,
@@ -107,6 +122,7 @@ def build_model(
 ) -> BaseAlgorithm:
     """Construct the SB3 model; a residual one gets a zero action output (see zero_init_action_layer)."""
     cls = algo_class(algo)
+    check_hyperparameters(algo, cfg, residual)
     kw = algo_kwargs(cfg, residual)
     noise_cfg = cfg.get("action_noise")
     if residual and "action_noise" in cfg.get("residual", {}):
@@ -129,8 +145,8 @@ def build_model(
             device=device,
             **kw,
         )
-    except TypeError as e:  # an unknown or mistyped hyperparameter: a bad config entry or --set, named
-        raise ValueError(f"{cls.__name__} rejects the hyperparameters {sorted(kw)}: {e}") from e
+    except TypeError as e:  # a mistyped hyperparameter (the names were checked): SB3's own words
+        raise ValueError(f"{cls.__name__} rejects its hyperparameters: {e}") from e
     if residual:
         zero_init_action_layer(model, log_std_init=log_std)
     return model

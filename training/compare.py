@@ -20,7 +20,7 @@ import numpy as np
 from training.evaluate import wilson_interval
 from training.runs import RUN_JSON, test_eval_files, write_json
 
-METHOD_ORDER = ("alone", "residual", "from scratch", "BC from demos", "BC +")
+METHOD_ORDER = ("alone", "residual", "from scratch", "BC from demos", "BC +", "DAgger")
 
 
 def _order(label: str) -> int:

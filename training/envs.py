@@ -17,10 +17,12 @@ the test set is never seen during training or model selection.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
+from gymnasium.envs.registration import load_env_creator
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
@@ -75,6 +77,30 @@ class EpisodeSeedWrapper(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["episode_seed"] = self.last_seed
         return obs, reward, terminated, truncated, info
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None, randomization: Any = "none") -> None:
+    """Refuse ``gym.make`` kwargs the env does not take (naming them and listing the valid ones), and
+    values its constructor rejects, by building one env: before any training env, plan or model."""
+    if not env_kwargs:
+        return
+    creator = load_env_creator(gym.spec(env_id).entry_point)
+    params = inspect.signature(creator).parameters
+    managed = {"randomization": "--randomization", "render_mode": "no rendering in training",
+               "task": "--env"}
+    for key in env_kwargs:
+        if key in managed:
+            raise ValueError(f"env kwarg {key!r}: set by the run itself ({managed[key]})")
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        bad = sorted(set(env_kwargs) - set(params))
+        if bad:
+            valid = sorted(set(params) - set(managed) - {"self"})
+            raise ValueError(f"{env_id} takes no env kwarg {', '.join(map(repr, bad))}; valid: "
+                             f"{', '.join(valid)}")
+    try:
+        gym.make(env_id, randomization=randomization, **env_kwargs).close()
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"env kwargs {env_kwargs} of {env_id}: {e}") from None
 
 
 def make_env(

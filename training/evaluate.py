@@ -23,6 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
+from tqdm.auto import tqdm
 
 from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.tasks import resolve_env_id
@@ -73,9 +74,12 @@ def reset_seed_counters(venv: VecEnv) -> None:
         find_wrapper(e, EpisodeSeedWrapper).episode = 0
 
 
-def _episodes_of(agent: Any, venv: VecEnv, n_episodes: int) -> list[dict[str, Any]]:
-    """``n_episodes`` deterministic episodes with ``evaluate_policy``, from the venv's next seed on."""
+def _episodes_of(agent: Any, venv: VecEnv, n_episodes: int, progress: bool = False,
+                 desc: str = "eval") -> list[dict[str, Any]]:
+    """``n_episodes`` deterministic episodes with ``evaluate_policy``, from the venv's next seed on
+    (``progress``: a tqdm bar on stderr)."""
     episodes: list[dict[str, Any]] = []
+    bar = tqdm(total=n_episodes, desc=desc, unit="ep", disable=not progress)
 
     def collect(locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         i = locals_["i"]
@@ -94,16 +98,24 @@ def _episodes_of(agent: Any, venv: VecEnv, n_episodes: int) -> list[dict[str, An
                     "length": int(info["episode"]["l"]),
                 }
             )
+            bar.update(1)
+            bar.set_postfix(success=f"{sum(e['success'] for e in episodes)}/{len(episodes)}")
 
-    evaluate_policy(agent, venv, n_eval_episodes=n_episodes, deterministic=True, callback=collect, warn=False)
+    try:
+        evaluate_policy(agent, venv, n_eval_episodes=n_episodes, deterministic=True, callback=collect,
+                        warn=False)
+    finally:
+        bar.close()
     return episodes
 
 
-def run_episodes(agent: Any, venv: VecEnv, n_episodes: int) -> dict[str, Any]:
-    """``n_episodes`` deterministic episodes with ``evaluate_policy``; per-episode outcomes and a summary."""
+def run_episodes(agent: Any, venv: VecEnv, n_episodes: int, progress: bool = False,
+                 desc: str = "eval") -> dict[str, Any]:
+    """``n_episodes`` deterministic episodes with ``evaluate_policy``; per-episode outcomes and a summary
+    (``progress``: a tqdm bar on stderr)."""
     reset_seed_counters(venv)
     t0 = time.perf_counter()
-    episodes = _episodes_of(agent, venv, n_episodes)
+    episodes = _episodes_of(agent, venv, n_episodes, progress, desc)
     return summarize(episodes, wall_s=time.perf_counter() - t0)
 
 
@@ -224,15 +236,17 @@ def evaluate_base(
     seed_set: str = "test",
     base_kwargs: dict | None = None,
     backend: Backend | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """The base policy alone (zero residual) on held-out seeds (``backend``: on its workers)."""
+    """The base policy alone (zero residual) on held-out seeds (``backend``: on its workers; ``progress``:
+    a progress bar on stderr)."""
     env_id = resolve_env_id(env_id)
     _check_episodes(n_episodes)
     seed_fn(seed_set)
     if backend is not None:
         task = HeldOutEpisodes(env_id, base=base, randomization=randomization, seed_set=seed_set,
                                base_kwargs=base_kwargs)
-        res = run_sharded(task, n_episodes, backend)
+        res = run_sharded(task, n_episodes, backend, progress=progress)
     else:
         venv = make_eval_env(
             env_id,
@@ -242,7 +256,8 @@ def evaluate_base(
             seed_set=seed_set,
             base_kwargs=base_kwargs,
         )
-        res = run_episodes(ZeroResidualAgent(venv.action_space.shape), venv, n_episodes)
+        res = run_episodes(ZeroResidualAgent(venv.action_space.shape), venv, n_episodes, progress,
+                           f"eval {env_id}")
         venv.close()
     return {
         "env_id": env_id,
@@ -295,10 +310,11 @@ def evaluate_run(
     seed_set: str = "test",
     write: bool = True,
     backend: Backend | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a trained run on held-out seeds; on the test seeds (``write``) the result is written to the
     run's first free ``test_eval*.json`` (:func:`~training.runs.write_test_eval`), named in ``written_to``.
-    ``backend``: on its workers (the same per-episode results)."""
+    ``backend``: on its workers (the same per-episode results); ``progress``: a progress bar on stderr."""
     _check_episodes(n_episodes)
     if backend is not None:
         meta = read_run(run_dir)
@@ -308,10 +324,10 @@ def evaluate_run(
         timesteps = int(load_from_zip_file(str(model_zip), load_data=True)[0]["num_timesteps"])
         task = HeldOutEpisodes(meta["env_id"], run_dir=str(run_dir), which=which, randomization=randomization,
                                seed_set=seed_set)
-        res = run_sharded(task, n_episodes, backend)
+        res = run_sharded(task, n_episodes, backend, progress=progress)
     else:
         model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
-        res = run_episodes(model, venv, n_episodes)
+        res = run_episodes(model, venv, n_episodes, progress, f"eval {meta['env_id']}")
         timesteps = int(model.num_timesteps)
         venv.close()
     out = {

@@ -25,11 +25,12 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from tqdm.auto import tqdm
 
 from dyngrasp_env.tasks import resolve_env_id
-from training.algos import CriticBurnIn, algo_class, build_model, load_config
+from training.algos import CriticBurnIn, algo_class, build_model, check_hyperparameters, load_config
 from training.bc import warm_start
-from training.envs import episode_counters, make_vec_env, train_seed_fns
+from training.envs import check_env_kwargs, episode_counters, make_vec_env, train_seed_fns
 from training.evaluate import HeldOutEvalCallback, make_eval_env
 from training.runs import (
     CKPT_DIR,
@@ -149,13 +150,33 @@ class RunCheckpointCallback(CheckpointCallback):
         self._last_saved = self.num_timesteps
 
 
-def default_label(algo: str, residual: bool, bc: bool, steps: int) -> str:
+def default_label(algo: str, residual: bool, bc: bool, steps: int, dagger: bool = False) -> str:
+    """The run's name in tables: ``residual SAC``, ``BC from demos``, ``DAgger``, ``BC + SAC``, ..."""
     a = algo.upper()
     if residual:
         return f"residual {a}"
+    if dagger:
+        warm = "BC + DAgger" if bc else "DAgger"
+        return warm if steps == 0 else f"{warm} + {a}"
     if bc:
         return "BC from demos" if steps == 0 else f"BC + {a}"
     return f"{a} from scratch"
+
+
+class StderrProgressBar(BaseCallback):
+    """SB3's progress bar (its ``progress_bar=True`` draws with rich on stdout) as a tqdm bar on stderr,
+    where progress belongs: stdout is the run's output (``--json``: one JSON document)."""
+
+    def _on_training_start(self) -> None:
+        self.bar = tqdm(total=self.locals["total_timesteps"] - self.model.num_timesteps, unit="step",
+                        desc="train", dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
 
 
 def _make_train_env(meta: dict[str, Any], episodes: list[int] | None = None) -> VecEnv:
@@ -218,6 +239,8 @@ def train(
                 f"{out} already holds a run; pass --resume to continue it or choose another --out"
             )
         cfg = load_config(algo, env_id, config, overrides)
+        check_hyperparameters(algo, cfg, residual)  # before any env is built: a bad --set is named
+        check_env_kwargs(env_id, env_kwargs, randomization)
         res_cfg = cfg.get("residual", {})
         steps = int(cfg.get("n_timesteps", 50_000)) if steps is None else int(steps)
         meta = {
@@ -242,7 +265,7 @@ def train(
             "bc_dataset": bc_dataset,
             "dagger_iterations": dagger_iterations,
             "label": label
-            or default_label(algo, residual, bc_dataset is not None or dagger_iterations > 0, steps),
+            or default_label(algo, residual, bc_dataset is not None, steps, dagger=dagger_iterations > 0),
             "config": cfg,
             "status": "created",
             "timesteps": 0,
@@ -320,6 +343,8 @@ def train(
     burn_in = int(cfg.get("residual", {}).get("burn_in_steps", 0)) if meta["residual"] else 0
     if burn_in > 0:
         callbacks.insert(0, CriticBurnIn(burn_in, verbose=verbose))
+    if progress_bar:
+        callbacks.append(StderrProgressBar())
     callbacks += list(extra_callbacks or [])
     cb = CallbackList(callbacks)
 
@@ -331,7 +356,7 @@ def train(
             model.learn(
                 total_timesteps=remaining,
                 callback=cb,
-                progress_bar=progress_bar,
+                progress_bar=False,  # StderrProgressBar instead: SB3's draws on stdout
                 reset_num_timesteps=not resume,
                 tb_log_name=meta["label"],
             )
