@@ -56,6 +56,11 @@ class RandomizationConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            is_range = f.name not in ("obs_noise_pos", "obs_noise_vel")
+            if not _is_number_or_range(v, is_range):
+                want = ("a range [low, high] of two numbers (a fixed value x: [x, x])" if is_range
+                        else "one number (a standard deviation)")
+                raise ValueError(f"randomization {f.name}={v!r}: expected {want}")
             vals = v if isinstance(v, tuple) else (v,)
             if isinstance(v, tuple) and (len(v) != 2 or v[0] > v[1]):
                 raise ValueError(f"randomization range {f.name}={v!r} must be (low, high) with low <= high")
@@ -72,6 +77,17 @@ class RandomizationConfig:
     @property
     def is_trivial(self) -> bool:
         return self == PRESETS["none"]
+
+
+def _is_number_or_range(v: Any, is_range: bool) -> bool:
+    """``v`` is a real number (``is_range`` False) or a tuple of two (``is_range`` True)."""
+
+    def number(x: Any) -> bool:
+        return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+    if not is_range:
+        return number(v)
+    return isinstance(v, tuple) and len(v) == 2 and all(number(x) for x in v)
 
 
 PRESETS: dict[str, RandomizationConfig] = {

@@ -20,27 +20,32 @@ from pathlib import Path
 from dyngrasp_env.tasks import TASKS, get_task, resolve_env_id
 
 from .cli_args import (
+    RANDOMIZATION_HELP,
     SEED,
     add_backend_arguments,
     backend_from_args,
     check_output_dir,
     check_output_file,
     integer,
+    randomization,
     real,
 )
 from .cli_output import print_json
-from .demos import generate_demos
+from .demos import DatasetExistsError, generate_demos
 from .episode_tasks import PolicyEpisodes, evaluate_on
 from .plan import plan
 from .policies import POLICIES, make_policy
 from .rollout import evaluate
 from .solver import SolverOptions
 
+POLICY_HELP = "who acts: the expert (default), a baseline (open-loop, slide-under, ...), random or zero"
+
 
 def _add_plan(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
     p.add_argument("--object", default=None, help="object of the task (grasp-exp: shaker, bottle)")
-    p.add_argument("--solver", choices=("ftcddp", "ipopt"), default="ftcddp")
+    p.add_argument("--solver", choices=("ftcddp", "ipopt"), default="ftcddp",
+                   help="FT-CDDP (this project's solver) or IPOPT on the same transcription")
     p.add_argument("--impact-speed", type=real(0.0, strict=True), default=None,
                    help="override Table I's |ẋ_r| at impact (m/s, > 0)")
     p.add_argument("--max-iterations", type=integer(1), default=None, help="solver iterations (>= 1)")
@@ -93,10 +98,10 @@ def _env_id(name: str) -> str:
 
 def _add_rollout(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, help="env id or task name, e.g. dyngrasp/CatchLow-v0")
-    p.add_argument("--episodes", type=integer(1), default=20)
+    p.add_argument("--episodes", type=integer(1), default=20, help="seeded episodes to run (>= 1)")
     p.add_argument("--seed", type=SEED, default=0, help="episode i resets with seed + i")
-    p.add_argument("--randomization", default="none", help="none | default | hard")
-    p.add_argument("--policy", default="expert", choices=list(POLICIES))
+    p.add_argument("--randomization", type=randomization, default="none", help=RANDOMIZATION_HELP)
+    p.add_argument("--policy", default="expert", choices=list(POLICIES), help=POLICY_HELP)
     p.add_argument("--video", default=None, metavar="FILE", help="mp4 (or gif) of the first episode")
     p.add_argument("--replan", type=real(0.0, strict=True), default=None, metavar="PERIOD",
                    help="expert only: re-plan the approach every PERIOD s (receding horizon, expert.replan)")
@@ -107,7 +112,7 @@ def _add_rollout(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ddp-gains", action="store_true",
                    help="expert only: add FT-CDDP's feedback gains in the approach (expert.tracking)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it is drawn on stderr)")
     add_backend_arguments(p, "episodes at once")
 
 
@@ -168,11 +173,11 @@ def _run_rollout(a: argparse.Namespace) -> int:
 
 def _add_demos(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, help="env id or task name")
-    p.add_argument("--episodes", type=integer(1), required=True)
+    p.add_argument("--episodes", type=integer(1), required=True, help="episodes to run (>= 1)")
     p.add_argument("--dataset-id", required=True, help="Minari id, e.g. dyngrasp/catch-low/expert-v0")
-    p.add_argument("--seed", type=SEED, default=0)
-    p.add_argument("--randomization", default="none", help="none | default | hard")
-    p.add_argument("--policy", default="expert", choices=list(POLICIES))
+    p.add_argument("--seed", type=SEED, default=0, help="episode i resets with seed + i")
+    p.add_argument("--randomization", type=randomization, default="none", help=RANDOMIZATION_HELP)
+    p.add_argument("--policy", default="expert", choices=list(POLICIES), help=POLICY_HELP)
     add_backend_arguments(p, "episodes at once")
     p.add_argument("--only-success", action="store_true", help="drop failed episodes (they are counted)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset of that id")
@@ -182,9 +187,12 @@ def _add_demos(p: argparse.ArgumentParser) -> None:
 
 def _run_demos(a: argparse.Namespace) -> int:
     backend = backend_from_args(a)
-    rep = generate_demos(_env_id(a.env), a.episodes, a.dataset_id, seed=a.seed,
-                         randomization=a.randomization, only_success=a.only_success, policy=a.policy,
-                         overwrite=a.overwrite, code_permalink=a.code_permalink, backend=backend)
+    try:
+        rep = generate_demos(_env_id(a.env), a.episodes, a.dataset_id, seed=a.seed,
+                             randomization=a.randomization, only_success=a.only_success, policy=a.policy,
+                             overwrite=a.overwrite, code_permalink=a.code_permalink, backend=backend)
+    except DatasetExistsError as e:
+        raise e.for_cli() from None
     out = sys.stderr if a.json else sys.stdout
     for stale in rep.stale_removed or []:
         print(f"removed {stale}: the temporary folder of a killed dataset writer", file=out)
@@ -201,7 +209,7 @@ def _run_demos(a: argparse.Namespace) -> int:
 
 def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", help="folder for the plan plot and the episode video")
-    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--seed", type=SEED, default=0, help="the episode's reset seed")
     p.add_argument("--json", action="store_true", help="print the outcome as one JSON object on stdout")
 
 

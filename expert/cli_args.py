@@ -11,6 +11,9 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+import yaml
+
+from dyngrasp_env.randomization import PRESETS, make_config
 from expert.parallel import BACKENDS, Backend
 
 
@@ -51,6 +54,28 @@ def real(low: float = -math.inf, *, strict: bool = False) -> Callable[[str], flo
 
 SEED = integer(0, 2**32 - 1)
 """An episode seed (NumPy's ``SeedSequence`` takes non-negative integers)."""
+
+RANDOMIZATION_HELP = ("none, default, hard, or a JSON/YAML dict of ranges, e.g. "
+                      "'{\"preset\": \"default\", \"object_mass_scale\": [0.8, 1.2]}'")
+
+
+def randomization(text: str) -> str | dict:
+    """``--randomization``: a preset name or a JSON/YAML dict of ranges, checked while the arguments are
+    parsed (:func:`dyngrasp_env.randomization.make_config` names a bad field and its expected form)."""
+    if text in PRESETS:
+        return text
+    try:
+        val = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise argparse.ArgumentTypeError(f"neither a preset nor a JSON/YAML dict: {e}") from None
+    if not isinstance(val, dict):
+        raise argparse.ArgumentTypeError(f"expected {', '.join(PRESETS)} or a dict of ranges, got {text!r}")
+    try:
+        make_config(val)
+    except (TypeError, ValueError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return val
+
 
 
 def _nearest_existing(path: Path) -> Path:

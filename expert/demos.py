@@ -153,6 +153,18 @@ def _reference_min_score(env_id: str, randomization: str, env_kwargs: dict[str, 
     return float(np.mean(returns))
 
 
+class DatasetExistsError(FileExistsError):
+    """The dataset id is taken; ``overwrite=True`` (``dyngrasp demos --overwrite``) replaces it."""
+
+    def __init__(self, dataset_id: str, path: Path, how: str = "pass overwrite=True") -> None:
+        super().__init__(f"dataset {dataset_id!r} already exists at {path}; {how} to replace it")
+        self.dataset_id, self.path = dataset_id, path
+
+    def for_cli(self, flag: str = "--overwrite") -> DatasetExistsError:
+        """The same error in a command line's words."""
+        return DatasetExistsError(self.dataset_id, self.path, f"add {flag}")
+
+
 def generate_demos(
     env_id: str,
     episodes: int,
@@ -188,9 +200,7 @@ def generate_demos(
     root = datasets_root()
     final = root / dataset_id
     if final.exists() and not overwrite:
-        raise FileExistsError(
-            f"dataset {dataset_id!r} already exists at {final}; pass overwrite=True to replace it"
-        )
+        raise DatasetExistsError(dataset_id, final)
     stale, _ = remove_stale_tmp(root)
 
     t0 = time.perf_counter()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -111,5 +113,6 @@ def plot_plan(res, path: str, frames: int = 8) -> None:
     phases(ax)
     ax.set_title("energy")
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)  # `--plot out/plan.png` in a fresh folder
     fig.savefig(path, dpi=110)
     plt.close(fig)

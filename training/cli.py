@@ -14,30 +14,25 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 import yaml
 
 from dyngrasp_env.tasks import resolve_env_id
-from expert.cli_args import add_backend_arguments, backend_from_args, check_output_dir, integer
+from expert.cli_args import (
+    RANDOMIZATION_HELP,
+    add_backend_arguments,
+    backend_from_args,
+    check_output_dir,
+    integer,
+    randomization,
+)
 from expert.cli_output import print_json
 from expert.parallel import Backend
 from training import ALGOS
 from training.base_policy import BASE_POLICIES
-from training.runs import write_test_eval
-
-
-def _randomization(s: str) -> Any:
-    """A preset name, or a JSON/YAML dict of ranges."""
-    if s in ("none", "default", "hard"):
-        return s
-    try:
-        val = yaml.safe_load(s)
-    except yaml.YAMLError as e:
-        raise argparse.ArgumentTypeError(f"--randomization: not a preset or a dict: {e}") from e
-    if not isinstance(val, dict):
-        raise argparse.ArgumentTypeError("--randomization must be none, default, hard or a dict of ranges")
-    return val
+from training.runs import RUN_JSON, write_test_eval
 
 
 def _which(s: str) -> str | int:
@@ -71,8 +66,6 @@ def _set(items: list[str], flag: str = "--set") -> dict[str, Any]:
 def _cmd_train(args: argparse.Namespace) -> int:
     import torch  # the train extra; this module is imported by every dyngrasp subcommand
 
-    from training.train import train  # torch and SB3 (the train extra)
-
     torch.set_num_threads(1)
     if args.resume is None and (args.env is None or args.out is None):
         raise SystemExit("dyngrasp train: --env and --out are required (or --resume DIR)")
@@ -81,7 +74,24 @@ def _cmd_train(args: argparse.Namespace) -> int:
     env_kwargs = _set(args.env_kwarg, flag="--env-kwarg") or None
     if args.resume is None:
         check_output_dir(args.out)
-    meta = train(
+    try:
+        meta = _train(args, env_id, overrides, env_kwargs)
+    except KeyboardInterrupt:
+        out = args.resume or args.out
+        if (Path(out) / RUN_JSON).is_file():
+            raise KeyboardInterrupt(f"the run is checkpointed: continue it with dyngrasp train --resume {out}"
+                                    ) from None
+        raise
+    if args.json:
+        print_json({k: v for k, v in meta.items() if k != "config"} | {"out": str(args.resume or args.out)})
+    return 0 if meta["status"] == "done" else 1
+
+
+def _train(args: argparse.Namespace, env_id: str | None, overrides: dict[str, Any],
+           env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    from training.train import train  # torch and SB3 (the train extra)
+
+    return train(
         env_id,
         args.resume or args.out,
         algo=args.algo,
@@ -101,9 +111,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
         label=args.label,
         env_kwargs=env_kwargs,
     )
-    if args.json:
-        print_json({k: v for k, v in meta.items() if k != "config"} | {"out": str(args.resume or args.out)})
-    return 0 if meta["status"] == "done" else 1
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
@@ -125,12 +132,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.model is not None:
         res = evaluate_run(
             args.model, env_id, args.episodes, args.randomization, which=args.which, seed_set=args.seed_set,
-            backend=backend,
+            backend=backend, progress=not args.no_progress,
         )
     else:
         res = evaluate_base(
             env_id, args.base, args.episodes, args.randomization or "hard", seed_set=args.seed_set,
-            backend=backend,
+            backend=backend, progress=not args.no_progress,
         )
         if args.label:
             res["label"] = args.label
@@ -210,7 +217,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train a residual (--residual) or from-scratch policy with SB3.",
     )
     p.add_argument("--env", help="env id or task name, e.g. dyngrasp/CatchLow-v0 or catch-low")
-    p.add_argument("--algo", default="sac", choices=ALGOS)
+    p.add_argument("--algo", default="sac", choices=ALGOS, help="SB3 algorithm (tqc: sb3-contrib)")
     p.add_argument("--residual", action="store_true", help="learn a residual on top of --base")
     p.add_argument(
         "--base", default="expert", choices=BASE_POLICIES, help="base policy (residual, DAgger labeller)"
@@ -223,7 +230,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", help="run directory")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
-    p.add_argument("--randomization", type=_randomization, default="hard")
+    p.add_argument("--randomization", type=randomization, default="hard",
+                   help=f"training and validation episodes: {RANDOMIZATION_HELP} (default hard)")
     p.add_argument("--config", help="YAML config file (default training/configs/<algo>.yaml)")
     p.add_argument(
         "--set",
@@ -240,13 +248,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="gym.make kwarg of the training and evaluation envs, e.g. --env-kwarg reward_type=sparse",
     )
     p.add_argument("--bc-dataset", help="Minari dataset id for a behaviour-cloning warm start")
-    p.add_argument("--bc-epochs", type=integer(1), default=50)
+    p.add_argument("--bc-epochs", type=integer(1), default=50,
+                   help="epochs of behaviour cloning on --bc-dataset")
     p.add_argument(
         "--dagger", type=integer(0), default=0, metavar="N", help="DAgger iterations with --base as labeller"
     )
-    p.add_argument("--dagger-episodes", type=integer(1), default=10)
+    p.add_argument("--dagger-episodes", type=integer(1), default=10,
+                   help="episodes the learner runs (and --base labels) per DAgger iteration")
     p.add_argument("--label", help="method name in tables (default from the options)")
-    p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--no-progress-bar", action="store_true", help="no progress bar (it is drawn on stderr)")
     p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
     p.set_defaults(func=_cmd_train)
 
@@ -257,24 +267,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--which", type=_which, default="final", help="final, best, latest or a checkpoint's step count"
     )
-    p.add_argument("--episodes", type=integer(1), default=100)
+    p.add_argument("--episodes", type=integer(1), default=100, help="held-out episodes to run (>= 1)")
     p.add_argument(
-        "--randomization", type=_randomization, default=None, help="default: the run's (hard for --base)"
+        "--randomization", type=randomization, default=None,
+        help=f"{RANDOMIZATION_HELP}; default: the run's (hard for --base)",
     )
-    p.add_argument("--seed-set", default="test", choices=("test", "validation"))
+    p.add_argument("--seed-set", default="test", choices=("test", "validation"),
+                   help="held-out seeds: test (the tables) or validation (the learning curves)")
     p.add_argument(
         "--out", help="with --base: write DIR/test_eval.json (an input of compare; never overwritten)"
     )
     p.add_argument("--label", help="with --base: method name (default '<base> alone')")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-episode", action="store_true", help="with --json: include every episode")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it is drawn on stderr)")
     add_backend_arguments(p, "episodes at once")
     p.set_defaults(func=_cmd_eval)
 
     p = subparsers.add_parser("compare", help="table and learning-curve plot of runs and base policies")
     p.add_argument("runs", nargs="+", help="run directories and base-policy result directories")
-    p.add_argument("--out", required=True)
-    p.add_argument("--title")
+    p.add_argument("--out", required=True, help="folder for table.md and learning_curve.png")
+    p.add_argument("--title", help="title of the learning-curve plot")
     p.add_argument("--json", action="store_true", help="print rows, table, plot and notes as one JSON object")
     p.set_defaults(func=_cmd_compare)
 
