@@ -82,8 +82,10 @@ entry of palm, object and object-in-palm is the filter's (the palm from the serv
 static, so it is located by its estimate as with ``average_object_x``, the struck object constant-velocity),
 and the servo reference is the filter's. Measured: ``docs/notes/2026-12-22-state-estimation.md``.
 
-Everything is computed from the observation (so SB3's ``predict(obs)`` works); the object's length
-and thickness are taken from ``info`` at reset when given (privileged, the env documents them there).
+Everything is computed from the observation (so SB3's ``predict(obs)`` works) except what
+:data:`PRIVILEGED_INFO` names: read from ``info`` at :meth:`ExpertPolicy.reset` only, when given (the env
+documents these keys there). Without them (``info`` empty, as through :class:`expert.sb3.SB3Policy`,
+whose ``predict`` has no ``info``) the expert uses the task's nominal object.
 """
 
 from __future__ import annotations
@@ -106,6 +108,12 @@ from expert.replan import RecedingHorizon, Replan, warm_start_for
 from expert.tracking import FX, ApproachGains
 
 _PLAN_CACHE: dict[tuple, Any] = {}
+
+PRIVILEGED_INFO = ("object_length", "object_thickness", "object_mass", "object_friction")
+"""The ``info`` keys :meth:`ExpertPolicy.reset` reads, the episode's true object (privileged: not in the
+observation): ``object_length`` and ``object_thickness`` always (the contact laws' geometry); with
+``mpc=True`` also ``object_mass`` and ``object_friction`` (the predictive model's object); with
+``episode_plan=True`` all four (the object the episode's plan is made for). ``act`` reads no ``info``."""
 
 MAX_SPIN = {"catch": 12.0, "grasp": 20.0}
 """The expert's palm spin limit (rad/s) per strategy. Measured on the nominal episodes: with 12 the

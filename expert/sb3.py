@@ -5,6 +5,11 @@
 so ``stable_baselines3.common.evaluation.evaluate_policy`` and the project's imitation code take it.
 As in SB3, ``episode_start=None`` means "no episode starts now": a policy is reset on its first call
 and where ``episode_start`` is true, never on every step.
+
+SB3's ``predict`` has no ``info``: each policy is reset and acts with ``info={}``. The expert then acts on
+the observation alone, with the task's nominal object where the env's ``info`` would give the episode's
+true size (:data:`expert.policy.PRIVILEGED_INFO`): on a randomised object its actions differ from the
+expert's run with ``info`` (``ExpertPolicy.reset(obs, info)``), by up to about 0.03 in action units.
 """
 
 from __future__ import annotations
@@ -17,9 +22,13 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
 
+NO_INFO: dict[str, Any] = {}
+"""What the wrapped policy gets as ``info`` at reset and every step: nothing (``predict`` has none)."""
+
 
 class SB3Policy(BasePolicy):
-    """A stateful per-episode policy behind SB3's ``BasePolicy`` interface (no trainable parameters)."""
+    """A stateful per-episode policy behind SB3's ``BasePolicy`` interface (no trainable parameters); it
+    passes the policy no ``info`` (:data:`NO_INFO`, see the module doc)."""
 
     def __init__(self, env: gym.Env, make_policy: Callable[[gym.Env], Any]) -> None:
         super().__init__(env.observation_space, env.action_space)
@@ -54,9 +63,9 @@ class SB3Policy(BasePolicy):
         actions = np.empty((len(batch), *self.action_space.shape), dtype=self.action_space.dtype)
         for i, o in enumerate(batch):
             if starts[i] or not self._started[i]:
-                self._policies[i].reset(o, {})
+                self._policies[i].reset(o, dict(NO_INFO))
                 self._started[i] = True
-            actions[i] = self._policies[i].act(o, {})
+            actions[i] = self._policies[i].act(o, dict(NO_INFO))
         return (actions[0] if single else actions), state
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
