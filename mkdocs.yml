@@ -33,7 +33,7 @@ markdown_extensions:
       check_paths: true
 extra_javascript:
   - javascripts/mathjax.js
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax/tex-chtml.js  # MathJax 3.2.2, vendored: the math renders offline (SOURCE.txt there)
 plugins:
   - search
   - mkdocstrings:
