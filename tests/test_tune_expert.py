@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytest.importorskip("optuna", reason="the ray extra (Ray Tune, Optuna): pip install -e '.[ray]'")
+
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "tune_expert.py"
 
 
