@@ -1,5 +1,5 @@
-"""The friction each Table I task's impact needs to stick, against the object's: the one computation behind
-the docs' figure and ``dyngrasp plan``'s infeasibility message (:func:`expert.plan.required_sticking_friction`).
+"""The friction each Table I task's impact needs to stick, against the object's: the one computation
+behind the docs' figure and ``dyngrasp plan``'s message (:func:`expert.plan.required_sticking_friction`).
 
     python benchmarks/sticking_friction.py [--md benchmarks/results]   (the docs' table: sticking_friction.md)
 

@@ -42,6 +42,8 @@ from typing import Any, Protocol
 import yaml
 from tqdm.auto import tqdm
 
+from .interrupts import sigint_blocked, sigint_noted
+
 BACKENDS = ("local", "ray")
 SETTINGS: dict[str, int] = yaml.safe_load((Path(__file__).parent / "configs" / "parallel.yaml").read_text())
 _ADDRESS = re.compile(r"^(auto|(ray://)?[A-Za-z0-9_.-]+:\d{1,5})$")
@@ -190,6 +192,8 @@ def die_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
     their pipes. Ctrl-C is the driver's to handle: the worker ignores SIGINT (a terminal sends it to the
     whole process group) and is stopped by the driver."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # started with SIGINT blocked (_Pool._start): ignored from now
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
@@ -239,20 +243,28 @@ class _Pool:
         self.pending = deque(range(len(shards)))
         self.results: dict[int, list[Any]] = {}
         self.next_id = 0
-        for _ in range(workers):
-            self._start()
+        self.workers = workers
 
     def _start(self) -> None:
         parent, child = self.ctx.Pipe()
         proc = self.ctx.Process(target=_local_worker, args=(child, self.task, os.getpid()), daemon=True)
-        proc.start()
+        with sigint_blocked():  # the child ignores SIGINT before it can take one (die_with_parent)
+            proc.start()
         child.close()
         self.procs[self.next_id] = (proc, parent)
         self.next_id += 1
 
     def run(self) -> list[list[Any]]:
+        with sigint_noted() as interrupted:
+            return self._run(interrupted)
+
+    def _run(self, interrupted: Callable[[], bool]) -> list[list[Any]]:
         try:
+            for _ in range(self.workers):
+                self._start()
             while len(self.results) < len(self.shards):
+                if interrupted():  # a Ctrl-C whose KeyboardInterrupt Python's at-fork hooks swallowed
+                    raise KeyboardInterrupt
                 for wid in [w for w in self.procs if w not in self.busy]:
                     if not self.pending:
                         break

@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import signal
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -14,37 +10,13 @@ import numpy as np
 
 from dyngrasp_env.tasks import TaskSpec, get_task
 
+from .interrupts import sigint_noted
 from .model.dynamics import NQ, TwoBody
 from .model.impact import impulse
 from .ocp import TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
 from .solver import FTCDDP, SolverOptions, SolverResult, SolverStatus
 
 FEAS_TOL = 1e-6
-
-
-@contextmanager
-def _keyboard_interrupts() -> Iterator[None]:
-    """Ctrl-C stays a ``KeyboardInterrupt`` across an IPOPT solve: casadi catches the one its solve raises
-    and returns an unconverged result (``NonIpopt_Exception_Thrown``), which would be reported as a plan
-    that failed. Outside the main thread (no signal handlers there) it does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    seen: list[int] = []
-    previous = signal.getsignal(signal.SIGINT)
-
-    def handler(signum: int, frame: object) -> None:
-        seen.append(signum)
-        if callable(previous):
-            previous(signum, frame)
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if seen:
-        raise KeyboardInterrupt
 
 
 @dataclass
@@ -193,9 +165,11 @@ def plan(
             return _impact_infeasible(task, ocp, need, Ts)
     r = None
     if solver == "ipopt":
-        with _keyboard_interrupts():
+        with sigint_noted() as interrupted:  # casadi swallows the KeyboardInterrupt of a Ctrl-C in IPOPT
             ri = solve_ipopt(ocp, init=(Xs, Us, Ts),
                              max_iter=1000 if max_iterations is None else max_iterations)
+        if interrupted():
+            raise KeyboardInterrupt
         xs, us, T = ri.xs, ri.us, ri.durations
         ok = ri.success
         solver_infeasible = "Infeasible" in ri.status

@@ -88,7 +88,8 @@ def test_the_shell_examples_run_in_order(tmp_path):
     r = subprocess.run(["bash", "-c", shim + script], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=1200)
     assert r.returncode == 0, r.stderr[-4000:]
-    assert (tmp_path / "out" / "plan.png").is_file() and (tmp_path / "runs" / "compare" / "table.md").is_file()
+    assert (tmp_path / "out" / "plan.png").is_file()
+    assert (tmp_path / "runs" / "compare" / "table.md").is_file()
 
 
 def test_step_1_installs_on_a_root_image_updates_apt_and_takes_the_cpu_torch_wheel():

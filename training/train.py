@@ -176,7 +176,12 @@ class StderrProgressBar(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
-        self.bar.close()
+        self.close()
+
+    def close(self) -> None:
+        if getattr(self, "bar", None) is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _make_train_env(meta: dict[str, Any], episodes: list[int] | None = None) -> VecEnv:
@@ -343,8 +348,9 @@ def train(
     burn_in = int(cfg.get("residual", {}).get("burn_in_steps", 0)) if meta["residual"] else 0
     if burn_in > 0:
         callbacks.insert(0, CriticBurnIn(burn_in, verbose=verbose))
-    if progress_bar:
-        callbacks.append(StderrProgressBar())
+    bar = StderrProgressBar() if progress_bar else None
+    if bar is not None:
+        callbacks.append(bar)
     callbacks += list(extra_callbacks or [])
     cb = CallbackList(callbacks)
 
@@ -369,6 +375,8 @@ def train(
         meta["status"] = "interrupted"
         raise
     finally:
+        if bar is not None:
+            bar.close()  # interrupted: before anything else is printed
         if ckpt_cb.model is None:
             ckpt_cb.init_callback(model)
         if not checkpoint_files(out, model.num_timesteps)["state"].is_file():
