@@ -587,6 +587,11 @@ class ExpertPolicy:
             if self._mpc is not None:
                 self._mpc.set_object(info.get("object_mass"), info["object_length"],
                                      info["object_thickness"], info.get("object_friction"))
+        else:  # no info: the nominal object, not the size the last episode's info gave
+            self._obj_len = float(self._nominal_object.length)
+            self._obj_th = float(self._nominal_object.thickness)
+            if self._mpc is not None:
+                self._mpc.set_object()
 
     def _plan_episode(self, obs: np.ndarray, info: dict[str, Any] | None) -> None:
         """``episode_plan``: plan for the episode's object (its mass, size and friction from ``info``, which

@@ -8,8 +8,8 @@ and where ``episode_start`` is true, never on every step.
 
 SB3's ``predict`` has no ``info``: each policy is reset and acts with ``info={}``. The expert then acts on
 the observation alone, with the task's nominal object where the env's ``info`` would give the episode's
-true size (:data:`expert.policy.PRIVILEGED_INFO`): on a randomised object its actions differ from the
-expert's run with ``info`` (``ExpertPolicy.reset(obs, info)``), by up to about 0.03 in action units.
+true size (:data:`expert.policy.PRIVILEGED_INFO`); run it directly (``ExpertPolicy.reset(obs, info)``)
+for the true one.
 """
 
 from __future__ import annotations
