@@ -10,6 +10,7 @@ import numpy as np
 
 from dyngrasp_env.tasks import TaskSpec, get_task
 
+from .interrupts import sigint_noted
 from .model.dynamics import NQ, TwoBody
 from .model.impact import impulse
 from .model.strike import StrikeMap
@@ -174,7 +175,11 @@ def plan(
             return _impact_infeasible(task, ocp, need, Ts)
     r = None
     if solver == "ipopt":
-        ri = solve_ipopt(ocp, init=(Xs, Us, Ts), max_iter=1000 if max_iterations is None else max_iterations)
+        with sigint_noted() as interrupted:  # casadi swallows the KeyboardInterrupt of a Ctrl-C in IPOPT
+            ri = solve_ipopt(ocp, init=(Xs, Us, Ts),
+                             max_iter=1000 if max_iterations is None else max_iterations)
+        if interrupted():
+            raise KeyboardInterrupt
         xs, us, T = ri.xs, ri.us, ri.durations
         ok = ri.success
         solver_infeasible = "Infeasible" in ri.status
