@@ -49,7 +49,7 @@ class UsageError(SystemExit):
 def build_parser() -> argparse.ArgumentParser:
     """The ``dyngrasp`` parser with every package's subcommands (each sets ``func``)."""
     from expert import cli as expert_cli  # here, not at import: a Ctrl-C while they load is handled by main
-    from training import cli as training_cli
+    from training import cli as training_cli  # likewise
 
     parser = Parser(prog="dyngrasp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)

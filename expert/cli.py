@@ -1,6 +1,7 @@
 """The expert's subcommands of ``dyngrasp`` (:mod:`dyngrasp.cli` registers them through :func:`register`):
 
-    dyngrasp plan --task catch-low [--solver ipopt] [--jit auto|on|off] [--plot FILE] [--json]
+    dyngrasp plan --task catch-low [--solver ipopt] [--contact-model pinned|flight] [--jit auto|on|off]
+        [--plot FILE] [--json]
     dyngrasp rollout --env dyngrasp/CatchLow-v0 --episodes 20 --seed 0 [--randomization default]
                      [--policy expert|open-loop|slide-under|random|spin-match|zero] [--video FILE] [--json]
                      [--backend local|ray] [--workers K] [--ray-address ADDR]
@@ -33,6 +34,7 @@ from .cli_args import (
 from .cli_output import print_json
 from .demos import DatasetExistsError, generate_demos
 from .episode_tasks import PolicyEpisodes, evaluate_on
+from .ocp import CONTACT_MODELS
 from .plan import plan
 from .policies import POLICIES, make_policy
 from .rollout import evaluate
@@ -46,6 +48,9 @@ def _add_plan(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", default=None, help="object of the task (grasp-exp: shaker, bottle)")
     p.add_argument("--solver", choices=("ftcddp", "ipopt"), default="ftcddp",
                    help="FT-CDDP (this project's solver) or IPOPT on the same transcription")
+    p.add_argument("--contact-model", choices=CONTACT_MODELS, default="pinned",
+                   help="pinned: the paper's roll about the palm's edge; flight: the measured strike, a free "
+                        "flight and a landing guard (solved with --solver ipopt)")
     p.add_argument("--impact-speed", type=real(0.0, strict=True), default=None,
                    help="override Table I's |ẋ_r| at impact (m/s, > 0)")
     p.add_argument("--max-iterations", type=integer(1), default=None, help="solver iterations (>= 1)")
@@ -68,7 +73,8 @@ def _run_plan(a: argparse.Namespace) -> int:
         check_output_file(a.plot, "--plot", _plot_formats())  # before the solve, which can take a while
     try:
         res = plan(task, solver=a.solver, object_name=a.object, impact_speed=a.impact_speed,
-                   max_iterations=a.max_iterations, jit=jit, options=SolverOptions(verbose=a.verbose))
+                   max_iterations=a.max_iterations, jit=jit, options=SolverOptions(verbose=a.verbose),
+                   contact_model=a.contact_model)
     except ValueError as e:
         print(f"dyngrasp plan: {e}", file=sys.stderr)
         return 2

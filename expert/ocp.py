@@ -28,9 +28,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import yaml
 
 from dyngrasp_env.tasks import IMPACT_X, TaskSpec, get_task
 
@@ -64,6 +66,9 @@ DURATION_BOUNDS = {
 
 
 CONTACT_MODELS = ("pinned", "flight")
+FLIGHT_FILE = Path(__file__).parent / "configs" / "flight.yaml"
+MAX_STRIKE_FIT_ERROR = 0.05
+"""The flight model plans only on a strike map whose leave-one-out spin error is below this (relative)."""
 
 
 @dataclass(frozen=True)
@@ -88,17 +93,27 @@ class Margins:
     """Flight: the landing funnel ``|φ̇| ≤ landing_spin + landing_slope · φ + landing_curvature · φ²``
     (:func:`~.model.constraints.landing_funnel`): ≤ 1 rad/s where the env starts to call it a landing
     (φ < 0.05), loose (≈ 30 rad/s) a radian before."""
-    touchdown_angle: float = 0.15
-    """Flight model: the relative angle φ the flight keeps above (rad), so the last of the face's way onto
-    the palm is a pinned roll, not a fall."""
     touchdown_speed: float = 0.02
     touchdown_rate: float = 20.0
     """Flight model: the touchdown funnel, closing speed ≤ ``touchdown_speed + touchdown_rate · d`` (m/s, 1/s;
     :func:`~.model.constraints.touchdown_funnel`)."""
-    roll_normal_force: float = cs.NORMAL_FORCE_MIN
-    """Flight model: the rolling contact's normal-force floor ``f^L`` of Eq. 8 (N)."""
-    friction_margin: float = 1.0
-    """Flight model: the rolling contact's cone ``|f_t| ≤ friction_margin · μ f_n``."""
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """The flight model's settings, ``expert/configs/flight.yaml``: how the strike is measured, the margins
+    and weights it is planned with and IPOPT's continuation over the landing funnel."""
+
+    strike: dict
+    margins: Margins
+    weights: Weights
+    funnel_schedule: list[tuple[float, float, float]]
+
+    @classmethod
+    def load(cls, path: Path = FLIGHT_FILE) -> FlightSettings:
+        d = yaml.safe_load(path.read_text())
+        return cls(d["strike"], Margins(**d["margins"]), Weights(**d["weights"]),
+                   [tuple(float(v) for v in f) for f in d["funnel_schedule"]])
 
 
 @dataclass(frozen=True)
@@ -163,10 +178,10 @@ class TaskOCP:
     contact_model: str = "pinned"
     """``"pinned"``: the paper's rolling about the palm's edge (Case II); ``"flight"``: the separated case,
     the struck object flies until the landing guard (:func:`build_ocp`)."""
-    restitution: float = 0.0
-    """The impact map's normal restitution ``e``."""
     strike_map: StrikeMap | None = None
     """The flight model's measured strike (:mod:`expert.model.strike`)."""
+    margins: Margins | None = None
+    object_name: str | None = None
 
 
 def _stack(blocks):
@@ -197,26 +212,24 @@ def build_ocp(
     knots: dict | None = None,
     impact_speed: float | None = None,
     contact_model: str = "pinned",
-    restitution: float = 0.0,
-    clearance: Margins | None = None,
-    impact_offset: np.ndarray | None = None,
+    margins: Margins | None = None,
     strike_map: StrikeMap | None = None,
 ) -> TaskOCP:
     """The OCP of Eq. 9 for one Table I column. ``impact_speed`` overrides Table I's ``|ẋ_r|`` at impact.
 
     ``contact_model="pinned"``: approach, impact, rolling about the palm's edge (Case II), catch/grasp.
-    ``"flight"``: the separated case of Sec. IV-A, approach, impact (restitution ``e``), flight (the object
+    ``"flight"``: the separated case of Sec. IV-A, approach, coast, measured strike, flight (the object
     ballistic, the palm free and outside its face), landing guard (:func:`~.model.constraints.landing_match`),
     catch/grasp; Table I's impact velocity and post-impact spin are soft there, so the strike's speed and
-    lift can meet them as far as the flight allows. ``clearance``: table margins (:class:`Margins`).
+    lift can meet them as far as the flight allows. ``margins``: :class:`Margins` (default: the flight
+    model's from ``expert/configs/flight.yaml``, none for the pinned model; ``weights`` likewise).
     """
     if contact_model not in CONTACT_MODELS:
         raise ValueError(f"unknown contact_model {contact_model!r}; valid: {', '.join(CONTACT_MODELS)}")
-    if not (math.isfinite(restitution) and 0.0 <= restitution <= 1.0):
-        raise ValueError(f"restitution must be in [0, 1], got {restitution!r}")
-    clr = clearance or Margins()
+    flight = FlightSettings.load() if contact_model == "flight" else None
+    clr = margins or (flight.margins if flight else Margins())
     task = get_task(task) if isinstance(task, str) else task
-    W = weights or Weights()
+    W = weights or (flight.weights if flight else Weights())
     kn = {**KNOTS, **(knots or {})}
     body = TwoBody.from_task(task, object_name)
     bc = task.resolved_boundary()
@@ -230,9 +243,17 @@ def build_ocp(
         smap, names_ = None, ("approach", "roll", final)
     else:
         smap = strike_map or load_strike_map(task.name)
-        names_ = ("approach", "coast", "collide", "flight", "roll", final)
+        if smap.residuals.get("spin_rel", 0.0) > MAX_STRIKE_FIT_ERROR:
+            raise ValueError(
+                f"the measured strike map of {task.name!r} is no model to plan on: its fit misses MuJoCo's "
+                f"post-strike spin by up to {100 * smap.residuals['spin_rel']:.0f} % (leave-one-out; limit "
+                f"{100 * MAX_STRIKE_FIT_ERROR:.0f} %): the strike keeps the object on the table over part of "
+                "the measured grid"
+            )
+        names_ = ("approach", "coast", "collide", "flight", final)
         body = TwoBody.from_task(task, object_name, strike_height=smap.strike_height)
-    cases = {"approach": "I", "coast": "I", "collide": "F", "roll": "II", "flight": "F", "catch": "III", "grasp": "III"}
+    cases = {"approach": "I", "coast": "I", "collide": "F", "roll": "II", "flight": "F", "catch": "III",
+             "grasp": "III"}
     for pname in names_:
         case = cases[pname]
         x = ca.SX.sym("x", NX)
@@ -249,13 +270,16 @@ def build_ocp(
                 eq_blocks.append(("strike_hold", (x_next[NQ : NQ + 3] - v[:3]) / dt))
             if pname == "coast":
                 vn, qn_ = x_next[NQ:], x_next[:NQ]
-                box = [(-vn[0], smap.ranges["speed"]), (vn[1], smap.ranges["lift"]), (qn_[2], smap.ranges["tilt"])]
-                ineq_blocks.append(("strike_in_measured_range", ca.vertcat(*[e for y, (lo, hi) in box for e in (lo - y, y - hi)])))
+                box = [(-vn[0], smap.ranges["speed"]), (vn[1], smap.ranges["lift"]),
+                       (qn_[2], smap.ranges["tilt"])]
+                ineq_blocks.append(("strike_in_measured_range",
+                                    ca.vertcat(*[e for y, (lo, hi) in box for e in (lo - y, y - hi)])))
             if pname == "flight":
                 qn = x_next[:NQ]
                 ineq_blocks.append(("object_above_table", cs.object_above_table(body, qn, clr.object)))
-                ineq_blocks.append(("palm_edge_outside_face", cs.palm_edge_outside_face(body, qn, clr.face_gap)))
-                ineq_blocks.append(("flight_angle_bounds", cs.roll_angle_bounds(qn, lower=clr.touchdown_angle)))
+                ineq_blocks.append(("palm_edge_outside_face",
+                                    cs.palm_edge_outside_face(body, qn, clr.face_gap)))
+                ineq_blocks.append(("roll_angle_bounds", cs.roll_angle_bounds(qn)))
                 ineq_blocks.append(("touchdown_funnel", cs.touchdown_funnel(
                     body, qn, x_next[NQ:], clr.touchdown_speed, clr.touchdown_rate)))
                 ineq_blocks.append(("landing_funnel", cs.landing_funnel(
@@ -296,19 +320,13 @@ def build_ocp(
                         ),
                     )
                 )
-                robust = smap is not None and pname == "roll"
-                mu_c = mu * (clr.friction_margin if robust else 1.0)
-                f_lo = clr.roll_normal_force if robust else cs.NORMAL_FORCE_MIN
                 for (cname, _), fc in zip(contacts, fcs, strict=True):
-                    ineq_blocks.append((f"friction_cone_eq8_{cname}", cs.friction_cone(fc, mu_c, f_lo)))
+                    ineq_blocks.append((f"friction_cone_eq8_{cname}", cs.friction_cone(fc, mu)))
             ineq_blocks.append(("object_above_table", cs.object_above_table(body, qn)))
             if pname == "roll":
                 ineq_blocks.append(("roll_angle_bounds", cs.roll_angle_bounds(qn)))
-                if smap is not None:
-                    ineq_blocks.append(("landing_funnel", cs.landing_funnel(
-                        qn, x_next[NQ:], clr.landing_spin, clr.landing_slope, clr.landing_curvature)))
         qn = x_next[:NQ]
-        front = clr.palm_before_contact if pname == "approach" else clr.palm_after_contact
+        front = clr.palm_before_contact if pname in ("approach", "coast") else clr.palm_after_contact
         ineq_blocks.insert(
             0, ("palm_above_table", cs.palm_above_table(body, qn, max(clr.palm_rear, front), front))
         )
@@ -316,7 +334,8 @@ def build_ocp(
         ineq_blocks.append(("palm_spin_limit", ca.vertcat(x_next[NQ + 2] - w_max, -x_next[NQ + 2] - w_max)))
 
         # ---- costs (Eq. 9): running x̃ᵀQx̃ + uᵀRu (integral: × Δt), terminal x̃ᵀQ_f x̃
-        stage = {"approach": 0, "coast": 0, "collide": 1, "flight": 2, "roll": 2, "catch": 3, "grasp": 3}[pname]
+        stage = {"approach": 0, "coast": 0, "collide": 1, "flight": 2, "roll": 2, "catch": 3,
+                 "grasp": 3}[pname]
         pose, vel = bc[stage]
         xbar = [q[0], q[1], q[2], q[5]]
         vbar = [v[0], v[1], v[2], v[5]]
@@ -325,6 +344,9 @@ def build_ocp(
         )
         if case == "F":
             running = dt * (ucost + _soft([(v[5], bc[1][1][3], W.q_post_impact_spin)]))
+        elif smap is not None and pname in ("approach", "coast"):
+            # the flight model strikes with C_r (tilt in the measured range), not at Table I's impact tilt
+            running = dt * ucost
         if pname == "approach" and contact_model == "pinned":
             cr = body.palm_point(q, body.palm_contact_local)
             te_blocks.append(
@@ -333,21 +355,21 @@ def build_ocp(
             te_blocks.append(("impact_velocity", ca.vertcat(v[0] + v_imp, v[1], v[2])))
             term = _soft([(q[2], pose[2], W.qf_angle)])
         elif pname == "approach":
-            term = _soft([(q[2], pose[2], W.qf_angle)])
+            term = ca.SX(0)
         elif pname == "coast":
             cr = body.palm_point(q, body.palm_contact_local)
             te_blocks.append(
                 ("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height))
             )
             te_blocks.append(("impact_palm_spin", ca.vertcat(v[2])))
-            term = _soft([(q[2], pose[2], W.qf_angle), (v[0], -v_imp, W.qf_impact_velocity)])
+            term = _soft([(v[0], -v_imp, W.qf_impact_velocity)])
         elif pname in ("roll", "flight"):
             if pname == "roll":
                 te_blocks.append(("landing_attitude", ca.vertcat(q[5] - q[2])))
                 te_blocks.append(("landing_relative_spin", ca.vertcat(v[5] - v[2])))
             else:
-                te_blocks.append(("touchdown_guard", cs.touchdown_match(body, q, v)))
-            term = ca.SX(0) if pname == "flight" else _soft(
+                te_blocks.append(("landing_guard", cs.landing_match(body, q, v)))
+            term = _soft(
                 [
                     (q[2], pose[2], W.qf_angle),
                     (v[0], vel[0], W.qf_velocity),
@@ -397,16 +419,12 @@ def build_ocp(
         )
 
     xi = ca.SX.sym("x", NX)
-    x_plus = impact_map(body, xi, restitution) if smap is None else smap.reset_map(body, xi, kn["collide"])
-    if impact_offset is not None:
-        off = np.asarray(impact_offset, float).reshape(NX)
-        if not np.all(np.isfinite(off)):
-            raise ValueError(f"impact_offset must be {NX} finite numbers, got {impact_offset!r}")
-        x_plus = x_plus + ca.DM(off)
+    x_plus = impact_map(body, xi) if smap is None else smap.reset_map(body, xi, kn["collide"])
     k_imp = 1 if smap is None else 2  # the impact enters the phase after the approach (and the coast)
     resets: list = [None] * len(phases)
     resets[k_imp] = (xi, x_plus, "impact")
-    return TaskOCP(task, body, x0, phases, resets, W, float(v_imp), contact_model, float(restitution), smap)
+    return TaskOCP(task, body, x0, phases, resets, W, float(v_imp), contact_model, smap,
+                   clr, object_name)
 
 
 # --------------------------------------------------------------------------- initial guess
@@ -435,7 +453,7 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
                 coast = ocp.phases[1]
                 v = float(np.clip(v, *_range(ocp, "speed")))
                 lift = float(np.mean(_range(ocp, "lift")))
-                g1 = float(np.clip(bc[0][0][2], *_range(ocp, "tilt")))
+                g1 = float(np.clip(FLIGHT_IMPACT_TILT_GUESS, *_range(ocp, "tilt")))
                 xr1, zr1 = body.impact_palm_pose(g1)
                 xr1, zr1 = xr1 + v * coast.duration, zr1 - lift * coast.duration
             # x(s) reaches the impact point with speed v: quadratic in s
@@ -504,8 +522,9 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
     return Xs, Us, Ts
 
 
-TOUCHDOWN_ANGLE_GUESS = 0.3
-"""Relative angle φ (rad) at which the guess's flight puts the struck point on the palm's edge."""
+FLIGHT_IMPACT_TILT_GUESS = 0.9
+"""The flight model's guess of the palm's tilt at impact (rad): tilted up, it only has to turn down with
+the falling object to meet it, not first up past it."""
 
 
 def _range(ocp: TaskOCP, name: str) -> tuple[float, float]:
@@ -515,9 +534,8 @@ def _range(ocp: TaskOCP, name: str) -> tuple[float, float]:
 
 def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bool = False):
     """The object ballistic from the post-impact state ``x`` (the discrete dynamics, exactly); the palm on a
-    cubic from its post-impact pose and velocity to the touchdown guard's (its edge on the struck point,
-    moving with it, :data:`TOUCHDOWN_ANGLE_GUESS` below the face) at ``T``; ``hold``: the palm keeps its
-    velocity (the strike)."""
+    cubic from its post-impact pose and velocity to the landing guard's (its edge on the struck point, its
+    face along the face, moving with it) at ``T``; ``hold``: the palm keeps its velocity (the strike)."""
     N = ph.n_knots
 
     def ballistic(t_end):
@@ -538,10 +556,11 @@ def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bo
         V[:, 3:] = Vo
         Qr = x[:3] + np.arange(N + 1)[:, None] * h * x[NQ : NQ + 3]
         return np.hstack([Qr, Qo]), V, T
-    g, w = Qo[-1, 2] - TOUCHDOWN_ANGLE_GUESS, Vo[-1, 2]
+    g, w = Qo[-1, 2], Vo[-1, 2]
     ox, oz = sp.rotate(g, body.palm_contact_local)
     co = body.object_point(np.r_[0, 0, 0, Qo[-1]], body.object_contact_local)
-    vco = body.object_point_velocity(np.r_[0, 0, 0, Qo[-1]], np.r_[0, 0, 0, Vo[-1]], body.object_contact_local)
+    vco = body.object_point_velocity(np.r_[0, 0, 0, Qo[-1]], np.r_[0, 0, 0, Vo[-1]],
+                                     body.object_contact_local)
     p1 = np.array([co[0] - ox, co[1] - oz, g])
     v1 = np.array([vco[0] + w * oz, vco[1] - w * ox, w])
     p0, v0 = x[:3], x[NQ : NQ + 3]

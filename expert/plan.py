@@ -14,8 +14,9 @@ from .interrupts import sigint_noted
 from .model.dynamics import NQ, TwoBody
 from .model.impact import impulse
 from .model.strike import StrikeMap
-from .ocp import Margins, TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
+from .ocp import FlightSettings, Margins, TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
 from .solver import FTCDDP, SolverOptions, SolverResult, SolverStatus
+from .strike_calibration import measure_plan_strike
 
 FEAS_TOL = 1e-6
 
@@ -144,10 +145,9 @@ def plan(
     jit: bool | str = "auto",
     options: SolverOptions | None = None,
     contact_model: str = "pinned",
-    restitution: float = 0.0,
-    clearance: Margins | None = None,
-    impact_offset: np.ndarray | None = None,
+    margins: Margins | None = None,
     strike_map: StrikeMap | None = None,
+    refine_strike: int = 2,
 ) -> PlanResult:
     """Solve one task with FT-CDDP (``solver="ftcddp"``, cold from :func:`~expert.ocp.initial_guess`) or
     the IPOPT transcription (``"ipopt"``, from the same guess).
@@ -164,9 +164,15 @@ def plan(
         raise ValueError(f"plan: impact_speed must be a finite speed > 0 (m/s), got {impact_speed!r}")
     ocp = ocp or build_ocp(
         task, object_name=object_name, impact_speed=impact_speed, contact_model=contact_model,
-        restitution=restitution, clearance=clearance, impact_offset=impact_offset, strike_map=strike_map,
+        margins=margins, strike_map=strike_map,
     )
     pinned = ocp.contact_model == "pinned"
+    if not pinned and solver == "ftcddp":
+        raise ValueError(
+            "plan: the flight model is solved by IPOPT's continuation over its landing funnel "
+            "(solver='ipopt'); FT-CDDP does not converge on it cold (200 iterations, feasibility 3.5e-4 on "
+            "catch-low)"
+        )
     Xs, Us, Ts = initial_guess(ocp)
     if solver == "ftcddp" and pinned:
         need = required_sticking_friction(ocp)
@@ -176,8 +182,12 @@ def plan(
     r = None
     if solver == "ipopt":
         with sigint_noted() as interrupted:  # casadi swallows the KeyboardInterrupt of a Ctrl-C in IPOPT
-            ri = solve_ipopt(ocp, init=(Xs, Us, Ts),
-                             max_iter=1000 if max_iterations is None else max_iterations)
+            if pinned:
+                ri = solve_ipopt(ocp, init=(Xs, Us, Ts),
+                                 max_iter=1000 if max_iterations is None else max_iterations)
+            else:
+                ocp, ri = _solve_flight(ocp, (Xs, Us, Ts), 3000 if max_iterations is None else max_iterations,
+                                        refine_strike)
         if interrupted():
             raise KeyboardInterrupt
         xs, us, T = ri.xs, ri.us, ri.durations
@@ -203,7 +213,9 @@ def plan(
     inv = max([v for n, v in report if n in ineq] or [0.0])
     worst = max(report, key=lambda nv: nv[1])
     feasible = max(eqv, inv) <= FEAS_TOL
-    (rx, rz), _, stick = impulse(ocp.body, np.asarray(xs[0][-1], float), ocp.restitution) if pinned else ((0, 0), 0, 1)
+    (rx, rz), _, stick = (
+        impulse(ocp.body, np.asarray(xs[0][-1], float)) if pinned else ((0, 0), 0, 1)
+    )
     if pinned and not stick and (ok or solver_infeasible or solver == "ipopt"):
         # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the
         # rolling phase (Eq. 5) cannot start from it, whatever the solver reports.
@@ -255,12 +267,52 @@ def plan(
     )
 
 
+def _flight_ocp(ocp: TaskOCP, **changes) -> TaskOCP:
+    """``ocp`` rebuilt with its margins or strike map changed."""
+    margins = dataclasses.replace(ocp.margins, **changes.pop("margins", {}))
+    return build_ocp(ocp.task, ocp.object_name, ocp.weights, impact_speed=ocp.impact_speed,
+                     contact_model="flight", margins=margins,
+                     strike_map=changes.pop("strike_map", ocp.strike_map))
+
+
+def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
+    """IPOPT on the flight model: a continuation over the landing funnel (``funnel_schedule`` of
+    ``expert/configs/flight.yaml``, loosest first, each solve warm-started from the last, the OCP's own
+    funnel last), then ``refine_strike`` times: measure the plan's own strike in MuJoCo
+    (:func:`expert.strike_calibration.measure_plan_strike`), shift the strike map by the difference there
+    and solve again from the plan. Returns the OCP finally solved and IPOPT's result (iterations and time
+    summed over the solves)."""
+    its, secs = 0, 0.0
+    for spin0, slope, curv in FlightSettings.load().funnel_schedule:
+        o = _flight_ocp(ocp, margins={"landing_spin": spin0, "landing_slope": slope,
+                                      "landing_curvature": curv})
+        r = solve_ipopt(o, init=init, max_iter=max_iter)
+        its, secs = its + r.iterations, secs + r.solve_time_s
+        if r.success:
+            init = (r.xs, r.us, r.durations)
+    r = solve_ipopt(ocp, init=init, max_iter=max_iter)
+    its, secs = its + r.iterations, secs + r.solve_time_s
+    for _ in range(refine_strike if r.success else 0):
+        x = r.xs[1][-1]  # the end of the coast: the strike's speed, lift and tilt
+        s, w, g = -x[NQ], x[NQ + 1], x[2]
+        offset = measure_plan_strike(ocp, r.xs, r.us, r.durations) - ocp.strike_map.predict(s, w, g)
+        ocp = _flight_ocp(ocp, strike_map=ocp.strike_map.shifted(offset))
+        r2 = solve_ipopt(ocp, init=(r.xs, r.us, r.durations), max_iter=max_iter)
+        its, secs = its + r2.iterations, secs + r2.solve_time_s
+        if not r2.success:
+            r = r2
+            break
+        r = r2
+    r.iterations, r.solve_time_s = its, secs
+    return ocp, r
+
+
 def _switching_times(ocp: TaskOCP, cum) -> list[float]:
     """Table I's four switching times ``t_f`` from the phases' cumulative durations: the pinned model's
     colliding phase takes no time; the flight model's approach is its ``approach`` and ``coast``, its
-    rolling phase its ``flight`` and ``roll``."""
+    rolling phase the ``flight``."""
     c = [float(t) for t in cum]
-    return [c[0], c[0], c[1], c[2]] if len(c) == 3 else [c[1], c[2], c[4], c[5]]
+    return [c[0], c[0], c[1], c[2]] if len(c) == 3 else c[1:]
 
 
 def required_sticking_friction(ocp: TaskOCP, n_angles: int = 13) -> float:

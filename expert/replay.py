@@ -3,14 +3,19 @@
 :class:`PlanReplay` is a policy: every control step it moves the palm servos' reference onto the planned
 palm pose at the end of that step,
 
-    a = (p̄(t + Δt) − r) / (Δt · s),
+    a = (p̄(t + Δt) + K p̄̈(t + Δt) − r) / (Δt · s),
 
 with ``p̄`` the plan's palm pose ``(x_r, z_r, γ_r)`` linear between knots (exact for the semi-implicit
 Euler steps of Eq. 1, whose velocity is constant over a knot interval), ``r`` the servo reference
 (dead-reckoned from the plan's start pose, ``r ← r + a Δt s``: the servos integrate the command exactly),
-``Δt`` the env's control period and ``s`` its action scale. Nothing is fed back: only the observation's
-clock is read, so every episode gets the same command sequence. Strategy II closes its finger from the planned
-landing on. A command beyond the action box is clipped by the env, which says so (``info["action_clipped"]``);
+``Δt`` the env's control period and ``s`` its action scale. ``K p̄̈`` stands for ``k_p⁻¹ τ(p̄, ṗ̄, p̄̈)``: the
+reference leads by what the position servos must push for the palm to follow the plan (``k_p (r − q) = τ``
+when it does; ``τ`` the palm's inverse dynamics in the env's model, :meth:`PlanReplay._servo_lead`), with
+``p̄̈`` the plan's knot-interval accelerations interpolated between interval midpoints, zero through the
+flight model's coast and hold (the strike is measured with the palm at constant velocity there;
+``feedforward=False`` drops it). Nothing is fed back: only the observation's clock is read, so every
+episode gets the same command sequence. Strategy II closes its finger from the planned landing on. A
+command beyond the action box is clipped by the env, which says so (``info["action_clipped"]``);
 :attr:`PlanReplay.clipped_steps` counts them.
 """
 
@@ -21,18 +26,24 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from dyngrasp_env.envs.base import OBS_INDEX
 
-def plan_timeline(result: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Knot times (s, from t = 0) and palm poses ``(x_r, z_r, γ_r)`` of a converged plan, all phases in
-    order (a phase's first knot repeats the previous one's last: the impact moves no position)."""
+from .model.dynamics import NQ
+
+
+def plan_timeline(result: Any, velocities: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Knot times (s, from t = 0) and palm poses ``(x_r, z_r, γ_r)`` (``velocities``: their rates) of a
+    converged plan, all phases in order (a phase's first knot repeats the previous one's last: the impact
+    moves no position)."""
     ts, poses, t0 = [], [], 0.0
+    cols = slice(NQ, NQ + 3) if velocities else slice(0, 3)
     for X, T in zip(result.xs, result.durations, strict=True):
         n = len(X) - 1
         ts.append(t0 + np.linspace(0.0, T, n + 1))
-        poses.append(np.asarray(X)[:, :3])
+        poses.append(np.asarray(X)[:, cols])
         t0 += T
     return np.concatenate(ts), np.vstack(poses)
 
@@ -42,11 +53,29 @@ class PlanReplay:
 
     name = "plan-replay"
 
-    def __init__(self, env: gym.Env, result: Any) -> None:
+    def __init__(self, env: gym.Env, result: Any, feedforward: bool = True) -> None:
         if getattr(result, "status", None) != "converged" or not result.xs:
-            raise ValueError(f"PlanReplay needs a converged plan, got status {getattr(result, 'status', None)!r}")
+            raise ValueError(
+                f"PlanReplay needs a converged plan, got status {getattr(result, 'status', None)!r}"
+            )
         u = env.unwrapped
         self.t, self.pose = plan_timeline(result)
+        self.lead = np.zeros((len(self.t), 3))
+        if feedforward:
+            _, vel = plan_timeline(result, velocities=True)
+            dt = np.diff(self.t)
+            ok = dt > 1e-12
+            acc = np.zeros((len(dt), 3))
+            acc[ok] = np.diff(vel, axis=0)[ok] / dt[ok, None]
+            mid = 0.5 * (self.t[1:] + self.t[:-1])
+            acc_k = np.array([np.interp(self.t, mid[ok], acc[ok, j]) for j in range(3)]).T
+            self.lead = self._servo_lead(u, self.pose, vel, acc_k)
+            names = [ph.name for ph in result.ocp.phases] if getattr(result, "ocp", None) else []
+            if "collide" in names:  # coast and hold at constant velocity, as the strike was measured
+                ends = np.r_[0.0, np.cumsum(result.durations)]
+                i = names.index("coast")
+                held = (self.t >= ends[i] - 1e-9) & (self.t <= ends[i + 2] + 1e-9)
+                self.lead[held] = 0.0
         self.t_landing = float(result.phase_end_times[2])
         self.dt = float(u.dt)
         self.scale = np.asarray(u.action_scale, float)
@@ -55,9 +84,31 @@ class PlanReplay:
         self.clipped_steps = 0
         self.reference = self.pose[0].copy()
 
+    @staticmethod
+    def _servo_lead(u: Any, pose: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        """``k_p⁻¹ τ`` per palm joint, ``τ`` the palm's inverse dynamics (``mujoco.mj_inverse``: its mass
+        matrix with the coupling of its offset centre of mass, bias forces, gravity compensation) along the
+        plan, the object moved out of reach: what the position servos must be ahead by to produce it."""
+        model = u.model
+        data = mujoco.MjData(model)
+        kp = np.asarray(u.params.servo_kp, float)
+        out = np.zeros_like(pose)
+        for k in range(len(pose)):
+            data.qpos[:] = u.init_qpos
+            data.qpos[u._qo] = (5.0, 1.0, 0.0)
+            data.qpos[u._qp], data.qvel[:], data.qacc[:] = pose[k], 0.0, 0.0
+            data.qvel[u._vp], data.qacc[u._vp] = vel[k], acc[k]
+            mujoco.mj_inverse(model, data)
+            out[k] = data.qfrc_inverse[u._vp] / kp
+        return out
+
     def pose_at(self, t: float) -> np.ndarray:
         """Planned palm pose at time ``t`` (held at its last knot after the plan ends)."""
         return np.array([np.interp(t, self.t, self.pose[:, j]) for j in range(3)])
+
+    def reference_at(self, t: float) -> np.ndarray:
+        """The servo reference for time ``t``: the planned pose led by the feed-forward ``K p̄̈``."""
+        return self.pose_at(t) + np.array([np.interp(t, self.t, self.lead[:, j]) for j in range(3)])
 
     def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
         self.clipped_steps = 0
@@ -65,7 +116,7 @@ class PlanReplay:
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         t = float(obs[OBS_INDEX["time"]]) * self.t_max
-        a = (self.pose_at(t + self.dt) - self.reference) / (self.dt * self.scale)
+        a = (self.reference_at(t + self.dt) - self.reference) / (self.dt * self.scale)
         if np.any(np.abs(a) > 1.0):
             self.clipped_steps += 1
             a = np.clip(a, -1.0, 1.0)
@@ -93,28 +144,36 @@ class ReplayReport:
     impact_time_plan: float
     impact_time_sim: float
     spin_plan: float
-    """Object spin ``STRIKE_WINDOW`` after the impact, plan and simulation (rad/s)."""
+    """Object spin after the strike, plan and simulation (rad/s): ``STRIKE_WINDOW`` after the impact (pinned
+    model), at the end of the hold (flight model), at the same time from the planned impact."""
     spin_sim: float
     velocity_plan: list[float]
     """Object centroid velocity ``(ẋ_o, ż_o)`` ``STRIKE_WINDOW`` after the impact (m/s)."""
     velocity_sim: list[float]
     contact_window: list[float]
-    """The planned palm–object contact between impact and landing (s): the pinned model's whole rolling
-    phase ``[t^[2], t^[3]]``, the flight model's roll from the touchdown to the landing."""
+    """A planned palm–object contact window (s): the pinned model's rolling phase ``[t^[2], t^[3]]``, the
+    flight model's first 50 ms after the landing."""
     contact_fraction: float
     """Fraction of the window's 1 ms substeps with palm–object contact in the simulation."""
     flight_window: list[float]
     """The flight model's planned flight, from the end of the strike to the touchdown (s; empty otherwise)."""
     flight_error_max_mm: float
     """Largest distance between the simulated and the planned object centroid over the flight (mm)."""
+    palm_tilt_error_max: float
+    """Largest ``|γ_r − γ̄_r|`` of the palm over the flight (rad): how well the servos track the plan."""
     pin_residual_median_mm: float
     """``|C_r − C_o|`` in the simulation over the window (mm): the plan's pin (Eq. 5) holds it at 0."""
     pin_residual_max_mm: float
     landing_time_plan: float
     landing_time_sim: float
     """When the env detected the landing (NaN: it never did)."""
+    landing_object_spin_plan: float
+    """The object's own spin at the planned landing (rad/s; Table I's ``ẋ̄^[3]``)."""
+    landing_object_spin_sim: float
+    """The object's spin in the simulation when the env detected the landing (NaN: no landing)."""
     landing_spin_sim: float
-    """``|ω_o − ω_r|`` at the landing (rad/s, the plan's is 0 by Eq. 5's terminal condition; NaN: no landing)."""
+    """``|ω_o − ω_r|`` at the landing (rad/s, the plan's is 0 by Eq. 5's terminal condition; NaN: no
+    landing)."""
     final_palm_plan: list[float]
     final_palm_sim: list[float]
     final_object_plan: list[float]
@@ -123,7 +182,8 @@ class ReplayReport:
     clipped_steps: int
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in asdict(self).items()}
 
 
 def _state_at(t: float, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -159,23 +219,27 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     t_c_sim = u._first_contact_time if u._first_contact_time is not None else math.nan
     k_imp = next(i for i, r in enumerate(result.ocp.resets) if r is not None)
     after = slice(k_imp, None)  # the phases after the impact, on one time line
-    xp = _state_at(t_c0 + STRIKE_WINDOW, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
+    names = [ph.name for ph in result.ocp.phases]
+    # the flight model's strike is compared where its measured map holds, at the end of the hold
+    window = float(result.phase_end_times[1] - t_c0) if "collide" in names else STRIKE_WINDOW
+    xp = _state_at(t_c0 + window, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
     if math.isfinite(t_c_sim):
-        xs_ = _state_at(t_c_sim + STRIKE_WINDOW, ts_sim, X_sim)
+        xs_ = _state_at(t_c0 + window, ts_sim, X_sim)
         spin_sim, vel_sim = float(xs_[11]), [float(xs_[9]), float(xs_[10])]
     else:
         spin_sim, vel_sim = math.nan, [math.nan, math.nan]
     ends = np.cumsum(result.durations)
-    names = [ph.name for ph in result.ocp.phases]
     if "flight" in names:
         i = names.index("flight")
-        flight_w, contact_w = [float(ends[i - 1]), float(ends[i])], [float(ends[i]), t_land]
+        flight_w, contact_w = [float(ends[i - 1]), float(ends[i])], [float(ends[i]), float(ends[i]) + 0.05]
         fw = (ts_sim > flight_w[0] + 1e-9) & (ts_sim <= flight_w[1] + 1e-9)
         t_pl, X_pl = np.concatenate(ts_plan), np.vstack(X_plan)
-        planned = np.array([_state_at(t, t_pl, X_pl)[3:5] for t in ts_sim[fw]])
-        flight_err = float(np.max(np.hypot(*(X_sim[fw, 3:5] - planned).T)) * 1e3) if fw.any() else math.nan
+        planned = np.array([_state_at(t, t_pl, X_pl) for t in ts_sim[fw]])
+        flight_err = (float(np.max(np.hypot(*(X_sim[fw, 3:5] - planned[:, 3:5]).T)) * 1e3)
+                      if fw.any() else math.nan)
+        palm_err = float(np.max(np.abs(X_sim[fw, 2] - planned[:, 2]))) if fw.any() else math.nan
     else:
-        flight_w, contact_w, flight_err = [], [t_c0, t_land], math.nan
+        flight_w, contact_w, flight_err, palm_err = [], [t_c0, t_land], math.nan, math.nan
     window = (ts_sim > contact_w[0] + 1e-9) & (ts_sim <= contact_w[1] + 1e-9)
     frac = float(c_po[window].mean()) if window.any() else math.nan
     pin = []
@@ -185,6 +249,8 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         pin.append(math.hypot(cr[0] - co[0], cr[1] - co[1]))
     pin_a = np.array(pin) * 1e3 if pin else np.array([math.nan])
     last = np.asarray(result.xs[-1])[-1]
+    t_pl_all, X_pl_all = np.concatenate(ts_plan), np.vstack(X_plan)
+    spin_land_plan = float(_state_at(t_land - 1e-9, t_pl_all, X_pl_all)[11])
     landed = bool(u._landed)
     return ReplayReport(
         task=result.task, randomization=randomization, seed=int(seed),
@@ -192,9 +258,14 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         impact_time_plan=t_c0, impact_time_sim=float(t_c_sim),
         spin_plan=float(xp[11]), spin_sim=spin_sim,
         velocity_plan=[float(xp[9]), float(xp[10])], velocity_sim=vel_sim,
-        contact_window=contact_w, contact_fraction=frac, flight_window=flight_w, flight_error_max_mm=flight_err,
+        contact_window=contact_w, contact_fraction=frac, flight_window=flight_w,
+        flight_error_max_mm=flight_err,
+        palm_tilt_error_max=palm_err,
         pin_residual_median_mm=float(np.median(pin_a)), pin_residual_max_mm=float(np.max(pin_a)),
         landing_time_plan=t_land, landing_time_sim=float(u._landing_time) if landed else math.nan,
+        landing_object_spin_plan=spin_land_plan,
+        landing_object_spin_sim=(float(_state_at(float(u._landing_time), ts_sim, X_sim)[11]) if landed
+                                 else math.nan),
         landing_spin_sim=float(info["landing_spin"]) if landed else math.nan,
         final_palm_plan=[float(v) for v in last[:3]], final_palm_sim=[float(v) for v in X_sim[-1, :3]],
         final_object_plan=[float(v) for v in last[3:6]], final_object_sim=[float(v) for v in X_sim[-1, 3:6]],

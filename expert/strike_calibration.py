@@ -11,6 +11,7 @@ leave-one-out errors are kept with it.
 from __future__ import annotations
 
 import itertools
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -21,14 +22,13 @@ from dyngrasp_env.tasks import get_task
 from .model import spatial as sp
 from .model.dynamics import TwoBody
 from .model.strike import StrikeMap, feature_powers, features
+from .ocp import FlightSettings
+from .replay import PlanReplay
 
-STRIKE_HEIGHT = 0.02
-"""``C_r``'s height on the face (m): striking 2 cm up with some lift, the object leaves the table and flies
-free after the hold (0.3 mm from ballistic over 60 ms, measured); the skimming palm's 11 mm keeps it on
-the table 2–57 % of that time."""
-COAST = 0.015
-HOLD = 0.018
-GRID = {"speed": (0.6, 1.2, 5), "lift": (0.15, 0.6, 6), "tilt": (0.05, 1.0, 8)}
+SETTINGS = FlightSettings.load().strike
+"""Height, coast, hold, grid and degree of the measurement (``expert/configs/flight.yaml``)."""
+STRIKE_HEIGHT, COAST, HOLD = float(SETTINGS["height"]), float(SETTINGS["coast"]), float(SETTINGS["hold"])
+GRID = {k: tuple(v) for k, v in SETTINGS["grid"].items()}
 """``(low, high, points)`` of the measured grid per input."""
 
 
@@ -57,13 +57,49 @@ def measure_strike(env: gym.Env, body: TwoBody, speed: float, lift: float, tilt:
     return np.r_[po - body.object_rest_q(), vo]
 
 
-def fit_strike_map(task: str, degree: int = 4, grid: dict | None = None, height: float = STRIKE_HEIGHT,
-                   coast: float = COAST, hold: float = HOLD) -> tuple[StrikeMap, np.ndarray, np.ndarray]:
+def measure_strike_at(task, smap: StrikeMap, speed: float, lift: float, tilt: float) -> np.ndarray:
+    """One :func:`measure_strike` on ``task``'s nominal scene under ``smap``'s conditions."""
+    spec = get_task(task) if isinstance(task, str) else task
+    body = TwoBody.from_task(spec, strike_height=smap.strike_height)
+    env = gym.make(spec.env_id, frame_skip=1, max_episode_seconds=5.0, max_episode_steps=5000)
+    try:
+        return measure_strike(env, body, speed, lift, tilt, smap.strike_height, smap.coast, smap.hold)
+    finally:
+        env.close()
+
+
+def measure_plan_strike(ocp, xs, us, durations) -> np.ndarray:
+    """The strike a flight plan makes, measured in MuJoCo: its approach, coast and hold replayed open loop
+    (:class:`expert.replay.PlanReplay`) on the task's nominal scene, and the object's pose change and
+    velocity read at the end of the hold (what happens after it cannot change them)."""
+    ends = np.cumsum(durations)
+    names = [ph.name for ph in ocp.phases]
+    t_hold = float(ends[names.index("collide")])
+    result = SimpleNamespace(status="converged", xs=xs, us=us, durations=list(durations), ocp=ocp,
+                             phase_end_times=[float(t) for t in ends[1:]])
+    env = gym.make(ocp.task.env_id, frame_skip=1, max_episode_seconds=5.0, max_episode_steps=5000)
+    try:
+        policy = PlanReplay(env, result)
+        obs, info = env.reset(seed=0)
+        policy.reset(obs, info)
+        while env.unwrapped.data.time < t_hold - 1e-9:
+            obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
+            if terminated or truncated:
+                break
+        po, vo = env.unwrapped.object_state()
+    finally:
+        env.close()
+    return np.r_[po - ocp.body.object_rest_q(), vo]
+
+
+def fit_strike_map(task: str, degree: int = int(SETTINGS["degree"]), grid: dict | None = None,
+                   height: float = STRIKE_HEIGHT, coast: float = COAST,
+                   hold: float = HOLD) -> tuple[StrikeMap, np.ndarray, np.ndarray]:
     """Measure the grid on the task's nominal scene and fit Φ; returns the map, inputs and outputs."""
     spec = get_task(task)
     body = TwoBody.from_task(spec, strike_height=height)
     g = {**GRID, **(grid or {})}
-    axes = [np.linspace(*g[k]) for k in ("speed", "lift", "tilt")]
+    axes = [np.linspace(g[k][0], g[k][1], int(g[k][2])) for k in ("speed", "lift", "tilt")]
     env = gym.make(spec.env_id, frame_skip=1, max_episode_seconds=5.0, max_episode_steps=5000)
     try:
         X = np.array(list(itertools.product(*axes)))
@@ -75,7 +111,8 @@ def fit_strike_map(task: str, degree: int = 4, grid: dict | None = None, height:
         raise ValueError(f"{len(X)} measurements cannot fit {len(feature_powers(degree))} coefficients")
     coef, *_ = np.linalg.lstsq(F, Y, rcond=None)
     loo = np.array([
-        F[i] @ np.linalg.lstsq(np.delete(F, i, 0), np.delete(Y, i, 0), rcond=None)[0] - Y[i] for i in range(len(X))
+        F[i] @ np.linalg.lstsq(np.delete(F, i, 0), np.delete(Y, i, 0), rcond=None)[0] - Y[i]
+        for i in range(len(X))
     ])
     residuals = {
         "position_mm": float(np.abs(loo[:, :2]).max() * 1e3),

@@ -19,6 +19,9 @@ HEAVY = {"torch", "stable_baselines3", "sb3_contrib", "minari", "matplotlib", "i
 """Optional heavy dependencies that may be imported inside a function (only where they are used)."""
 PULLS_HEAVY = {"training.train", "training.evaluate", "training.compare", "training.sweep", "expert.plotting"}
 """Project modules that import a :data:`HEAVY` one at module level (SB3 and torch; matplotlib's Agg)."""
+DEFERRED_FOR_INTERRUPTS = {"dyngrasp/cli.py": {"expert", "training", "expert.cli_output"}}
+"""Loaded inside ``dyngrasp.cli``'s functions, not at import: a Ctrl-C while the packages load ends in one
+line and exit 130 (``main`` handles it; docs/reliability.md)."""
 NOT_YET: set[str] = set()
 """Folders whose function-local imports are not yet checked (none: the solver's rewrite cleared its own)."""
 
@@ -127,7 +130,7 @@ def test_function_local_imports_are_heavy_optional_dependencies_with_a_reason() 
             reasoned: set[str] = set()
             for line, module, text in _local_imports(path):
                 top = module.split(".")[0]
-                if top not in HEAVY and module not in PULLS_HEAVY:
+                if top not in HEAVY and module not in PULLS_HEAVY | DEFERRED_FOR_INTERRUPTS.get(rel, set()):
                     wrong.append(f"{rel}:{line}: {text.strip()}")
                 if "#" in text:
                     reasoned.add(top)

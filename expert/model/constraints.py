@@ -20,8 +20,10 @@ to the object frame", Eq. 8).
 * **Non-penetration.** The palm's bottom corners and the object's corners stay above the table; while
   rolling the object's face stays on the palm's side of its top surface and in front of its leading face:
   ``0 ≤ γ_o − γ_r ≤ π/2 + margin``. In flight the palm's edge ``C_r`` also stays outside the face's line.
-* **Touchdown guard (flight).** The flight ends with the struck point on the palm's edge, the two moving
-  together: ``C_r = C_o``, ``ṙ_{C_r} = ṙ_{C_o}`` (the state the pinned roll starts from).
+* **Landing guard (flight).** The flight ends with the struck point on the palm's edge, the two moving
+  together, ``C_r = C_o``, ``ṙ_{C_r} = ṙ_{C_o}``, and the face flat on the palm turning with it,
+  ``γ_o = γ_r``, ``γ̇_o = γ̇_r`` (the state Case III starts from); the landing and touchdown funnels bound
+  the relative spin and closing speed on the way there.
 """
 
 from __future__ import annotations
@@ -105,7 +107,9 @@ PALM_REAR_CLEARANCE = 0.003
 plan that grazes the table with zero margin scrapes it in simulation (measured)."""
 
 
-def palm_above_table(body: TwoBody, q, rear_clearance: float = PALM_REAR_CLEARANCE, front_clearance: float = 0.0):
+def palm_above_table(
+    body: TwoBody, q, rear_clearance: float = PALM_REAR_CLEARANCE, front_clearance: float = 0.0
+):
     """``−z + front_clearance ≤ 0`` for the palm's leading bottom corner, ``−z + rear_clearance ≤ 0`` for its
     rear one."""
     (front, rear) = body.palm_bottom_corners_local
@@ -120,23 +124,26 @@ def object_above_table(body: TwoBody, q, clearance: float = 0.0):
 
 
 def palm_edge_outside_face(body: TwoBody, q, gap: float = 0.0, opening: float = 0.05, closing: float = 0.3):
-    """``(C_r − C_o) · n + g ≤ 0``: the palm's edge on the outer side of the struck face's line (``n`` the
-    face's inward normal), at least ``g = gap · tanh((π/2 − γ_o)/opening) · tanh(φ/closing)`` from it.
+    """``(P − C_o) · n + g ≤ 0`` for both ends ``P`` of the palm's front face (its edge ``C_r`` and its
+    leading bottom corner): the palm on the outer side of the struck face's line (``n`` the face's inward
+    normal), at least ``g = gap · tanh((π/2 − γ_o)/opening) · tanh(φ/closing)`` from it.
 
-    The margin opens as the struck object turns away from upright (a soft contact pressed after the impact
-    keeps pushing: the strike is not the impact map's any more) and closes as the face comes down onto the
-    palm (``φ = γ_o − γ_r`` → 0 at the landing guard)."""
-    cr = body.palm_point(q, body.palm_contact_local)
+    The margin opens as the struck object turns away from upright and closes as the face comes down onto
+    the palm (``φ = γ_o − γ_r`` → 0 at the landing guard)."""
     co = body.object_point(q, body.object_contact_local)
     n, _ = contact_frame(q)
     g = gap * ca.tanh((math.pi / 2 - q[5]) / opening) * ca.tanh((q[5] - q[2]) / closing) if gap else 0.0
-    return ca.vertcat((cr[0] - co[0]) * n[0] + (cr[1] - co[1]) * n[1] + g)
+    rows = []
+    for local in (body.palm_contact_local, body.palm_bottom_corners_local[0]):  # the palm's front face's ends
+        p = body.palm_point(q, local)
+        rows.append((p[0] - co[0]) * n[0] + (p[1] - co[1]) * n[1] + g)
+    return ca.vertcat(*rows)
 
 
 def landing_funnel(q, v, spin0: float, slope: float, curvature: float = 0.0):
-    """``|γ̇_o − γ̇_r| ≤ spin0 + slope · φ + curvature · φ²`` (2 entries): the relative spin shrinks with the relative angle
-    ``φ = γ_o − γ_r`` as the face comes down onto the palm, so it is small over the last part of the
-    approach, not only at the contact (the env measures a landing's spin once ``φ`` is below its
+    """``|γ̇_o − γ̇_r| ≤ spin0 + slope · φ + curvature · φ²`` (2 entries): the relative spin shrinks with the
+    relative angle ``φ = γ_o − γ_r`` as the face comes down onto the palm, so it is small over the last part
+    of the approach, not only at the contact (the env measures a landing's spin once ``φ`` is below its
     ``landing_angle``)."""
     phi, dphi = q[5] - q[2], v[5] - v[2]
     bound = spin0 + slope * phi + curvature * phi * phi
@@ -155,6 +162,12 @@ def touchdown_funnel(body: TwoBody, q, v, speed0: float, rate: float, eps: float
     dx, dz, dvx, dvz = co[0] - cr[0], co[1] - cr[1], vo[0] - vr[0], vo[1] - vr[1]
     d = ca.sqrt(dx * dx + dz * dz + eps * eps)
     return ca.vertcat(-(dx * dvx + dz * dvz) - (speed0 + rate * d) * d)
+
+
+def landing_match(body: TwoBody, q, v):
+    """The landing guard at the end of a flight (6 entries): :func:`touchdown_match` and the face flat on
+    the palm, turning with it, ``γ_o − γ_r = 0``, ``γ̇_o − γ̇_r = 0`` (the state Case III starts from)."""
+    return ca.vertcat(touchdown_match(body, q, v), q[5] - q[2], v[5] - v[2])
 
 
 def touchdown_match(body: TwoBody, q, v):

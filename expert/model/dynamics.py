@@ -58,7 +58,9 @@ class TwoBody:
     ``clearance + thickness``."""
 
     @classmethod
-    def from_task(cls, task: TaskSpec, object_name: str | None = None, strike_height: float | None = None) -> TwoBody:
+    def from_task(
+        cls, task: TaskSpec, object_name: str | None = None, strike_height: float | None = None
+    ) -> TwoBody:
         return cls(task.palm, get_object(task, object_name), strike_height)
 
     # ----------------------------------------------------------------- geometry (body-frame points)

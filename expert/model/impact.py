@@ -6,10 +6,10 @@ touches the object's +x face there). The change of the contact velocity is ``Δv
 the inverse inertia matrix ``W = E/m_o + (r_o^⊥ r_o^⊥ᵀ)/σ_o`` and the object's spatial velocity jumps by
 ``M ρ`` with ``M = [1/m_o; r_o×/σ_o]`` (Eq. 4).
 
-Newton's restitution ``e`` on the normal component: the struck point leaves with the palm's tangential
-velocity and ``(1 + e)`` times the normal approach velocity added to its own, ``Δv = (1 + e) v_n n + v_t t``
-(``e = 0``: the plastic impact). The impact is *sticking* if the impulse lies inside the friction cone
-``|ρ_t| ≤ μ ρ_n``; otherwise it slides with ``ρ_t = ±μ ρ_n`` and only the normal velocity change is kept. Everything is a casadi expression of the pre-impact state (``if_else`` selects
+We take the impact as *plastic* (the struck point leaves with the palm's velocity, no restitution, as
+the MuJoCo scene with its soft, damped contacts behaves) and *sticking* if the impulse lies inside the
+friction cone ``|ρ_t| ≤ μ ρ_n``; otherwise it slides with ``ρ_t = ±μ ρ_n`` and only the normal
+velocity is matched. Everything is a casadi expression of the pre-impact state (``if_else`` selects
 the sticking or sliding branch), so the reset map has exact derivatives.
 """
 
@@ -22,18 +22,15 @@ from . import spatial as sp
 from .dynamics import NQ, TwoBody
 
 
-def impulse(body: TwoBody, x, restitution: float = 0.0):
+def impulse(body: TwoBody, x):
     """``(ρ, r_o, sticking)``: the exchanged momentum (world frame, on the object), the lever ``C_o − B_o``
-    and a 0/1 flag, for the pre-impact state ``x`` and normal restitution ``e``."""
+    and a 0/1 flag, for the pre-impact state ``x``."""
     q, v = x[:NQ], x[NQ:]
     m, sig, mu = body.obj.mass, body.obj.inertia, body.obj.friction
     ox, oz = sp.rotate(q[5], body.object_contact_local)
     vr = body.palm_point_velocity(q, v, body.palm_contact_local)
     vo = body.object_point_velocity(q, v, body.object_contact_local)
-    nx_, nz_ = sp.rotate(q[5], (0.0, 1.0))
-    dvn0 = (vr[0] - vo[0]) * nx_ + (vr[1] - vo[1]) * nz_
-    dvx = vr[0] - vo[0] + restitution * dvn0 * nx_
-    dvz = vr[1] - vo[1] + restitution * dvn0 * nz_
+    dvx, dvz = vr[0] - vo[0], vr[1] - vo[1]
     # W (Eq. 3): Δv = W ρ,  W = E/m + r⊥ r⊥ᵀ/σ  with r⊥ = (−r_z, r_x)
     px, pz = -oz, ox
     w11, w12, w22 = 1 / m + px * px / sig, px * pz / sig, 1 / m + pz * pz / sig
@@ -41,6 +38,7 @@ def impulse(body: TwoBody, x, restitution: float = 0.0):
     rho_x = (w22 * dvx - w12 * dvz) / det
     rho_z = (-w12 * dvx + w11 * dvz) / det
     # contact frame: n = inward normal of the struck face (object body +z), t = object body +x
+    nx_, nz_ = sp.rotate(q[5], (0.0, 1.0))
     tx_, tz_ = sp.rotate(q[5], (1.0, 0.0))
     rn = rho_x * nx_ + rho_z * nz_
     rt = rho_x * tx_ + rho_z * tz_
@@ -59,9 +57,9 @@ def impulse(body: TwoBody, x, restitution: float = 0.0):
     return (rho_x, rho_z), (ox, oz), stick
 
 
-def impact_map(body: TwoBody, x, restitution: float = 0.0):
+def impact_map(body: TwoBody, x):
     """``x⁺ = Δ(x⁻)`` (Eq. 4): positions and palm velocity unchanged, ``v̂_o⁺ = v̂_o⁻ + M ρ``."""
-    (rx, rz), (ox, oz), _ = impulse(body, x, restitution)
+    (rx, rz), (ox, oz), _ = impulse(body, x)
     m, sig = body.obj.mass, body.obj.inertia
     dw = sp.cross2((ox, oz), (rx, rz)) / sig
     if sp._is_ca(x):
@@ -73,10 +71,9 @@ def impact_map(body: TwoBody, x, restitution: float = 0.0):
     return x
 
 
-def impact_casadi_function(body: TwoBody, restitution: float = 0.0) -> ca.Function:
+def impact_casadi_function(body: TwoBody) -> ca.Function:
     x = ca.SX.sym("x", 2 * NQ)
-    (rx, rz), _, stick = impulse(body, x, restitution)
+    (rx, rz), _, stick = impulse(body, x)
     return ca.Function(
-        "impact", [x], [impact_map(body, x, restitution), ca.vertcat(rx, rz), stick], ["x"],
-        ["x_plus", "rho", "stick"]
+        "impact", [x], [impact_map(body, x), ca.vertcat(rx, rz), stick], ["x"], ["x_plus", "rho", "stick"]
     )

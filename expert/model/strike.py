@@ -69,7 +69,9 @@ class StrikeMap:
         self.coef = np.asarray(self.coef, float)
         n = len(feature_powers(self.degree))
         if self.coef.shape != (n, 6):
-            raise ValueError(f"strike map for {self.task!r}: coef has shape {self.coef.shape}, expected ({n}, 6)")
+            raise ValueError(
+                f"strike map for {self.task!r}: coef has shape {self.coef.shape}, expected ({n}, 6)"
+            )
 
     def predict(self, s, w, g):
         """Φ(s, w, γ_r): 6 numbers (numpy) or a casadi column."""
@@ -94,6 +96,13 @@ class StrikeMap:
         pg = rest[2] + y[2] - h * n * w
         return ca.vertcat(q[0], q[1], q[2], px, pz, pg, v[0], v[1], v[2], vx, vz, w)
 
+    def shifted(self, offset) -> StrikeMap:
+        """The map plus a constant ``offset`` (6 outputs): a measurement at one strike corrects it there."""
+        coef = self.coef.copy()
+        coef[0] += np.asarray(offset, float)  # the constant monomial comes first (feature_powers)
+        return StrikeMap(self.task, self.strike_height, self.coast, self.hold, self.degree, self.ranges, coef,
+                         self.residuals)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "strike_height": self.strike_height, "coast": self.coast, "hold": self.hold,
@@ -111,7 +120,8 @@ def load_strike_map(task: str, path: Path = STRIKE_FILE) -> StrikeMap:
             "`python benchmarks/strike_model.py --write`"
         )
     d = data[task]
-    return StrikeMap(task=task, **{k: d[k] for k in ("strike_height", "coast", "hold", "degree", "ranges", "coef")},
+    return StrikeMap(task=task,
+                     **{k: d[k] for k in ("strike_height", "coast", "hold", "degree", "ranges", "coef")},
                      residuals=d.get("residuals", {}))
 
 
