@@ -62,7 +62,7 @@ def _f(v, fmt: str) -> str:
 def markdown(doc: dict) -> str:
     """The docs' tables: the nominal replay phase by phase, Table I's spins, the held-out success rates."""
     out = ["| task | model | outcome | impact ms plan / sim | spin after the strike plan / sim "
-           "| flight error mm | landing ms plan / sim | landing relative spin |",
+           "| flight error mm | landing (φ < 0.05) ms plan / sim | landing relative spin |",
            "|---|---|---|---|---|---|---|---|"]
     for n in doc["nominal"]:
         if n["plan_status"] != "converged":
@@ -71,7 +71,7 @@ def markdown(doc: dict) -> str:
         outcome = "success" if n["success"] else n["failure"]
         impact = f"{_f(_ms(n['impact_time_plan']), '.1f')} / {_f(_ms(n['impact_time_sim']), '.1f')}"
         spin = f"{_f(n['spin_plan'], '.2f')} / {_f(n['spin_sim'], '.2f')}"
-        landing = f"{_f(_ms(n['landing_time_plan']), '.0f')} / {_f(_ms(n['landing_time_sim']), '.0f')}"
+        landing = f"{_f(_ms(n['landing_detect_time_plan']), '.0f')} / {_f(_ms(n['landing_time_sim']), '.0f')}"
         flight, spin_l = _f(n["flight_error_max_mm"], ".1f"), _f(n["landing_spin_sim"], ".2f")
         cells = [n["task"], n["model"], outcome, impact, spin, flight, landing, spin_l]
         out.append("| " + " | ".join(cells) + " |")

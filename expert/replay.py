@@ -167,6 +167,9 @@ class ReplayReport:
     landing_time_plan: float
     landing_time_sim: float
     """When the env detected the landing (NaN: it never did)."""
+    landing_detect_time_plan: float
+    """When the plan's relative angle first falls below the env's ``landing_angle`` after the impact: where
+    the env would detect the planned landing (the flight model's funnel reaches φ = 0 tens of ms later)."""
     landing_object_spin_plan: float
     """The object's own spin at the planned landing (rad/s; Table I's ``ẋ̄^[3]``)."""
     landing_object_spin_sim: float
@@ -251,6 +254,9 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     last = np.asarray(result.xs[-1])[-1]
     t_pl_all, X_pl_all = np.concatenate(ts_plan), np.vstack(X_plan)
     spin_land_plan = float(_state_at(t_land - 1e-9, t_pl_all, X_pl_all)[11])
+    after_impact = t_pl_all > t_c0 + 1e-9
+    low = np.nonzero(after_impact & (np.abs(X_pl_all[:, 5] - X_pl_all[:, 2]) < u.landing_angle))[0]
+    detect_plan = float(t_pl_all[low[0]]) if len(low) else math.nan
     landed = bool(u._landed)
     return ReplayReport(
         task=result.task, randomization=randomization, seed=int(seed),
@@ -263,6 +269,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         palm_tilt_error_max=palm_err,
         pin_residual_median_mm=float(np.median(pin_a)), pin_residual_max_mm=float(np.max(pin_a)),
         landing_time_plan=t_land, landing_time_sim=float(u._landing_time) if landed else math.nan,
+        landing_detect_time_plan=detect_plan,
         landing_object_spin_plan=spin_land_plan,
         landing_object_spin_sim=(float(_state_at(float(u._landing_time), ts_sim, X_sim)[11]) if landed
                                  else math.nan),
