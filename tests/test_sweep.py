@@ -92,8 +92,11 @@ def test_trial_names_are_stable_and_sorted():
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_an_interrupted_sweep_resumes_the_unfinished_trial_from_its_checkpoint(tmp_path):
-    # one trial at a time; the second is interrupted (SIGINT, as Ctrl-C) once it has a checkpoint
-    cfg = _write(tmp_path / "two.yaml", {**TWO_SEEDS, "steps": 600, "max_concurrent": 1, "test_episodes": 1,
+    # one trial at a time; the second is interrupted (SIGINT, as Ctrl-C) once it has a checkpoint. Tune
+    # lets a running trial go on for ~10 s after the signal while it saves the experiment (Ray 2.61): the
+    # trial must be longer than that on a fast machine, or it finishes (measured: 600 steps did)
+    steps = 3000
+    cfg = _write(tmp_path / "two.yaml", {**TWO_SEEDS, "steps": steps, "max_concurrent": 1, "test_episodes": 1,
                                          "set": {**SMALL, "checkpoint.freq": 100}})
     out = tmp_path / "sweep"
     env = {**os.environ, "MUJOCO_GL": "egl", "OPENBLAS_NUM_THREADS": "1"}
@@ -122,6 +125,6 @@ def test_an_interrupted_sweep_resumes_the_unfinished_trial_from_its_checkpoint(t
     assert doc["resumed"] and [t["status"] for t in doc["trials"]] == ["done", "done"]
     assert (finished / "run.json").stat().st_mtime_ns == stamp  # the finished trial was not trained again
     meta = read_run(unfinished)
-    assert meta["timesteps"] == 600
+    assert meta["timesteps"] == steps
     # the unfinished trial continued from a checkpoint (its second log folder starts past step 0)
     assert any(int(d.name.removeprefix("from_")) > 0 for d in (unfinished / "logs").iterdir())
