@@ -1,8 +1,8 @@
 """Domain randomisation: documented ranges, three presets, sampled from the ``reset(seed=...)`` generator.
 
 Scales multiply the nominal value of the task (so the same preset fits every object); offsets are
-added in metres or radians. Every range is uniform and inclusive. ``"hard"`` is the range DESIGN.md
-measured open-loop trajectories to fail under (cuboid mass 0.2–0.45 kg, palm friction 0.4–0.7,
+added in metres or radians. Every range is uniform and inclusive. ``"hard"`` is the range docs/environments.md
+records open-loop trajectories to fail under (cuboid mass 0.2–0.45 kg, palm friction 0.4–0.7,
 table friction 0.3–0.8 around the nominal 0.5, placement ±1 cm, size ±10 %).
 
 | field | ``none`` | ``default`` | ``hard`` |

@@ -1,7 +1,7 @@
 """Build the MuJoCo scene of a task from ``assets/scene.xml`` and the physical parameters.
 
 The XML holds the structure (bodies, joints, contact pairs, servos) and the solver settings that
-DESIGN.md measured to work; :class:`SceneParams` holds every number a user may change. The spec is
+docs/environments.md measured to work; :class:`SceneParams` holds every number a user may change. The spec is
 edited with ``mujoco.MjSpec`` before compiling, and :func:`apply_params` writes a new sample of
 parameters into an already-compiled model in place (for domain randomisation at ``reset``).
 """

@@ -1,6 +1,6 @@
 """Run one scripted episode of an environment, print its outcome and optionally write a video.
 
-The script is the naive baseline DESIGN.md warns about: accelerate to Table I's impact speed, strike,
+The script is the naive baseline docs/environments.md measured: accelerate to Table I's impact speed, strike,
 keep the palm flat and slide it under the object, then stop. It gets the object onto the palm but
 lands it hard, which the environment reports as a ``hard_landing`` failure, not a success::
 

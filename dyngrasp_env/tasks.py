@@ -60,7 +60,7 @@ class ObjectSpec:
 
 @dataclass(frozen=True)
 class PalmSpec:
-    """The palm plate of strategy I (and the base of the strategy-II hand). DESIGN.md, measured."""
+    """The palm plate of strategy I (and the base of the strategy-II hand). Measured: docs/environments.md."""
 
     length: float = 0.20
     width: float = 0.08

@@ -2,9 +2,9 @@
 
 * :class:`RandomPolicy` — uniform actions, seeded per episode (the reference minimum score).
 * :class:`ZeroPolicy` — the zero action: the palm's velocity reference stays zero.
-* :class:`SlideUnderPolicy` — the naive strike DESIGN.md measured: accelerate to Table I's impact speed,
-  strike, slide the flat palm under the object and stop. It gets the object onto the palm every time
-  and lands it hard every time (``hard_landing``).
+* :class:`SlideUnderPolicy` — the naive strike docs/environments.md measured: accelerate to Table I's
+  impact speed, strike, slide the flat palm under the object and stop. It gets the object onto the palm
+  every time and lands it hard every time (``hard_landing``).
 * :class:`SpinMatchPolicy` — a feedback controller: strike as above, then tilt the palm up towards the
   object while it rolls and blend into matching its spin as the gap closes (observed ``rel_angle``
   γ_o − γ_r and ``object_spin`` ω_o), so that it lands softly; once landed, turn palm and object to

@@ -9,11 +9,11 @@ what MuJoCo does (the palm's front face strikes the object's bottom; the object 
 
 * approach — the plan's x(t) on a clock running at ``approach_speed`` (1: the plan's; < 1 strikes later
   and slower, plan time = ``approach_speed`` · t), but *flat and skimming* (z = ``skim_height``, γ_r = 0):
-  the plan's tilt at impact gives a weak strike after which the object falls back (DESIGN.md); late strike:
-  keep the planned impact velocity until contact (with ``average_object_x`` the shift follows the mean of the
-  object's observed x until the strike, not the first observation's); the palm's observed start height and
-  tilt are blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within one control step
-  drives the rear, 20 cm behind the hinge, into the table);
+  the plan's tilt at impact gives a weak strike after which the object falls back (docs/environments.md);
+  late strike: keep the planned impact velocity until contact (with ``average_object_x`` the shift follows
+  the mean of the object's observed x until the strike, not the first observation's); the palm's observed
+  start height and tilt are blended out over ``start_blend`` s (levelling a start tilt of 0.05 rad within
+  one control step drives the rear, 20 cm behind the hinge, into the table);
 * strike hold (the first ``strike_hold`` s of contact, 0 = off) — the palm keeps its tilt and the planned
   impact velocity instead of starting the rolling law while the strike contact is still on;
 * roll (from the first contact) — palm spin ω_r = ω_o + c(φ), the observed object spin plus a
@@ -816,7 +816,7 @@ class ExpertPolicy:
             pose = pose + shift + blend * self._start_offset
             if self._gains is not None:
                 pose[0] += self._ddp_offset(obs, t)
-            # strike flat, skimming: the plan's tilt at impact gives a weak strike in MuJoCo (DESIGN.md)
+            # strike flat, skimming: a tilted strike is weak in MuJoCo (docs/environments.md)
             pose[1], pose[2] = self.skim_height, 0.0
             if self.start_blend > 0.0:  # from the observed start height and tilt over start_blend s
                 b = max(0.0, 1.0 - t_next / self.start_blend)

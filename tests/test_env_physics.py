@@ -65,7 +65,7 @@ def test_fast_palm_knocks_the_object_over(env_id):
 
 
 def test_strike_spin_matches_the_measured_scene():
-    """DESIGN.md measured ≈ -6.8 rad/s (0.5 m/s) and ≈ -14.5 rad/s (1 m/s) for a plain palm edge."""
+    """docs/environments.md records ≈ -6.8 rad/s (0.5 m/s) and ≈ -14.5 rad/s (1 m/s) for a plain palm edge."""
     for speed, expected in ((0.5, -6.8), (1.0, -14.5)):
         env = gym.make("dyngrasp/CatchLow-v0").unwrapped
         env.reset(seed=0)

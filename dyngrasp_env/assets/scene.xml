@@ -3,7 +3,7 @@
   Planar in the x-z plane; hinges about -y so angles are counter-clockwise positive (x right, z up).
   Sizes, masses, frictions and gains here are the nominal values of dyngrasp_env/tasks.py; the
   environment overwrites them from its constructor kwargs before compiling (dyngrasp_env/scene.py).
-  Solver settings as measured in DESIGN.md: 1 ms, implicitfast, elliptic cones, impratio 10,
+  Solver settings as measured (docs/environments.md, "Why the scene is as it is"): 1 ms, implicitfast, elliptic cones, impratio 10,
   contact solref 0.005 (MuJoCo's default 0.02 lets the palm sink 10-12 mm into the object).
 -->
 <mujoco model="dyngrasp">
