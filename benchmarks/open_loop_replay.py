@@ -33,7 +33,7 @@ from expert.cli_output import print_json
 from expert.plan import plan
 from expert.policy import ExpertPolicy
 from expert.replay import PlanReplay, replay_episode
-from expert.rollout import evaluate, wilson_interval
+from expert.rollout import evaluate
 
 REPLAY_ENV = {"frame_skip": 1, "max_episode_steps": 1500}
 """1 ms control steps for the replay: the plan's timing resolved at the physics step."""
@@ -45,9 +45,9 @@ def _plan(task: str, model: str):
 
 
 def _row(task: str, preset: str, policy: str, summary) -> dict:
-    lo, hi = wilson_interval(summary.successes, summary.episodes)
     return {"task": task, "randomization": preset, "policy": policy, "episodes": summary.episodes,
-            "successes": summary.successes, "success_ci": [lo, hi], "failures": summary.failures,
+            "successes": summary.successes, "success_ci": list(summary.success_ci95),
+            "failures": summary.failures,
             "landing_spin_median": summary.landing_spin_median}
 
 

@@ -129,7 +129,7 @@ class Weights:
     qf_velocity: float = 1.0
     qf_angular_velocity: float = 0.1
     qf_impact_velocity: float = 10.0
-    """Flight model: Table I's palm velocity at impact, soft (``ż_r`` and ``|ẋ_r|`` are free there)."""
+    """Flight model: Table I's impact speed ``|ẋ_r|``, soft (speed and lift are free in the measured box)."""
     q_post_impact_spin: float = 1.0
     """Flight model: Table I's post-impact object spin ``ẋ̄^[2]``, soft (running cost over the flight,
     where the free object's spin is the post-impact one)."""
@@ -469,8 +469,7 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
         elif ph.name == "coast":
             Q = np.hstack([x[:3] + np.outer(s * T, x[NQ : NQ + 3]), np.tile(x[3:6], (N + 1, 1))])
         elif ph.name in ("collide", "flight"):
-            Q, V, T = _flight_guess(body, ph, x, T, hold=ph.name == "collide")
-            dt = T / N
+            Q, V = _flight_guess(body, ph, x, T, hold=ph.name == "collide")
         else:
             pose, vel = bc[2] if ph.name == "roll" else bc[3]
             gr0 = x[2]
@@ -555,7 +554,7 @@ def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bo
         V = np.tile(x[NQ:], (N + 1, 1))
         V[:, 3:] = Vo
         Qr = x[:3] + np.arange(N + 1)[:, None] * h * x[NQ : NQ + 3]
-        return np.hstack([Qr, Qo]), V, T
+        return np.hstack([Qr, Qo]), V
     g, w = Qo[-1, 2], Vo[-1, 2]
     ox, oz = sp.rotate(g, body.palm_contact_local)
     co = body.object_point(np.r_[0, 0, 0, Qo[-1]], body.object_contact_local)
@@ -572,7 +571,7 @@ def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bo
     V[0] = x[NQ:]
     V[1:, :3] = np.diff(Qr, axis=0) / (T / N)
     V[:, 3:] = Vo
-    return Q, V, T
+    return Q, V
 
 
 def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):

@@ -213,12 +213,11 @@ def plan(
     inv = max([v for n, v in report if n in ineq] or [0.0])
     worst = max(report, key=lambda nv: nv[1])
     feasible = max(eqv, inv) <= FEAS_TOL
-    (rx, rz), _, stick = (
-        impulse(ocp.body, np.asarray(xs[0][-1], float)) if pinned else ((0, 0), 0, 1)
-    )
-    if pinned and not stick and (ok or solver_infeasible or solver == "ipopt"):
-        # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the
-        # rolling phase (Eq. 5) cannot start from it, whatever the solver reports.
+    # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the rolling
+    # phase (Eq. 5) cannot start from it, whatever the solver reports (the flight model has no pin).
+    (rx, rz), _, stick = (impulse(ocp.body, np.asarray(xs[0][-1], float)) if pinned
+                          else ((0.0, 0.0), None, True))
+    if not stick and (ok or solver_infeasible or solver == "ipopt"):
         n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])
         rho = np.array([rx, rz])
         ratio = abs(rho @ np.array([n[1], -n[0]])) / max(rho @ n, 1e-12)

@@ -189,8 +189,9 @@ class ReplayReport:
                 for k, v in asdict(self).items()}
 
 
-def _state_at(t: float, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
-    return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])])
+def _state_at(t, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``X`` (rows at times ``ts``) linear in time at ``t`` (a time: one row; an array: one row each)."""
+    return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])]).T
 
 
 def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str = "none") -> ReplayReport:
@@ -225,6 +226,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     names = [ph.name for ph in result.ocp.phases]
     # the flight model's strike is compared where its measured map holds, at the end of the hold
     window = float(result.phase_end_times[1] - t_c0) if "collide" in names else STRIKE_WINDOW
+    t_pl, X_pl = np.concatenate(ts_plan), np.vstack(X_plan)
     xp = _state_at(t_c0 + window, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
     if math.isfinite(t_c_sim):
         xs_ = _state_at(t_c0 + window, ts_sim, X_sim)
@@ -236,8 +238,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         i = names.index("flight")
         flight_w, contact_w = [float(ends[i - 1]), float(ends[i])], [float(ends[i]), float(ends[i]) + 0.05]
         fw = (ts_sim > flight_w[0] + 1e-9) & (ts_sim <= flight_w[1] + 1e-9)
-        t_pl, X_pl = np.concatenate(ts_plan), np.vstack(X_plan)
-        planned = np.array([_state_at(t, t_pl, X_pl) for t in ts_sim[fw]])
+        planned = _state_at(ts_sim[fw], t_pl, X_pl)
         flight_err = (float(np.max(np.hypot(*(X_sim[fw, 3:5] - planned[:, 3:5]).T)) * 1e3)
                       if fw.any() else math.nan)
         palm_err = float(np.max(np.abs(X_sim[fw, 2] - planned[:, 2]))) if fw.any() else math.nan
@@ -252,11 +253,10 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         pin.append(math.hypot(cr[0] - co[0], cr[1] - co[1]))
     pin_a = np.array(pin) * 1e3 if pin else np.array([math.nan])
     last = np.asarray(result.xs[-1])[-1]
-    t_pl_all, X_pl_all = np.concatenate(ts_plan), np.vstack(X_plan)
-    spin_land_plan = float(_state_at(t_land - 1e-9, t_pl_all, X_pl_all)[11])
-    after_impact = t_pl_all > t_c0 + 1e-9
-    low = np.nonzero(after_impact & (np.abs(X_pl_all[:, 5] - X_pl_all[:, 2]) < u.landing_angle))[0]
-    detect_plan = float(t_pl_all[low[0]]) if len(low) else math.nan
+    spin_land_plan = float(_state_at(t_land - 1e-9, t_pl, X_pl)[11])
+    after_impact = t_pl > t_c0 + 1e-9
+    low = np.nonzero(after_impact & (np.abs(X_pl[:, 5] - X_pl[:, 2]) < u.landing_angle))[0]
+    detect_plan = float(t_pl[low[0]]) if len(low) else math.nan
     landed = bool(u._landed)
     return ReplayReport(
         task=result.task, randomization=randomization, seed=int(seed),

@@ -57,17 +57,6 @@ def measure_strike(env: gym.Env, body: TwoBody, speed: float, lift: float, tilt:
     return np.r_[po - body.object_rest_q(), vo]
 
 
-def measure_strike_at(task, smap: StrikeMap, speed: float, lift: float, tilt: float) -> np.ndarray:
-    """One :func:`measure_strike` on ``task``'s nominal scene under ``smap``'s conditions."""
-    spec = get_task(task) if isinstance(task, str) else task
-    body = TwoBody.from_task(spec, strike_height=smap.strike_height)
-    env = gym.make(spec.env_id, frame_skip=1, max_episode_seconds=5.0, max_episode_steps=5000)
-    try:
-        return measure_strike(env, body, speed, lift, tilt, smap.strike_height, smap.coast, smap.hold)
-    finally:
-        env.close()
-
-
 def measure_plan_strike(ocp, xs, us, durations) -> np.ndarray:
     """The strike a flight plan makes, measured in MuJoCo: its approach, coast and hold replayed open loop
     (:class:`expert.replay.PlanReplay`) on the task's nominal scene, and the object's pose change and
