@@ -1,11 +1,13 @@
 """The Riccati step (factorisation + right-hand-side solve across phases, resets and a free duration) equals
-the solution of the same KKT system assembled densely and solved by LAPACK: an independent reference."""
+the solution of the same KKT system assembled densely and solved by LAPACK: an independent reference; and
+the compiled sweeps over all phases (``SolverOptions.compiled``) give the iterates of the phase-by-phase
+reference path."""
 
 import numpy as np
 import pytest
 
-from expert.solver import FTCDDP
-from expert.solver.examples import impact_problem
+from expert.solver import FTCDDP, SolverOptions
+from expert.solver.examples import double_integrator_free_time, impact_problem, pendulum_problem
 from expert.solver.iterate import bound_rows
 from expert.solver.newton import Factorization, Residuals, local_models
 
@@ -99,8 +101,9 @@ def _dense_step(problem, it, models, mu, delta, rho, res):
     return out
 
 
+@pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("three", [False, True])
-def test_riccati_step_equals_dense_kkt_solve(three):
+def test_riccati_step_equals_dense_kkt_solve(three, compiled):
     problem = impact_problem((12, 10, 8) if three else (12, 10), three_phases=three)
     it = FTCDDP().initial_iterate(problem, None)
     rng = np.random.default_rng(0)
@@ -116,7 +119,7 @@ def test_riccati_step_equals_dense_kkt_solve(three):
     it.values = evaluate(problem, it.X, it.U, it.T)
     models = local_models(problem, it, exact=True)
     mu, delta, rho = 0.05, 1e-3, 1e-2
-    fact = Factorization(problem, it, models, mu, delta, rho)
+    fact = Factorization(problem, it, models, mu, delta, rho, compiled)
     assert fact.ok
     res = Residuals.of(problem, it)
     st = fact.step(res)
@@ -127,3 +130,24 @@ def test_riccati_step_equals_dense_kkt_solve(three):
         np.testing.assert_allclose(st.dU[i], dU, rtol=1e-8, atol=1e-10)
         assert st.dT[i] == pytest.approx(dT, rel=1e-8, abs=1e-12)
     assert any(abs(t) > 1e-6 for t in st.dT)  # the free durations really moved
+
+
+def test_compiled_sweeps_give_the_reference_paths_iterates():
+    """One phase: the same arithmetic in the same order, bit for bit. A reset and free durations (the coupling
+    the compiled sweep computes in its own loops, the reference with numpy): the same iterations and the same
+    solution to 1e-10 (the three-phase impact problem's agree to 3e-10: round-off through ``1/delta``)."""
+    one_phase = (pendulum_problem(tau_max=2.0, omega_max=6.0, power_eq=True), double_integrator_free_time())
+    for problem in one_phase:
+        ref = FTCDDP(SolverOptions(compiled=False)).solve(problem)
+        fast = FTCDDP(SolverOptions(compiled=True)).solve(problem)
+        assert ref.converged and fast.iterations == ref.iterations
+        assert [h.cost for h in fast.history] == [h.cost for h in ref.history]
+        for a, b in zip(fast.xs + fast.us, ref.xs + ref.us, strict=True):
+            np.testing.assert_array_equal(a, b)
+    problem = impact_problem((12, 10))
+    ref = FTCDDP(SolverOptions(compiled=False)).solve(problem)
+    fast = FTCDDP(SolverOptions(compiled=True)).solve(problem)
+    assert ref.converged and fast.converged and fast.iterations == ref.iterations
+    for a, b in zip(fast.xs + fast.us, ref.xs + ref.us, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fast.durations, ref.durations, rtol=0, atol=1e-10)

@@ -4,12 +4,13 @@ Every iteration is one primal-dual Newton step on the multiple-shooting transcri
   1. local models of every phase (:func:`.newton.local_models`): exact derivatives, batched over the knots;
   2. the backward pass: per knot the constrained QP of Eq. (14-15) with its dual blocks eliminated,
      value derivatives in time ``V_t, V_tx, V_tt`` (Eq. 16) and the duration step of Eq. (17) at each
-     phase start (:class:`.newton.Factorization`);
+     phase start (:class:`.newton.Factorization`), factorised once an iteration in the common case;
   3. the forward pass: the linear rollout of the step (states, controls, durations, costates, the
      multipliers of Eq. 14 and the slacks), tried at full length with second-order corrections;
-  4. the globalisation: a Levenberg-Marquardt trust region on the backward pass (:class:`.TrustRegion`),
-     IPOPT's progress test on infeasibility and barrier objective (:class:`.Acceptance`), and Mehrotra's
-     probing barrier parameter (:class:`.ProbingBarrier`).
+  4. the globalisation: one Levenberg-Marquardt term on the backward pass, inertia correction and trust
+     region at once (:class:`.TrustRegion`), IPOPT's progress test on infeasibility and barrier
+     objective (:class:`.Acceptance`), and Mehrotra's probing barrier parameter, safeguarded where the
+     factorisation is regularised (:class:`.ProbingBarrier`).
 Equality rows keep a small proximal dual regularisation ``delta`` (Eq. 15's ``-mu_E I`` block); inequality
 rows ``h + s = 0, s >= 0`` are treated by a primal-dual barrier (its ``-mu_I I`` block becomes ``-S/Z``).
 Converged when the iterate is feasible to ``tol_feasibility``, its multipliers certify stationarity and
@@ -51,6 +52,7 @@ class SolverOptions:
     trust_region: TrustRegion = field(default_factory=TrustRegion)
     acceptance: Acceptance = field(default_factory=Acceptance)
     max_corrections: int = 4  # second-order corrections of a rejected step
+    compiled: bool = True  # the step's sweeps over all phases in one numba call each (False: per phase)
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -118,6 +120,7 @@ class FTCDDP:
         mu_min = min(o.tol_feasibility, o.tol_stationarity) / 10.0
         # a warm start is near a solution: no trust-region term to begin with
         rho = o.trust_region.rho_min if isinstance(init, SolverResult) else o.trust_region.start()
+        inertia = 0.0  # the largest rho of the wrong inertia lately (decaying)
         callbacks = self.callbacks + ([IterationPrinter()] if o.verbose else [])
         history: list[IterationRecord] = []
         status, message, alpha, J_prev = SolverStatus.MAX_ITERATIONS, "", 0.0, None
@@ -147,7 +150,8 @@ class FTCDDP:
                 )
                 break
             J_prev = it.cost
-            it, alpha, rho, mu = found
+            it, alpha, rho, mu, failed = found
+            inertia, rho = o.trust_region.next_start(rho, inertia, failed)
         return self._result(problem, it, mu, models, rho, status, message, history, t0)
 
     # ------------------------------------------------------------------ named steps
@@ -161,23 +165,28 @@ class FTCDDP:
         )
 
     def _step(self, problem, it: Iterate, models, rho: float, mu_min: float, kkt: KKT):
-        """A step accepted by the progress test: ``(iterate, alpha, rho for the next iteration, mu)``; the
-        trust region grows until one is found (None past its largest term)."""
+        """A step accepted by the progress test: ``(iterate, alpha, rho for the next iteration, mu)``; None
+        past the largest regularisation.
+
+        One factorisation serves the iteration: the KKT matrix does not depend on ``mu`` (only the
+        right-hand side does), so the barrier probe's affine step (``mu = 0``) and the step itself are two
+        solves of the factorisation at ``rho``. ``rho`` is at once the inertia correction (IPOPT's
+        ``delta_w``) and the trust region: it starts from the last iteration's (divided by ``decrease``
+        after a full step), and grows by ``increase`` on wrong inertia or a rejected step, the only cases
+        that factorise again."""
         o = self.options
         tr = o.trust_region
         theta0 = theta = kkt.theta
-        mu, probe = self._probe(problem, it, models, mu_min)
+        mu, failed = None, 0.0
         while rho <= tr.rho_max:
-            if (
-                probe is not None and rho <= tr.rho_min
-            ):  # (as good as unregularised: the probe's factorisation)
-                fact, probe = probe, None
-                fact.mu = mu
-            else:
-                fact = Factorization(problem, it, models, mu, o.delta, rho)
+            fact = Factorization(problem, it, models, 0.0, o.delta, rho, o.compiled)
             if not fact.ok:
+                failed = max(failed, rho)
                 rho = tr.grow(rho)
                 continue
+            if mu is None:
+                mu = self._probe(it, fact, mu_min, kkt)
+            fact.mu = mu
             step = fact.step()
             tau = o.barrier.tau(mu)
             a_p = fraction_to_boundary(it.s + it.sT, step.ds + step.dsT, tau)
@@ -188,27 +197,24 @@ class FTCDDP:
             )
             trial = self._trial(problem, it, step, a_p, a_z, mu)
             if trial is not None and o.acceptance.accepts(trial[0], trial[1], theta, phi, dphi, a_p, theta0):
-                return trial[2], a_p, tr.after(rho, a_p > 0.5), mu
+                return trial[2], a_p, tr.after(rho, a_p > 0.5), mu, failed
             if trial is not None and trial[0] >= theta:
                 for cand in self._corrections(problem, it, fact, a_p, trial[2], tau):
                     if o.acceptance.accepts(cand[0], cand[1], theta, phi, dphi, a_p, theta0):
-                        return cand[2], a_p, tr.after(rho, a_p > 0.5), mu
+                        return cand[2], a_p, tr.after(rho, a_p > 0.5), mu, failed
             rho = tr.grow(rho)
         return None
 
-    def _probe(self, problem, it: Iterate, models, mu_min: float):
-        """The barrier parameter from the affine-scaling step (``mu = 0``) of the least regularised
-        factorisation of the right inertia: ``(mu, that factorisation if unregularised, else None)``."""
+    def _probe(self, it: Iterate, fact: Factorization, mu_min: float, kkt: KKT) -> float:
+        """The barrier parameter from the affine-scaling step (``mu = 0``) of the iteration's factorisation
+        and the iterate's KKT error (:class:`.ProbingBarrier`)."""
+        fact.mu = 0.0
+        aff = fact.step()
         o = self.options
-        rho = 0.0
-        while rho <= o.trust_region.rho_max:
-            fact = Factorization(problem, it, models, 0.0, o.delta, rho)
-            if fact.ok:
-                aff = fact.step()
-                mu = o.barrier.choose(it.s + it.sT, it.z + it.zT, aff.ds + aff.dsT, aff.dz + aff.dzT, mu_min)
-                return mu, (fact if rho == 0.0 else None)
-            rho = max(rho * o.trust_region.increase, o.trust_region.rho_first)
-        return mu_min, None
+        return o.barrier.choose(
+            it.s + it.sT, it.z + it.zT, aff.ds + aff.dsT, aff.dz + aff.dzT, mu_min, rho=fact.rho,
+            error=max(kkt.dual, kkt.feasibility), infeasible=kkt.feasibility > o.tol_feasibility,
+        )  # fmt: skip
 
     def _corrections(
         self, problem, it: Iterate, fact: Factorization, alpha: float, first: Iterate, tau: float
@@ -330,10 +336,14 @@ class FTCDDP:
         values = evaluate(problem, X, U, T)
         if values is None:
             raise ValueError("init: the initial iterate is not finite (NaN/inf states, costs or constraints)")
-        # slacks consistent with the rows (h + s = 0 where h < 0), at least the warm start's mu or the cold
-        # start's push away from the bound
+        # slacks consistent with the rows (h + s = 0 where h < 0), at least the warm start's own (s z = mu
+        # with its multipliers: a slack raised to mu where the optimum left it at 1e-12 would break that
+        # by 1e5) or the cold start's push away from the bound
         floor = mu if s is not None else SLACK_PUSH
-        s = [np.maximum(-v.cI, floor) for v in values]
+        if s is not None:
+            s = [np.maximum(-v.cI, np.where(sw > 0.0, sw, mu)) for v, sw in zip(values, s, strict=True)]
+        else:
+            s = [np.maximum(-v.cI, floor) for v in values]
         sT = [np.maximum(-v.cT, floor * (p.t_max - p.t_min)) for v, p in zip(values, phases, strict=True)]
         z = [_safeguard(zi, si, mu) for zi, si in zip(z, s, strict=True)]
         zT = [_safeguard(zi, si, mu) for zi, si in zip(zT, sT, strict=True)]
@@ -378,12 +388,13 @@ class FTCDDP:
         return U, X, T, s, max(float(init.penalty), 1e-9)
 
     def _result(self, problem, it, mu, models, rho, status, message, history, t0) -> SolverResult:
-        fact, r = Factorization(problem, it, models, mu, self.options.delta, 0.0), 0.0
+        o = self.options
+        fact, r = Factorization(problem, it, models, mu, o.delta, 0.0, o.compiled), 0.0
         while (
             not fact.ok and r < self.options.trust_region.rho_max
         ):  # the gains of the least regularised step
             r = max(r * 8.0, 1e-8)
-            fact = Factorization(problem, it, models, mu, self.options.delta, r)
+            fact = Factorization(problem, it, models, mu, o.delta, r, o.compiled)
         step = fact.step() if fact.ok else None
         if status == SolverStatus.CONVERGED:
             it = self._snap_durations(problem, it)

@@ -46,12 +46,23 @@ class Iterate:
     sT: list[np.ndarray]  # slacks of the duration bound rows (2,) or (0,)
     zT: list[np.ndarray]  # their multipliers
     values: list[PhaseValues] = field(default_factory=list)
-    cache: dict = field(default_factory=dict, repr=False, compare=False)
-    """What is computed from this iterate more than once (its residuals, the factorisation's inputs)."""
+    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """What is computed from this iterate more than once (its cost, residuals, the factorisation's
+    inputs); not carried over by ``dataclasses.replace``."""
 
     @property
     def cost(self) -> float:
-        return float(sum(float(np.sum(v.l)) + v.lf for v in self.values))
+        if "cost" not in self.cache:
+            self.cache["cost"] = float(sum(float(np.sum(v.l)) + v.lf for v in self.values))
+        return self.cache["cost"]
+
+    def log_slacks(self) -> float:
+        """``sum log s`` over every slack (path rows and duration rows)."""
+        if "log_slacks" not in self.cache:
+            self.cache["log_slacks"] = float(
+                sum(np.log(s).sum() for s in self.s) + sum(np.log(s).sum() for s in self.sT)
+            )
+        return self.cache["log_slacks"]
 
 
 def bound_rows(ph: Phase) -> tuple[np.ndarray, np.ndarray]:
@@ -131,7 +142,7 @@ def violations(problem: Problem, it: Iterate) -> Violations:
 
 def barrier_cost(it: Iterate, mu: float) -> float:
     """``phi_mu = J - mu sum log s`` (the barrier objective of the progress test)."""
-    return it.cost - mu * float(sum(np.log(s).sum() for s in it.s) + sum(np.log(s).sum() for s in it.sT))
+    return it.cost - mu * it.log_slacks()
 
 
 def rollout(problem: Problem, U: list[np.ndarray], T: np.ndarray) -> list[np.ndarray]:

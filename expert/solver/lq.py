@@ -13,6 +13,13 @@ barrier inequality ``z/s``, ``(z/s) r + mu/s`` with ``r = h + s``).  ``W`` and t
 *matrix* of the step (:func:`factor_phase`), ``G``, the defects and the residuals its *right-hand side*
 (:func:`solve_phase`), so one factorisation serves several steps (the barrier probe, second-order
 corrections).  The rows' Jacobians are read through their sparsity pattern (``rp``, ``ci``: CSR).
+
+:func:`factor_all` and :func:`solve_all` run the recursion over all phases in one call each: the loop over
+the phases, the coupling at the resets (``P_N += J^T V J + H_r``, ``p_N += J^T (v + V gap)``), the
+elimination of a free duration (Eq. 17) and the forward rollout through the resets inside the kernel
+(:class:`.newton.Factorization` with ``compiled=False`` runs the same phase by phase from Python). They live
+in this module because numba's cache of a kernel is not renewed when a kernel it calls changes in another
+file.
 """
 
 from __future__ import annotations
@@ -406,3 +413,158 @@ def adjoint(fz, lz, cj, lam, ub_idx, lb_idx, s, piN):
             nxt[i] = g[i]
         pi[:] = nxt
     return pi, gu_max, gT
+
+
+@nb.njit(**_OPTS)
+def factor_all(fz, lzz, cz, rp, ci, ub, lb, W, PN0, J, Hr, free, sig, rho, Fy, P, L, K, V, KT, STT):
+    """Factorise every phase, last to first: the end value's Hessian ``PN0[i]`` plus, before a later
+    phase, ``J^T V J + H_r`` (``V`` the later phase's start value Hessian after its duration is
+    eliminated), then :func:`.factor_phase`; a free duration's curvature ``S_TT = P_TT + rho + sig_0 +
+    sig_1`` gives its feedback ``KT = -P_Tx / S_TT`` and ``V = P_xx + P_xT KT``.  Returns the first phase
+    (from the end) of the wrong inertia, or -1."""
+    n = len(fz)
+    for i in range(n - 1, -1, -1):
+        N, nx = fz[i].shape[0], fz[i].shape[1]
+        PN = PN0[i].copy()
+        if i + 1 < n:
+            Ji, Vn, H = J[i], V[i + 1], Hr[i]
+            m = Ji.shape[0]
+            VJ = np.zeros((m, nx))
+            for a in range(m):
+                for c in range(m):
+                    v = Vn[a, c]
+                    if v != 0.0:
+                        for b in range(nx):
+                            VJ[a, b] += v * Ji[c, b]
+            for a in range(nx):
+                for b in range(nx):
+                    acc = 0.0
+                    for c in range(m):
+                        acc += Ji[c, a] * VJ[c, b]
+                    PN[a, b] += acc + H[a, b]
+        if factor_phase(
+            fz[i], lzz[i], cz[i], rp[i], ci[i], ub[i], lb[i], W[i], 1.0 / N, PN, rho, Fy[i], P[i], L[i], K[i]
+        ) >= 0:
+            return i
+        P0 = P[i][0]
+        if free[i]:
+            stt = P0[nx, nx] + rho + sig[i][0] + sig[i][1]
+            if not stt > 0.0:
+                return i
+            STT[i] = stt
+            for a in range(nx):
+                KT[i][a] = -P0[nx, a] / stt
+            for a in range(nx):
+                for b in range(nx):
+                    V[i][a, b] = P0[a, b] + P0[a, nx] * KT[i][b]
+        else:
+            STT[i] = 0.0
+            for a in range(nx):
+                KT[i][a] = 0.0
+                for b in range(nx):
+                    V[i][a, b] = P0[a, b]
+    return -1
+
+
+@nb.njit(**_OPTS)
+def solve_all(
+    Fy, P, L, K, V, KT, STT, free, tey, lfy, lz, cz, rp, ci, ub, lb, J, ng,
+    lam, g, z, s, r, d, gap, lam_te, te, rT, sT, zT, mu, delta,
+    G, p, kff, dx, du, pi, dlam, ds, dz, dT, dlam_te, dsT, dzT,
+):  # fmt: skip
+    """The step for the residuals ``(d, gap, g, te, r, rT)`` at the factorisation of :func:`factor_all`:
+    the right-hand side's recursion last phase to first (:func:`.row_rhs`, the end gradient ``p_N =
+    l_f,y + te_y^T (lam_te + te / delta) [+ J^T (v + V gap)]``, :func:`.solve_phase`, a free duration's
+    step ``kT = -(p_T + G_T0 - G_T1) / S_TT``), then the forward rollout first to last
+    (:func:`.forward_phase`, the duration step ``dT = kT + KT dx_0``, its rows' slack and multiplier
+    steps, the terminal multipliers' ``(te + te_y dy) / delta``, ``dx_0' = J dx_N + gap'``).  Fills the
+    outputs and returns the slope of the cost along the step."""
+    n = len(Fy)
+    kT = np.zeros(n)
+    v = np.zeros(1)
+    for i in range(n - 1, -1, -1):
+        N, nx = Fy[i].shape[0], Fy[i].shape[1]
+        ny = nx + 1
+        row_rhs(ng[i], lam[i], g[i], delta, z[i], s[i], r[i], mu, G[i])
+        w = np.empty(te[i].shape[0])
+        for j in range(w.shape[0]):
+            w[j] = lam_te[i][j] + te[i][j] / delta
+        pN = np.empty(ny)
+        for a in range(ny):
+            acc = 0.0
+            for j in range(w.shape[0]):
+                acc += tey[i][j, a] * w[j]
+            pN[a] = lfy[i][a] * (1.0 / N if a == nx else 1.0) + acc
+        if i + 1 < n:
+            Ji, Vn, gp = J[i], V[i + 1], gap[i + 1]
+            m = Ji.shape[0]
+            u = np.empty(m)
+            for a in range(m):
+                acc = 0.0
+                for b in range(m):
+                    acc += Vn[a, b] * gp[b]
+                u[a] = v[a] + acc
+            for a in range(nx):
+                acc = 0.0
+                for c in range(m):
+                    acc += Ji[c, a] * u[c]
+                pN[a] += acc
+        solve_phase(
+            Fy[i], d[i], lz[i], cz[i], rp[i], ci[i], ub[i], lb[i], G[i], 1.0 / N, pN, P[i], L[i], K[i], p[i],
+            kff[i],
+        )
+        v = np.empty(nx)
+        if free[i]:
+            g0 = zT[i][0] / sT[i][0] * rT[i][0] + mu / sT[i][0]
+            g1 = zT[i][1] / sT[i][1] * rT[i][1] + mu / sT[i][1]
+            kT[i] = -(p[i][0, nx] + g0 - g1) / STT[i]
+            for a in range(nx):
+                v[a] = p[i][0, a] + P[i][0, a, nx] * kT[i]
+        else:
+            for a in range(nx):
+                v[a] = p[i][0, a]
+    slope = 0.0
+    dx0 = gap[0].copy()
+    for i in range(n):
+        N, nx = Fy[i].shape[0], Fy[i].shape[1]
+        nT = rT[i].shape[0]
+        rTi = np.empty(nT)
+        if free[i]:
+            acc = kT[i]
+            for a in range(nx):
+                acc += KT[i][a] * dx0[a]
+            dT[i] = acc
+            rTi[0] = rT[i][0] + dT[i]
+            rTi[1] = rT[i][1] - dT[i]
+        else:
+            dT[i] = 0.0
+            for j in range(nT):
+                rTi[j] = rT[i][j]
+        for j in range(nT):
+            dsT[i][j] = -rTi[j]
+            dzT[i][j] = mu / sT[i][j] - zT[i][j] + (zT[i][j] / sT[i][j]) * rTi[j]
+        slope += forward_phase(
+            Fy[i], d[i], kff[i], K[i], P[i], p[i], lz[i], 1.0 / N, dx0, dT[i], cz[i], ub[i], lb[i], ng[i],
+            g[i], r[i], delta, z[i], s[i], mu, dx[i], du[i], pi[i], dlam[i], ds[i], dz[i],
+        )
+        xN = dx[i][N]
+        for j in range(te[i].shape[0]):
+            acc = tey[i][j, nx] * dT[i]
+            for a in range(nx):
+                acc += tey[i][j, a] * xN[a]
+            dlam_te[i][j] = (te[i][j] + acc) / delta
+        acc = 0.0
+        for a in range(nx):
+            acc += lfy[i][a] * xN[a]
+        slope += acc + lfy[i][nx] * dT[i] / N
+        if i + 1 < n:
+            Ji, gp = J[i], gap[i + 1]
+            m = Ji.shape[0]
+            nxt = np.empty(m)
+            for a in range(m):
+                acc = 0.0
+                for b in range(nx):
+                    acc += Ji[a, b] * xN[b]
+                nxt[a] = acc + gp[a]
+            dx0 = nxt
+    return slope

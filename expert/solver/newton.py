@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lq
-from .iterate import Iterate, bound_rows
+from .iterate import Iterate, bound_rows, n_ineq
 from .problem import Problem, StageDerivatives, TerminalDerivatives
 
 
@@ -158,13 +158,94 @@ def _inputs(problem: Problem, it: Iterate, models: list[PhaseModel], delta: floa
     return it.cache[key]
 
 
+def _contig(arrays) -> tuple:
+    return tuple(np.ascontiguousarray(a) for a in arrays)
+
+
+@dataclass
+class _CompiledInputs:
+    """Per iterate, the phases' inputs of the compiled sweeps as tuples (contiguous, one type each)."""
+
+    fz: tuple
+    lzz: tuple
+    cz: tuple
+    rp: tuple
+    ci: tuple
+    ub: tuple
+    lb: tuple
+    W: tuple
+    PN: tuple
+    J: tuple
+    Hr: tuple
+    free: np.ndarray
+    tey: tuple
+    lfy: tuple
+    lz: tuple
+    ng: np.ndarray
+    lam: tuple
+    z: tuple
+    s: tuple
+    lam_te: tuple
+    sT: tuple
+    zT: tuple
+
+
+def _compiled_inputs(problem: Problem, it: Iterate, models: list[PhaseModel], inputs) -> _CompiledInputs:
+    key = ("compiled inputs", id(inputs))
+    if key not in it.cache:
+        P = problem.phases
+        J = tuple(
+            np.ascontiguousarray(pm.J) if pm.J is not None else np.zeros((1, p.nx))
+            for p, pm in zip(P, models, strict=True)
+        )
+        Hr = tuple(
+            np.ascontiguousarray(pm.Hr) if pm.Hr is not None else np.zeros((p.nx, p.nx))
+            for p, pm in zip(P, models, strict=True)
+        )
+        it.cache[key] = _CompiledInputs(
+            fz=_contig(pm.d.fz for pm in models),
+            lzz=_contig(pm.d.lzz for pm in models),
+            cz=_contig(x[0] for x in inputs),
+            rp=tuple(x[5][0] for x in inputs),
+            ci=tuple(x[5][1] for x in inputs),
+            ub=tuple(x[1][0] for x in inputs),
+            lb=tuple(x[1][1] for x in inputs),
+            W=tuple(x[2] for x in inputs),
+            PN=tuple(x[4] for x in inputs),
+            J=J,
+            Hr=Hr,
+            free=np.array([p.free for p in P]),
+            tey=_contig(x[3] for x in inputs),
+            lfy=_contig(pm.td.lfy for pm in models),
+            lz=_contig(pm.d.lz for pm in models),
+            ng=np.array([p.model.ng for p in P], dtype=np.int64),
+            lam=_contig(it.lam),
+            z=_contig(it.z),
+            s=_contig(it.s),
+            lam_te=_contig(it.lam_te),
+            sT=_contig(it.sT),
+            zT=_contig(it.zT),
+        )
+    return it.cache[key]
+
+
 class Factorization:
     """The Riccati factorisation of the KKT matrix at an iterate for a barrier parameter ``mu``, a dual
     regularisation ``delta`` and a trust-region term ``rho``; ``ok`` is False if some ``Q_uu`` or
-    ``V_TT`` is not positive definite (wrong inertia).  :meth:`step` solves it for a right-hand side."""
+    ``V_TT`` is not positive definite (wrong inertia).  :meth:`step` solves it for a right-hand side.
+
+    ``compiled``: the sweeps over all phases in one numba call each (:mod:`.sweep`); else phase by phase
+    from Python (the reference path: the same recursion, the same iterates to round-off)."""
 
     def __init__(
-        self, problem: Problem, it: Iterate, models: list[PhaseModel], mu: float, delta: float, rho: float
+        self,
+        problem: Problem,
+        it: Iterate,
+        models: list[PhaseModel],
+        mu: float,
+        delta: float,
+        rho: float,
+        compiled: bool = True,
     ):
         self.problem, self.it, self.models, self.mu, self.delta, self.rho = (
             problem,
@@ -174,11 +255,15 @@ class Factorization:
             delta,
             rho,
         )
+        self.compiled = compiled
         n = problem.n_phases
         self.factors: list[_PhaseFactor | None] = [None] * n
         self.ok = True
-        V = None
         inputs = _inputs(problem, it, models, delta)
+        if compiled:
+            self._factor_compiled(inputs)
+            return
+        V = None
         for i in range(n - 1, -1, -1):
             ph, pm = problem.phases[i], models[i]
             N, nx, nu = ph.n_knots, ph.nx, ph.nu
@@ -206,10 +291,37 @@ class Factorization:
                 STT, KT, V = 0.0, np.zeros(nx), P[0, :nx, :nx]
             self.factors[i] = _PhaseFactor(Fy, P, L, K, tey, V, KT, STT, pattern, bounds)
 
+    def _factor_compiled(self, inputs) -> None:
+        problem, it, models = self.problem, self.it, self.models
+        c = _compiled_inputs(problem, it, models, inputs)
+        P = problem.phases
+        Fy = tuple(np.empty((p.n_knots, p.nx, p.nx + 1 + p.nu)) for p in P)
+        Pm = tuple(np.empty((p.n_knots + 1, p.nx + 1, p.nx + 1)) for p in P)
+        L = tuple(np.zeros((p.n_knots, p.nu, p.nu)) for p in P)
+        K = tuple(np.zeros((p.n_knots, p.nu, p.nx + 1)) for p in P)
+        V = tuple(np.empty((p.nx, p.nx)) for p in P)
+        KT = tuple(np.empty(p.nx) for p in P)
+        STT = np.zeros(len(P))
+        sig = tuple(z / s for z, s in zip(it.zT, it.sT, strict=True))
+        bad = lq.factor_all(
+            c.fz, c.lzz, c.cz, c.rp, c.ci, c.ub, c.lb, c.W, c.PN, c.J, c.Hr, c.free, sig, self.rho,
+            Fy, Pm, L, K, V, KT, STT,
+        )  # fmt: skip
+        if bad >= 0:
+            self.ok = False
+            return
+        for i, (_, bounds, _, tey, _, pattern) in enumerate(inputs):
+            self.factors[i] = _PhaseFactor(
+                Fy[i], Pm[i], L[i], K[i], tey, V[i], KT[i], STT[i], pattern, bounds
+            )
+        self._c, self._sweep = c, (Fy, Pm, L, K, V, KT, STT)
+
     def step(self, res: Residuals | None = None) -> Step:
         """The step that removes the residuals ``res`` (default: the iterate's) at this factorisation."""
         problem, it, mu, delta = self.problem, self.it, self.mu, self.delta
         res = res or Residuals.of(problem, it)
+        if self.compiled:
+            return self._step_compiled(res)
         n = problem.n_phases
         ps, ks, kTs = [None] * n, [None] * n, np.zeros(n)
         v = None
@@ -237,6 +349,34 @@ class Factorization:
                 v = p[0, :nx]
             ps[i], ks[i] = p, k
         return self._forward(res, ps, ks, kTs)
+
+    def _step_compiled(self, res: Residuals) -> Step:
+        problem, it, c, f = self.problem, self.it, self._c, self.factors
+        P = problem.phases
+        n = len(P)
+        G = tuple(np.empty((p.n_knots, n_ineq(p) + p.model.ng)) for p in P)
+        p_ = tuple(np.empty((p.n_knots + 1, p.nx + 1)) for p in P)
+        k = tuple(np.zeros((p.n_knots, p.nu)) for p in P)
+        dX = tuple(np.empty((p.n_knots + 1, p.nx)) for p in P)
+        dU = tuple(np.empty((p.n_knots, p.nu)) for p in P)
+        pis = tuple(np.empty((p.n_knots + 1, p.nx)) for p in P)
+        dlam = tuple(np.empty((p.n_knots, p.model.ng)) for p in P)
+        ds = tuple(np.empty_like(s) for s in it.s)
+        dz = tuple(np.empty_like(s) for s in it.s)
+        dT = np.zeros(n)
+        dlam_te = tuple(np.empty(p.model.nte) for p in P)
+        dsT = tuple(np.empty_like(s) for s in it.sT)
+        dzT = tuple(np.empty_like(s) for s in it.sT)
+        slope = lq.solve_all(
+            *self._sweep, c.free, c.tey, c.lfy, c.lz, c.cz, c.rp, c.ci, c.ub, c.lb, c.J, c.ng,
+            c.lam, _contig(res.g), c.z, c.s, _contig(res.r), _contig(res.d), _contig(res.gap), c.lam_te,
+            _contig(res.te), _contig(res.rT), c.sT, c.zT, self.mu, self.delta,
+            G, p_, k, dX, dU, pis, dlam, ds, dz, dT, dlam_te, dsT, dzT,
+        )  # fmt: skip
+        return Step(
+            list(dX), list(dU), dT, list(pis), list(dlam), list(ds), list(dz), list(dlam_te), list(dsT),
+            list(dzT), list(k), [fa.K for fa in f], [fa.KT for fa in f], float(slope),
+        )
 
     def _forward(self, res: Residuals, ps, ks, kTs) -> Step:
         problem, it, mu, delta = self.problem, self.it, self.mu, self.delta

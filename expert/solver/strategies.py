@@ -14,18 +14,34 @@ from . import lq
 
 @dataclass
 class ProbingBarrier:
-    """Mehrotra's probing rule for the barrier parameter: with the affine-scaling step (``mu = 0``) and its
-    largest steps to the boundary, ``mu = (mu_aff / mu_avg)^3 mu_avg`` where ``mu_avg = s.z / m`` and
-    ``mu_aff`` the same after the affine step; clipped to ``[mu_min, mu_max]``."""
+    """Mehrotra's probing rule for the barrier parameter, safeguarded where the probe is not to be trusted.
+
+    The probe: with the affine-scaling step (``mu = 0``) and its largest steps to the boundary,
+    ``mu_p = (mu_aff / mu_avg)^3 mu_avg`` where ``mu_avg = s.z / m`` and ``mu_aff`` the same after the
+    affine step.  The step's factorisation carries the trust region's ``rho``; a large ``rho`` shortens
+    the affine step and drives ``mu_aff``, and with it ``mu_p``, to zero whatever the iterate.  So from a
+    factorisation regularised by more than ``trusted_rho``, ``mu`` is kept
+    * at least ``min(mu_avg, E / kkt_ratio)``, ``E`` the KKT error (feasibility, dual residual): the barrier
+      problem is not made much easier to satisfy than the iterate is close to optimal (IPOPT's monotone
+      rule ``E_mu <= kappa_eps mu``, with a loose ``kappa_eps``);
+    * while the iterate is infeasible, at least LOQO's centring value ``sigma mu_avg``, ``sigma = 0.1
+      min(0.05 (1 - xi) / xi, 2)^3`` with ``xi = min(s z) / mu_avg`` (Vanderbei & Shanno 1999).
+    Clipped to ``[mu_min, mu_max]``."""
 
     mu_max: float = 1e5
     tau_min: float = 0.99
+    trusted_rho: float = 1e-4
+    kkt_ratio: float = 1e5
 
-    def choose(self, s: list[np.ndarray], z: list[np.ndarray], ds, dz, mu_min: float) -> float:
+    def choose(
+        self, s: list[np.ndarray], z: list[np.ndarray], ds, dz, mu_min: float, rho: float = 0.0,
+        error: float = 0.0, infeasible: bool = False,
+    ) -> float:  # fmt: skip
         m = sum(x.size for x in s)
         if m == 0:
             return mu_min
-        mu_avg = sum(float(np.dot(a.ravel(), b.ravel())) for a, b in zip(s, z, strict=True)) / m
+        sz = np.concatenate([(a * b).ravel() for a, b in zip(s, z, strict=True)])
+        mu_avg = float(sz.sum()) / m
         a_p = fraction_to_boundary(s, ds, 1.0)
         a_d = fraction_to_boundary(z, dz, 1.0)
         mu_aff = (
@@ -35,7 +51,13 @@ class ProbingBarrier:
             )
             / m
         )
-        return float(np.clip((mu_aff / mu_avg) ** 3 * mu_avg, mu_min, self.mu_max))
+        mu = (mu_aff / mu_avg) ** 3 * mu_avg
+        if rho > self.trusted_rho:
+            mu = max(mu, min(mu_avg, error / self.kkt_ratio))
+            if infeasible:
+                xi = float(sz.min()) / mu_avg
+                mu = max(mu, 0.1 * min(0.05 * (1.0 - xi) / xi, 2.0) ** 3 * mu_avg)
+        return float(np.clip(mu, mu_min, self.mu_max))
 
     def tau(self, mu: float) -> float:
         """Fraction-to-the-boundary parameter."""
@@ -53,16 +75,20 @@ def fraction_to_boundary(v: list[np.ndarray], dv: list[np.ndarray], tau: float) 
 
 @dataclass
 class TrustRegion:
-    """Levenberg-Marquardt trust region: ``rho I`` on every ``Q_xx``, ``Q_uu`` and ``V_TT``.  A step is
-    tried at its full length; rejected (or of the wrong inertia), ``rho`` grows by ``increase``; accepted
-    at (nearly) full length, it shrinks by ``decrease`` for the next iteration."""
+    """Levenberg-Marquardt regularisation ``rho I`` on every ``Q_xx``, ``Q_uu`` and ``V_TT``: at once the
+    inertia correction (IPOPT's ``delta_w``) and the trust region of the step.  A step is tried at its
+    full length; of the wrong inertia or rejected, ``rho`` grows by ``increase``; accepted at (nearly)
+    full length, it shrinks by ``decrease`` for the next iteration, but not below ``inertia_margin``
+    times the largest ``rho`` of the wrong inertia lately (which decays by ``inertia_decay`` per
+    iteration): the factorisation is then right the first time in the common case."""
 
     rho0: float = 1e-6
-    rho_first: float = 1e-4  # the first inertia correction of an unregularised factorisation (IPOPT's)
     rho_min: float = 1e-10
     rho_max: float = 1e12
     increase: float = 8.0
     decrease: float = 3.0
+    inertia_margin: float = 1.2
+    inertia_decay: float = 0.5
 
     def start(self) -> float:
         return self.rho0
@@ -72,6 +98,12 @@ class TrustRegion:
 
     def after(self, rho: float, full: bool) -> float:
         return max(rho / self.decrease, self.rho_min) if full else rho
+
+    def next_start(self, rho: float, inertia: float, failed: float) -> tuple[float, float]:
+        """``(inertia, rho)`` for the next iteration from this one's ``rho`` (after :meth:`after`), the
+        remembered ``inertia`` and the largest ``rho`` that ``failed`` the inertia test in it (0: none)."""
+        inertia = max(inertia * self.inertia_decay, failed)
+        return inertia, max(rho, self.inertia_margin * inertia)
 
 
 @dataclass
