@@ -11,15 +11,21 @@ with enough noise draws per point for ``--min-resolves`` re-solves:
   dropped, the plan's grid and durations kept (a committed schedule; the plan's tail solves it exactly),
   except the rolling phase's remaining duration, which stays free (``EVENT_ENDED``: the landing);
 * mode ``remaining``: at every control period (``--period``, 10 ms), ``Problem.remaining`` /
-  ``SolverResult.remaining``: the durations free, each phase's knot count kept (the plan resampled).
+  ``SolverResult.remaining``: the durations free, each phase's knot count kept (the plan resampled);
+* mode ``measured``: as ``tail``, from MuJoCo's state instead of a perturbed plan state: the palm's and
+  object's poses and velocities at the knot's time in the plan's own episode, its open-loop replay
+  (:func:`expert.replay.replay_states`, 1 ms steps, preset ``--randomization``, seeds from ``--seed``):
+  the approach MuJoCo tracks to a fraction of a millimetre, the strike and the rolling contact as MuJoCo
+  makes them; one re-solve per knot and episode.
 
 Each re-solve runs to convergence (``SolverOptions()``) and as a real-time iteration (``max_iterations
 = --rti``; the table gives the residuals it stopped at). IPOPT (``transcribe_ipopt`` of the same problem,
 primal warm start from the same guess, at most 500 iterations) solves every ``--ipopt-every``-th re-solve in
 the same run. Times are the solvers' own (``solve_time_s``), compiled code and numba kernels warm.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/plan_warm_resolve.py [--tasks ...] [--modes tail remaining]
-        [--min-resolves 200] [--json]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/plan_warm_resolve.py [--tasks ...]
+        [--modes tail remaining measured] [--min-resolves 200] [--episodes 1]
+        [--randomization none] [--json]
 """
 
 from __future__ import annotations
@@ -27,22 +33,28 @@ from __future__ import annotations
 import argparse
 import sys
 
+import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+import dyngrasp_env  # noqa: F401  (registers the envs)
 from dyngrasp_env.tasks import TASKS, get_task
+from expert.cli_args import randomization
 from expert.cli_output import print_json
 from expert.model.dynamics import NQ
-from expert.ocp import build_ocp, initial_guess, to_solver_problem
+from expert.ocp import initial_guess, to_solver_problem
+from expert.plan import plan
+from expert.replay import replay_states
 from expert.solver import FTCDDP, SolverOptions, SolverStatus, transcribe_ipopt
 
 # the default preset's observation noise (dyngrasp_env.randomization): positions (m), velocities (m/s)
 NOISE_POS, NOISE_VEL = 0.0005, 0.005
-MODES = ("tail", "remaining")
+MODES = ("tail", "remaining", "measured")
 # in mode tail, phases whose end is the object's event (the landing), not the schedule's: their remaining
 # duration stays free (committed, 45-57 % of rolling tails converged under a shared velocity error; free,
 # 80-100 %); the approach (the strike) and the catch keep the plan's schedule
 EVENT_ENDED = {"roll"}
+REPLAY_ENV = {"frame_skip": 1, "max_episode_steps": 1500}  # the plan's timing at 1 ms, as open_loop_replay
 IPOPT_MAX_ITER = 500  # IPOPT runs to 3000 iterations (minutes) on some perturbed remaining problems
 PALM_X = 0  # the palm's horizontal position in the state (q = palm x, z, angle, object x, z, angle)
 
@@ -73,12 +85,47 @@ def _perturb(x: np.ndarray, rng: np.random.Generator, phase: int) -> np.ndarray:
     return x
 
 
+def _replayed_states(plan_result, preset, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, X)``: MuJoCo's state after every 1 ms step of one open-loop replay of the plan
+    (:func:`expert.replay.replay_states`), in the model's order (``q_r, q_o, q̇_r, q̇_o``)."""
+    env = gym.make(get_task(plan_result.task).env_id, randomization=preset, **REPLAY_ENV)
+    ts, X, *_ = replay_states(env, plan_result, seed)
+    env.close()
+    return ts, X
+
+
+def _measured(problem, cold, solver: FTCDDP, points, episodes: list[tuple[np.ndarray, np.ndarray]]):
+    """Per episode and point: the tail from MuJoCo's state at the knot's time (the step nearest it), warm
+    from the plan's tail."""
+    starts = np.concatenate([[0.0], np.cumsum(cold.durations)[:-1]])
+    out = []
+    for ts, X in episodes:
+        for phase, where in points:
+            t = starts[phase] + where * cold.durations[phase] / cold.us[phase].shape[0]
+            if t > ts[-1]:
+                continue
+            x0 = X[int(np.argmin(np.abs(ts - t)))]
+            init = _warm(problem, cold, "tail", phase, where)
+            r = solver.solve(_subproblem(problem, cold, "tail", phase, where, x0), init=init)
+            out.append(
+                {
+                    "time_s": r.solve_time_s,
+                    "iterations": r.iterations,
+                    "status": r.status.value,
+                    "feasibility": max(r.max_eq_violation, r.max_ineq_violation),
+                    "stationarity": r.stationarity,
+                    "phase": phase,
+                }
+            )
+    return out
+
+
 def _points(cold, mode: str, period: float, min_left: float):
     """Where re-solves happen along the plan, until ``min_left`` s are left: ``(phase, where)`` with
     ``where`` the knot (mode ``tail``: every knot, the plan's grid) or the time into the phase (mode
     ``remaining``: every control period)."""
     total, out = float(np.sum(cold.durations)), []
-    if mode == "tail":
+    if mode in ("tail", "measured"):
         start = 0.0
         for i, T in enumerate(cold.durations):
             N = cold.us[i].shape[0]
@@ -179,6 +226,10 @@ def _ipopt_summary(ipopt: list[dict]) -> dict:
     }
 
 
+def _num(v, fmt: str) -> str:
+    return "–" if v is None else format(v, fmt)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", nargs="*", default=[t for t in TASKS if t != "grasp-exp"])
@@ -189,9 +240,14 @@ def main() -> None:
     ap.add_argument("--rti", type=int, default=1, help="iterations per call in the RTI mode")
     ap.add_argument("--ipopt-every", type=int, default=10, help="IPOPT on every n-th re-solve")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=1, help="replayed episodes, mode measured")
+    ap.add_argument("--randomization", default="none", type=randomization,
+                    help="the env's randomization in mode measured: a preset name or a dict of ranges")
     ap.add_argument("--json", action="store_true", help="stdout: one JSON document, nothing else")
     a = ap.parse_args()
-    for name, v in (("--min-resolves", a.min_resolves), ("--rti", a.rti), ("--ipopt-every", a.ipopt_every)):
+    checks = (("--min-resolves", a.min_resolves), ("--rti", a.rti), ("--ipopt-every", a.ipopt_every),
+              ("--episodes", a.episodes))
+    for name, v in checks:
         if v < 1:
             ap.error(f"{name} must be >= 1, got {v}")
     if not a.period > 0 or not a.min_left >= 0:
@@ -202,23 +258,28 @@ def main() -> None:
     rti_solver = FTCDDP(SolverOptions(max_iterations=a.rti))
     doc = {"benchmark": "plan_warm_resolve", "period_s": a.period, "rti_iterations": a.rti, "rows": []}
     jobs = [(t, m) for t in a.tasks for m in a.modes]
-    cold_of = {}
+    cold_of, pr_of = {}, {}
     for task, mode in tqdm(jobs, desc="plan_warm_resolve", file=sys.stderr):
-        if task not in cold_of:
-            ocp = build_ocp(get_task(task))
-            X, U, T = initial_guess(ocp)
-            problem = to_solver_problem(ocp, durations=T, jit=True)
-            cold_of[task] = (problem, converged_solver.solve(problem, init=(X, U)))
+        if task not in cold_of:  # plan(): FT-CDDP cold from the default guess, with SolverOptions()
+            pr_of[task] = pr = plan(task, jit=True)
+            problem = to_solver_problem(pr.ocp, durations=initial_guess(pr.ocp)[2], jit=True)
+            cold_of[task] = (problem, pr.solver_result)
         problem, cold = cold_of[task]
-        if cold.status != SolverStatus.CONVERGED:
-            doc["rows"].append({"task": task, "mode": mode, "cold": cold.status.value})
+        if cold is None or cold.status != SolverStatus.CONVERGED:
+            doc["rows"].append({"task": task, "mode": mode, "cold": pr_of[task].status})
             continue
         points = _points(cold, mode, a.period, a.min_left)
-        draws = -(-a.min_resolves // len(points))
-        rng = np.random.default_rng([a.seed, 0])
-        conv, ipopt = _resolves(problem, cold, converged_solver, mode, points, draws, rng, a.ipopt_every)
-        rng = np.random.default_rng([a.seed, 0])
-        rti, _ = _resolves(problem, cold, rti_solver, mode, points, draws, rng)
+        if mode == "measured":
+            draws = a.episodes
+            eps = [_replayed_states(pr_of[task], a.randomization, a.seed + e) for e in range(a.episodes)]
+            conv, ipopt = _measured(problem, cold, converged_solver, points, eps), []
+            rti = _measured(problem, cold, rti_solver, points, eps)
+        else:
+            draws = -(-a.min_resolves // len(points))
+            rng = np.random.default_rng([a.seed, 0])
+            conv, ipopt = _resolves(problem, cold, converged_solver, mode, points, draws, rng, a.ipopt_every)
+            rng = np.random.default_rng([a.seed, 0])
+            rti, _ = _resolves(problem, cold, rti_solver, mode, points, draws, rng)
         doc["rows"].append(
             {
                 "task": task,
@@ -255,8 +316,8 @@ def main() -> None:
         print(
             f"| {t['task']} | {t['mode']} | {c['n']} | {100 * c['converged']:.1f} % | {by} % "
             f"| {c['median_ms']:.1f} | {c['p99_ms']:.1f} | {c['max_ms']:.1f} | {c['median_iterations']:.0f} "
-            f"| {c['max_iterations']} | {i['n']} | {i['median_ms']:.0f} | {i['p99_ms']:.0f} "
-            f"| {100 * i['success']:.0f} % | {diff} |"
+            f"| {c['max_iterations']} | {i['n']} | {_num(i['median_ms'], '.0f')} "
+            f"| {_num(i['p99_ms'], '.0f')} | {_num(i['success'] and 100 * i['success'], '.0f')} % | {diff} |"
         )
     print(f"\n### Real-time iterations ({a.rti} per call)\n")
     print(

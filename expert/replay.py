@@ -194,15 +194,14 @@ def _state_at(t, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
     return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])]).T
 
 
-def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str = "none") -> ReplayReport:
-    """Run one episode of :class:`PlanReplay` on ``env`` (best built with ``frame_skip=1``, the plan's
-    timing resolved at 1 ms) and measure it against the plan."""
+def replay_states(env: gym.Env, result: Any, seed: int = 0):
+    """One episode of :class:`PlanReplay` on ``env`` from ``seed``: ``(t, X, c_po, info, policy)``, MuJoCo's
+    state after every step in the model's order (``q_r, q_o, q̇_r, q̇_o``), the palm-object contact flag,
+    the last step's ``info`` and the policy (its clipped-step count)."""
     u = env.unwrapped
-    body = result.ocp.body
     policy = PlanReplay(env, result)
     obs, info = env.reset(seed=seed)
     policy.reset(obs, info)
-    t_c0, t_land = float(result.phase_end_times[0]), float(result.phase_end_times[2])
     rows: list[tuple[float, ...]] = []
     done = False
     while not done:
@@ -211,8 +210,16 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         (pr, vr), (po, vo) = u.palm_state(), u.object_state()
         rows.append((info["time"], *pr, *vr, *po, *vo, float(u._snap["c_po"])))
     sim = np.array(rows)
-    ts_sim, c_po = sim[:, 0], sim[:, 13]
-    X_sim = sim[:, [1, 2, 3, 7, 8, 9, 4, 5, 6, 10, 11, 12]]  # the model's order: q_r, q_o, q̇_r, q̇_o
+    return sim[:, 0], sim[:, [1, 2, 3, 7, 8, 9, 4, 5, 6, 10, 11, 12]], sim[:, 13], info, policy
+
+
+def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str = "none") -> ReplayReport:
+    """Run one episode of :class:`PlanReplay` on ``env`` (best built with ``frame_skip=1``, the plan's
+    timing resolved at 1 ms) and measure it against the plan."""
+    u = env.unwrapped
+    body = result.ocp.body
+    ts_sim, X_sim, c_po, info, policy = replay_states(env, result, seed)
+    t_c0, t_land = float(result.phase_end_times[0]), float(result.phase_end_times[2])
     # the plan's state on its own time line (positions are continuous; the impact jumps the velocities)
     ts_plan, X_plan = [], []
     t0 = 0.0
