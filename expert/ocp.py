@@ -627,6 +627,7 @@ def to_solver_problem(ocp: TaskOCP, durations: list[float] | None = None, jit: b
             name=ph.name,
             jit=jit,
         )
+        model.prepare(ph.n_knots)
         T = ph.duration if durations is None else durations[i]
         phases.append(
             Phase(

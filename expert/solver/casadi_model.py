@@ -140,10 +140,13 @@ class CasadiActionModel(ActionModel):
         self._tensor = None  # (lazily) the dynamics tensor d2 f / dz2, for calc_diff(second_order=True)
         self.dynamics_affine = ca.jacobian(ca.vec(ca.jacobian(f, z)), z).nnz() == 0
 
-    def _build(self, fun: ca.Function) -> ca.Function:
-        if self.jit is True or (self.jit == "auto" and codegen.is_cached(fun)):
-            return codegen.compiled(fun)
-        return fun.expand() if self.expand else fun
+    def _build(self, fun: ca.Function) -> tuple[ca.Function, bool]:
+        """``(the function to evaluate, whether it is compiled code)``: the disk cache is asked once."""
+        if self.jit is True or self.jit == "auto":
+            so = codegen.library(fun)
+            if self.jit is True or so.exists():
+                return codegen.compiled(fun, so=so), True
+        return (fun.expand() if self.expand else fun), False
 
     def _mapped_fun(self, kind: str, n: int) -> ca.Function:
         """The stage function ``kind`` mapped over ``n`` knots, one ``dt`` broadcast over them."""
@@ -156,7 +159,7 @@ class CasadiActionModel(ActionModel):
     def _terminal(self, kind: str) -> Fast:
         fun = self._maps.get((kind, 0))
         if fun is None:
-            fun = self._maps[(kind, 0)] = Fast(self._build(self._tfuns[kind]))
+            fun = self._maps[(kind, 0)] = Fast(self._build(self._tfuns[kind])[0])
         return fun
 
     def _mapped(self, kind: str, n: int) -> Fast | _Padded:
@@ -166,8 +169,9 @@ class CasadiActionModel(ActionModel):
             if longer is not None:  # a shorter horizon (a tail) on the compiled map of a longer one
                 fun = _Padded(longer, n)
             else:
-                fun = Fast(self._build(self._mapped_fun(kind, n)))
-                if self.jit is True or (self.jit == "auto" and codegen.is_cached(self._mapped_fun(kind, n))):
+                built, is_compiled = self._build(self._mapped_fun(kind, n))
+                fun = Fast(built)
+                if is_compiled:
                     self._compiled_n.setdefault(kind, set()).add(n)
             self._maps[(kind, n)] = fun
         return fun
@@ -181,6 +185,14 @@ class CasadiActionModel(ActionModel):
             return None
         longer = sorted(m for m in self._compiled_n.get(kind, ()) if m > n)
         return self._maps[(kind, longer[0])] if longer else None
+
+    def prepare(self, n: int) -> None:
+        """Build (or load from the disk cache) what a solve evaluates at ``n`` knots now, not inside the
+        first solve: the Lagrangian and value maps and the terminal functions."""
+        for kind in ("lag", "val"):
+            self._mapped(kind, n)
+        for kind in ("td", "tv"):
+            self._terminal(kind)
 
     def is_compiled(self, n: int) -> bool:
         """Whether every function this model evaluates at ``n`` knots is already in the disk cache."""
@@ -265,7 +277,7 @@ class CasadiActionModel(ActionModel):
 
     def step(self, x, u, dt):
         if self._step is None:  # zero-copy, and compiled where the maps are (a rollout calls it per knot)
-            self._step = Fast(self._build(self.f_dyn.expand() if self.expand else self.f_dyn))
+            self._step = Fast(self._build(self.f_dyn.expand() if self.expand else self.f_dyn)[0])
         return self._step(x, u, float(dt))[0].copy()
 
     def evaluate(self, X, U, dt):

@@ -36,15 +36,22 @@ def _key(fun: ca.Function, flags: tuple[str, ...]) -> str:
     return h.hexdigest()[:24]
 
 
+def library(fun: ca.Function, flags: tuple[str, ...] = FLAGS) -> Path:
+    """The cache's path of ``fun``'s compiled library (there or not). Its key serialises ``fun`` (a few
+    milliseconds for a Table I phase): ask once, pass the path on."""
+    return cache_dir() / f"{fun.name()}_{_key(fun, flags)}.so"
+
+
 def is_cached(fun: ca.Function, flags: tuple[str, ...] = FLAGS) -> bool:
     """Whether ``fun`` is already compiled in the cache."""
-    return (cache_dir() / f"{fun.name()}_{_key(fun, flags)}.so").exists()
+    return library(fun, flags).exists()
 
 
-def compiled(fun: ca.Function, flags: tuple[str, ...] = FLAGS) -> ca.Function:
-    """``fun`` as a compiled external function (compiled now if the cache does not hold it yet)."""
+def compiled(fun: ca.Function, flags: tuple[str, ...] = FLAGS, so: Path | None = None) -> ca.Function:
+    """``fun`` as a compiled external function (compiled now if the cache does not hold it yet); ``so``:
+    its :func:`library` path, if already known."""
     name = fun.name()
-    so = cache_dir() / f"{name}_{_key(fun, flags)}.so"
+    so = so or library(fun, flags)
     if not so.exists():
         compiler = os.environ.get("CC", "gcc")
         if shutil.which(compiler) is None:

@@ -91,6 +91,7 @@ class FTCDDP:
     def __init__(self, options: SolverOptions | None = None, callbacks: list[Callable] | None = None) -> None:
         self.options = options or SolverOptions()
         self.callbacks = list(callbacks or [])
+        lq.warm_up()
 
     # ------------------------------------------------------------------ the outer loop
     def solve(self, problem: Problem, init=None) -> SolverResult:

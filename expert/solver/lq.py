@@ -28,6 +28,22 @@ import numba as nb
 import numpy as np
 
 _OPTS = dict(cache=True, error_model="numpy", boundscheck=False)
+_WARM = [False]
+
+
+def warm_up() -> None:
+    """Load the kernels of fixed signature from numba's cache (compile them if it does not hold them):
+    numba's first call in a process costs about 0.4 s, once; :class:`.FTCDDP` calls this when built, so
+    no solve pays for it."""
+    if _WARM[0]:
+        return
+    one, idx, none = np.ones((1, 1)), np.zeros(0, dtype=np.int64), np.zeros((1, 0))
+    fraction_to_boundary(one, one, 0.99, 1.0)
+    row_weights(0, one, one, 1e-8, one)
+    row_rhs(0, none, none, 1e-8, one, one, one, 0.1, one)
+    phase_measures(one, np.ones((2, 1)), np.ones(1), one, 0, one, one, np.zeros(0), np.zeros(0), np.zeros(0))
+    adjoint(np.ones((1, 1, 2)), np.ones((1, 2)), np.ones((1, 1, 2)), one, idx, idx, 1.0, np.ones(1))
+    _WARM[0] = True
 
 
 @nb.njit(**_OPTS)
