@@ -255,10 +255,10 @@ class FTCDDP:
             s,
             [p + a * (q - p) for p, q in zip(it.pi, st.pi, strict=True)],
             [v + a * d for v, d in zip(it.lam, st.dlam, strict=True)],
-            [_safeguard(zi + a_z * dz, si, mu) for zi, dz, si in zip(it.z, st.dz, s, strict=True)],
+            [_dual_trial(zi, dz, a_z, si, mu) for zi, dz, si in zip(it.z, st.dz, s, strict=True)],
             [v + a * d for v, d in zip(it.lam_te, st.dlam_te, strict=True)],
             sT,
-            [_safeguard(zi + a_z * dz, si, mu) for zi, dz, si in zip(it.zT, st.dzT, sT, strict=True)],
+            [_dual_trial(zi, dz, a_z, si, mu) for zi, dz, si in zip(it.zT, st.dzT, sT, strict=True)],
             values,
         )
         return violations(problem, trial).theta, barrier_cost(trial, mu), trial
@@ -453,6 +453,16 @@ def _check_array(a, shape: tuple[int, ...], field_: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{field_}: contains NaN or inf")
     return arr
+
+
+def _dual_trial(z: np.ndarray, dz: np.ndarray, a: float, s: np.ndarray, mu: float) -> np.ndarray:
+    """``_safeguard(z + a dz, s, mu)`` in one kernel call."""
+    out = np.empty_like(z)
+    if z.size:
+        n = len(z)
+        z2, dz2, s2 = z.reshape(n, -1), dz.reshape(n, -1), s.reshape(n, -1)
+        lq.dual_trial(z2, dz2, a, s2, mu, KAPPA_SIGMA, out.reshape(n, -1))
+    return out
 
 
 def _safeguard(z: np.ndarray, s: np.ndarray, mu: float) -> np.ndarray:

@@ -57,7 +57,7 @@ class Iterate:
         return self.cache["cost"]
 
     def log_slacks(self) -> float:
-        """``sum log s`` over every slack (path rows and duration rows)."""
+        """``sum log s`` over every slack (path rows and duration rows; computed with :func:`violations`)."""
         if "log_slacks" not in self.cache:
             self.cache["log_slacks"] = float(
                 sum(np.log(s).sum() for s in self.s) + sum(np.log(s).sum() for s in self.sT)
@@ -129,15 +129,21 @@ class Violations:
 
 
 def violations(problem: Problem, it: Iterate) -> Violations:
-    theta = vd = veq = vin = vsl = 0.0
+    """The iterate's residuals (computed once per iterate, with its ``sum log s``)."""
+    if "violations" in it.cache:
+        return it.cache["violations"]
+    theta = vd = veq = vin = vsl = logs = 0.0
     for i in range(problem.n_phases):
         v = it.values[i]
-        th, d, e, h, r, _ = lq.phase_measures(
+        th, d, e, h, r, lg = lq.phase_measures(
             v.f, it.X[i], v.start, v.c, problem.phases[i].model.ng, v.cI, it.s[i], v.te, v.cT, it.sT[i]
         )
         theta += th
+        logs += lg
         vd, veq, vin, vsl = max(vd, d), max(veq, e), max(vin, h), max(vsl, r)
-    return Violations(vd, veq, max(vin, 0.0), vsl, theta)
+    it.cache["log_slacks"] = logs
+    it.cache["violations"] = out = Violations(vd, veq, max(vin, 0.0), vsl, theta)
+    return out
 
 
 def barrier_cost(it: Iterate, mu: float) -> float:

@@ -39,6 +39,7 @@ def warm_up() -> None:
         return
     one, idx, none = np.ones((1, 1)), np.zeros(0, dtype=np.int64), np.zeros((1, 0))
     fraction_to_boundary(one, one, 0.99, 1.0)
+    dual_trial(one, one, 1.0, one, 0.1, 1e10, np.ones((1, 1)))
     row_weights(0, one, one, 1e-8, one)
     row_rhs(0, none, none, 1e-8, one, one, one, 0.1, one)
     phase_measures(one, np.ones((2, 1)), np.ones(1), one, 0, one, one, np.zeros(0), np.zeros(0), np.zeros(0))
@@ -379,6 +380,18 @@ def phase_measures(f, X, start, c, ng, cI, sl, te, cT, sT):
         vsl = max(vsl, e)
         logs += np.log(sT[j])
     return theta, vd, veq, vin, vsl, logs
+
+
+@nb.njit(**_OPTS)
+def dual_trial(z, dz, a, s, mu, kappa, out):
+    """``out = clip(z + a dz, mu / (kappa s), kappa mu / s)`` (2-d arrays): the trial's inequality
+    multipliers within IPOPT's safeguard around ``mu / s``."""
+    for k in range(z.shape[0]):
+        for j in range(z.shape[1]):
+            v = z[k, j] + a * dz[k, j]
+            lo = mu / (kappa * s[k, j])
+            hi = kappa * mu / s[k, j]
+            out[k, j] = min(max(v, lo), hi)
 
 
 @nb.njit(**_OPTS)
