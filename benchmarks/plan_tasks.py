@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -80,6 +81,7 @@ def _row(task: str, ocp: TaskOCP, repeats: int, options: SolverOptions) -> dict:
             "cost": rd.cost,
             "time_s": rd.solve_time_s,
             "ms_per_iteration": 1e3 * rd.solve_time_s / max(rd.iterations, 1),
+            "factorizations_per_iteration": rd.factorizations / max(rd.iterations, 1),
             "feasibility": max(rd.max_eq_violation, rd.max_ineq_violation),
             "stationarity": rd.stationarity,
             "plan_max_violation": max(pr.max_eq_violation, pr.max_ineq_violation),
@@ -92,21 +94,27 @@ def _row(task: str, ocp: TaskOCP, repeats: int, options: SolverOptions) -> dict:
     }
 
 
+def _fpi(d: dict) -> float:
+    """Factorisations per iteration (NaN in a JSON document from before they were counted)."""
+    return d.get("factorizations_per_iteration", math.nan)
+
+
 def _table(title: str, rows: list[dict]) -> str:
     out = [
         f"### {title}",
         "",
         "| task | IPOPT it | IPOPT time (s) | IPOPT J (at feasibility) | FT-CDDP status | it | time (s) "
-        "| ms/it | J | rel. diff (raw) | (at feas.) | max viol | KKT | time ratio | IPOPT (MX) it | time (s) "
-        "| ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| ms/it | fact./it | J | rel. diff (raw) | (at feas.) | max viol | KKT | time ratio | IPOPT (MX) it "
+        "| time (s) | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         i, d = r["ipopt"], r["ftcddp"]
         out.append(
             f"| {r['task']} | {i['iterations']} | {i['time_s']:.3f} | {i['cost']:.6f} "
             f"({i['cost_at_feasibility']:.6f}) | {d['status']} | {d['iterations']} | {d['time_s']:.3f} "
-            f"| {d['ms_per_iteration']:.2f} | {d['cost']:.6f} | {r['cost_rel_diff_raw']:+.1e} "
+            f"| {d['ms_per_iteration']:.2f} | {_fpi(d):.2f} | {d['cost']:.6f} "
+            f"| {r['cost_rel_diff_raw']:+.1e} "
             f"| {r['cost_rel_diff']:+.1e} "
             f"| {d['plan_max_violation']:.1e} | {d['stationarity']:.1e} | {r['time_ratio']:.2f} "
             f"| {i['mx_iterations']} | {i['mx_time_s']:.3f} | {r['time_ratio_mx']:.2f} |"
@@ -117,14 +125,15 @@ def _table(title: str, rows: list[dict]) -> str:
 def _summary(rows: list[dict]) -> str:
     """The solver page's table (``--md``): iterations, times and ratios, cost against IPOPT."""
     out = [
-        "| task | FT-CDDP iterations | time (s) | IPOPT iterations | time (s) SX / MX | ratio SX / MX "
-        "| cost vs IPOPT (raw / at feasibility) |",
-        "|---|---|---|---|---|---|---|",
+        "| task | FT-CDDP iterations | time (s) | ms / iteration | factorisations / iteration "
+        "| IPOPT iterations | time (s) SX / MX | ratio SX / MX | cost vs IPOPT (raw / at feasibility) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         i, d = r["ipopt"], r["ftcddp"]
         out.append(
-            f"| {r['task']} | {d['iterations']} | {d['time_s']:.2f} | {i['iterations']} "
+            f"| {r['task']} | {d['iterations']} | {d['time_s']:.2f} | {d['ms_per_iteration']:.2f} "
+            f"| {_fpi(d):.2f} | {i['iterations']} "
             f"| {i['time_s']:.2f} / {i['mx_time_s']:.2f} | {r['time_ratio']:.2f} / {r['time_ratio_mx']:.2f} "
             f"| {r['cost_rel_diff_raw']:+.1e} / {r['cost_rel_diff']:+.1e} |"
         )

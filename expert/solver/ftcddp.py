@@ -109,12 +109,18 @@ class FTCDDP:
             message=f"warm start {r.status.value} after {r.iterations} iterations ({r.message}); "
             f"restarted from its states and controls: {r2.message}",
             iterations=r.iterations + r2.iterations,
+            factorizations=r.factorizations + r2.factorizations,
             solve_time_s=r.solve_time_s + r2.solve_time_s,
             history=r.history + r2.history,
         )
 
+    def _factorize(self, problem, it: Iterate, models, mu: float, rho: float) -> Factorization:
+        self._factorizations += 1
+        return Factorization(problem, it, models, mu, self.options.delta, rho, self.options.compiled)
+
     def _solve(self, problem: Problem, init, max_iterations: int) -> SolverResult:
         o, t0 = self.options, time.perf_counter()
+        self._factorizations = 0
         exact = o.hessian == "exact"
         self._check_problem(problem, exact)
         it, mu = self._initial(problem, init)
@@ -180,7 +186,7 @@ class FTCDDP:
         theta0 = theta = kkt.theta
         mu, failed = None, 0.0
         while rho <= tr.rho_max:
-            fact = Factorization(problem, it, models, 0.0, o.delta, rho, o.compiled)
+            fact = self._factorize(problem, it, models, 0.0, rho)
             if not fact.ok:
                 failed = max(failed, rho)
                 rho = tr.grow(rho)
@@ -285,6 +291,7 @@ class FTCDDP:
             durations=it.T.copy(),
             time_s=time.perf_counter() - t0,
             gap=max(float(np.abs(v.start - x[0]).max()) for v, x in zip(it.values, it.X, strict=True)),
+            factorizations=self._factorizations,
         )
 
     # ------------------------------------------------------------------ start and end
@@ -389,13 +396,12 @@ class FTCDDP:
         return U, X, T, s, max(float(init.penalty), 1e-9)
 
     def _result(self, problem, it, mu, models, rho, status, message, history, t0) -> SolverResult:
-        o = self.options
-        fact, r = Factorization(problem, it, models, mu, o.delta, 0.0, o.compiled), 0.0
+        fact, r = self._factorize(problem, it, models, mu, 0.0), 0.0
         while (
             not fact.ok and r < self.options.trust_region.rho_max
         ):  # the gains of the least regularised step
             r = max(r * 8.0, 1e-8)
-            fact = Factorization(problem, it, models, mu, o.delta, r, o.compiled)
+            fact = self._factorize(problem, it, models, mu, r)
         step = fact.step() if fact.ok else None
         if status == SolverStatus.CONVERGED:
             it = self._snap_durations(problem, it)
@@ -426,6 +432,7 @@ class FTCDDP:
             slacks=[s.copy() for s in it.s],
             duration_slacks=[s.copy() for s in it.sT],
             duration_multipliers=[z.copy() for z in it.zT],
+            factorizations=self._factorizations,
         )
 
     def _snap_durations(self, problem: Problem, it: Iterate) -> Iterate:

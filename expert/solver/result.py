@@ -32,6 +32,7 @@ class IterationRecord:
     durations: np.ndarray
     time_s: float
     gap: float = 0.0  # largest defect at a phase start (initial state or reset)
+    factorizations: int = 0  # of the KKT matrix so far in this solve (wrong inertia and rejected steps too)
 
 
 @dataclass
@@ -72,6 +73,7 @@ class SolverResult:
     slacks: list[np.ndarray] = field(default_factory=list)  # (N_i, nh_i + nb_i) of the inequality rows
     duration_slacks: list[np.ndarray] = field(default_factory=list)  # (2,) of [T - t_max, t_min - T], free
     duration_multipliers: list[np.ndarray] = field(default_factory=list)
+    factorizations: int = 0  # of the KKT matrix in the solve, the gains' at the end included
 
     @property
     def converged(self) -> bool:
