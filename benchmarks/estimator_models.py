@@ -38,17 +38,13 @@ from tqdm import tqdm
 import dyngrasp_env
 from dyngrasp_env.envs.base import OBS_INDEX
 from dyngrasp_env.tasks import get_task
+from dyngrasp_env.vocabulary import GRAVITY, wrap_angle
 from expert.estimation import STRUCK, StateEstimator
 from expert.model.dynamics import TwoBody
 from expert.model.impact import impact_map
 from expert.policy import ExpertPolicy
 
 PHASES = ("standing", "strike", "collide", "roll", "hold")
-G = 9.81
-
-
-def _wrap(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 def _rot(a: float) -> np.ndarray:
@@ -100,7 +96,7 @@ def object_predictions(x: np.ndarray, xn: np.ndarray, o: np.ndarray, body: TwoBo
     po, vo, pr, prn = x[6:9], x[9:12], x[0:3], xn[0:3]
     cv = np.r_[po + vo * dt, vo]
     free = o[OBS_INDEX["contact_palm_object"]] < 0.5 and o[OBS_INDEX["contact_object_table"]] < 0.5
-    ball = cv - (np.r_[0, 0.5 * G * dt * dt, 0, 0, G * dt, 0] if free else 0.0)
+    ball = cv - (np.r_[0, 0.5 * GRAVITY * dt * dt, 0, 0, GRAVITY * dt, 0] if free else 0.0)
     d = _rot(pr[2]).T @ (po[:2] - pr[:2])
     pos = prn[:2] + _rot(prn[2]) @ d
     g = prn[2] + po[2] - pr[2]
@@ -132,7 +128,7 @@ def measure(logs: list[tuple[str, dict]], randomization: str) -> dict:
             x, xn = T[k], T[k + 1]
             for name, p in object_predictions(x, xn, Z[k], body, dt).items():
                 r = xn[6:12] - p
-                r[2] = _wrap(r[2])
+                r[2] = wrap_angle(r[2])
                 pred[ph, name].append(r)
             v_servo = U[k] + ratio * Z[k + 1][18:21]
             pred[ph, "palm constant-velocity"].append(xn[3:6] - x[3:6])
@@ -146,9 +142,9 @@ def measure(logs: list[tuple[str, dict]], randomization: str) -> dict:
                 impact["impact map"].append(xn[9:12] - impact_map(body, pre)[9:12])
             est.update(Z[k + 1], U[k])
             e = est.state - xn
-            e[[2, 8]] = _wrap(e[[2, 8]])
+            e[[2, 8]] = wrap_angle(e[[2, 8]])
             r = Z[k + 1][:12] - xn
-            r[[2, 8]] = _wrap(r[[2, 8]])
+            r[[2, 8]] = wrap_angle(r[[2, 8]])
             est_err[ph].append(e)
             raw_err[ph].append(r)
             if est.phase == STRUCK and ph != "strike":

@@ -16,8 +16,8 @@ import gymnasium as gym
 import numpy as np
 
 import dyngrasp_env
-from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.tasks import IMPACT_X, get_task
+from dyngrasp_env.vocabulary import FAILURES
 
 
 def slide_under_action(env, t: float, palm_x: float | None = None) -> np.ndarray:

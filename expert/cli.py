@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from dyngrasp_env.tasks import TASKS, get_task, resolve_env_id
+from dyngrasp_env.vocabulary import PlanStatus
 
 from .cli_args import (
     RANDOMIZATION_HELP,
@@ -80,14 +81,14 @@ def _run_plan(a: argparse.Namespace) -> int:
         return 2
     out = sys.stderr if a.json else sys.stdout
     print(res.summary(), file=out)
-    if a.plot and res.status == "converged":
+    if a.plot and res.status == PlanStatus.CONVERGED:
         from .plotting import plot_plan  # matplotlib, switched to Agg on import: only for --plot
 
         plot_plan(res, a.plot)
         print(f"  plots written to {a.plot}", file=out)
     if a.json:
         print_json(res.to_json())
-    return 0 if res.status == "converged" else 1
+    return 0 if res.status == PlanStatus.CONVERGED else 1
 
 
 def _plot_formats() -> tuple[str, ...]:
@@ -229,7 +230,7 @@ def _run_demo(a: argparse.Namespace) -> int:
     say = sys.stderr if a.json else sys.stdout
     res = plan("catch-low", solver="ipopt")
     print(res.summary(), file=say)
-    if res.status != "converged":
+    if res.status != PlanStatus.CONVERGED:
         if a.json:
             print_json({"plan": res.to_json(), "episode": None, "plot": None, "video": None})
         return 1

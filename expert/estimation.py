@@ -61,6 +61,7 @@ import yaml
 from scipy.stats import chi2
 
 from dyngrasp_env.envs.base import OBS_INDEX, OBS_SLICE
+from dyngrasp_env.vocabulary import wrap_angle
 
 CONFIG_PATH = Path(__file__).parent / "configs" / "estimator.yaml"
 """The shipped estimator settings."""
@@ -74,10 +75,6 @@ _POS_Z = np.array([0, 1, 2, 6, 7, 8, 12, 13, 14])
 _ANGLE_Z = np.array([2, 8, 14])
 B, VR, PO, VO = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 """Blocks of the state ``x = [b, v_r, p_o, v_o]``."""
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _triple(name: str, v: Any, positive: bool = True) -> tuple[float, float, float]:
@@ -379,7 +376,7 @@ class StateEstimator:
         x, P = self._x, self._P
         hz, H = self._h(x, True)
         y = z[:NZ] - hz
-        y[_ANGLE_Z] = _wrap(y[_ANGLE_Z])
+        y[_ANGLE_Z] = wrap_angle(y[_ANGLE_Z])
         PHt = P @ H.T
         Sm = H @ PHt + self._R
         K = np.linalg.solve(Sm, PHt.T).T
@@ -394,6 +391,6 @@ class StateEstimator:
         finger's entries are the observation's."""
         z = self._check_obs(obs).copy()
         hz, _ = self._h(self._require(), False)
-        hz[_ANGLE_Z] = _wrap(hz[_ANGLE_Z])
+        hz[_ANGLE_Z] = wrap_angle(hz[_ANGLE_Z])
         z[:NZ] = hz
         return z

@@ -32,6 +32,7 @@ import numpy as np
 
 from dyngrasp_env.envs.base import OBS_INDEX, OBS_SLICE
 from dyngrasp_env.scene import OBJECT_JOINTS, PALM_JOINTS, apply_params, build_model
+from dyngrasp_env.vocabulary import wrap_angle
 
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -156,7 +157,7 @@ class RollingMPC:
                 w_r, _ = law_spin(go, wo, r[:, 2])
                 w_r = w_r + off[:, 0] + off[:, 1] * (j * dt)
                 # the policy's landing switch: from there on its final phase starts at the object's spin
-                phi = (go - r[:, 2] + math.pi) % (2 * math.pi) - math.pi
+                phi = wrap_angle(go - r[:, 2])
                 new = ~switched & (np.abs(phi) < self.landing_tol)
                 w_hold[new] = wo[new]
                 switched |= new
@@ -195,7 +196,7 @@ class RollingMPC:
         q0, v0 = self._qpos0, self._qvel0
         qp, qo, vp, vo = self._qp, self._qo, self._vp, self._vo
         gr, go = st[:, :, q0 + qp[2]], st[:, :, q0 + qo[2]]
-        phi = (go - gr + math.pi) % (2 * math.pi) - math.pi
+        phi = wrap_angle(go - gr)
         cg, sg = np.cos(gr), np.sin(gr)
         dx = st[:, :, q0 + qo[0]] - st[:, :, q0 + qp[0]]
         dz = st[:, :, q0 + qo[1]] - st[:, :, q0 + qp[1]]
@@ -213,7 +214,7 @@ class RollingMPC:
         f_pt = np.sqrt(np.sum(sd[:, :, pt + 1:pt + 4] ** 2, axis=2))
         cost += self.table_cost * np.any(f_pt > self.palm_table_force_tol, axis=1)
         ot, po = self._sens["object_table"], self._sens["palm_object"]
-        tipped = np.abs((go - math.pi / 2 + math.pi) % (2 * math.pi) - math.pi) > 0.6
+        tipped = np.abs(wrap_angle(go - math.pi / 2)) > 0.6
         on_table = (sd[:, :, ot] > 0) & (sd[:, :, po] == 0) & tipped & upto
         cost += self.tipped_cost * np.mean(on_table, axis=1)
         return cost, landed

@@ -35,13 +35,15 @@ import numpy as np
 import yaml
 
 from dyngrasp_env.tasks import IMPACT_X, TaskSpec, get_task
+from dyngrasp_env.vocabulary import GRAVITY, Phase
 
 from .model import constraints as cs
 from .model import spatial as sp
-from .model.dynamics import NQ, NX, TwoBody, initial_state
+from .model.dynamics import G_O, G_R, NQ, NX, OBJECT, PALM, X_O, X_R, Z_O, Z_R, TwoBody, initial_state
 from .model.impact import impact_map
 from .model.strike import StrikeMap, load_strike_map
-from .solver import CasadiActionModel, Phase, Problem, ResetMap
+from .solver import CasadiActionModel, Problem, ResetMap
+from .solver import Phase as SolverPhase
 
 ROBOT_LIMITS = {"force": 60.0, "torque": 6.0, "palm_spin": 18.0}
 """Palm force (N, per axis) and torque (N m) limits of a plausible arm carrying a 0.5 kg palm, and its
@@ -65,6 +67,10 @@ DURATION_BOUNDS = {
 }
 
 
+STAGES = {"approach": Phase.APPROACH, "coast": Phase.APPROACH, "collide": Phase.COLLIDE, "flight": Phase.ROLL,
+          "roll": Phase.ROLL, "catch": Phase.HOLD, "grasp": Phase.HOLD}
+"""The task :class:`~dyngrasp_env.vocabulary.Phase` each OCP phase plans (its Table I boundary state and
+switching time; the flight model's coast is the approach's end, its flight the rolling phase)."""
 CONTACT_MODELS = ("pinned", "flight")
 FLIGHT_FILE = Path(__file__).parent / "configs" / "flight.yaml"
 MAX_STRIKE_FIT_ERROR = 0.05
@@ -162,6 +168,11 @@ class PhaseOCP:
     @property
     def nu(self) -> int:
         return int(self.u.numel())
+
+    @property
+    def stage(self) -> Phase:
+        """The task phase this OCP phase plans (:data:`STAGES`)."""
+        return STAGES[self.name]
 
 
 @dataclass
@@ -267,11 +278,11 @@ def build_ocp(
             u = f_r
             x_next = body.step(case, x, f_r, None, dt)
             if pname in ("coast", "collide"):
-                eq_blocks.append(("strike_hold", (x_next[NQ : NQ + 3] - v[:3]) / dt))
+                eq_blocks.append(("strike_hold", (x_next[NQ:][PALM] - v[PALM]) / dt))
             if pname == "coast":
                 vn, qn_ = x_next[NQ:], x_next[:NQ]
-                box = [(-vn[0], smap.ranges["speed"]), (vn[1], smap.ranges["lift"]),
-                       (qn_[2], smap.ranges["tilt"])]
+                box = [(-vn[X_R], smap.ranges["speed"]), (vn[Z_R], smap.ranges["lift"]),
+                       (qn_[G_R], smap.ranges["tilt"])]
                 ineq_blocks.append(("strike_in_measured_range",
                                     ca.vertcat(*[e for y, (lo, hi) in box for e in (lo - y, y - hi)])))
             if pname == "flight":
@@ -331,19 +342,17 @@ def build_ocp(
             0, ("palm_above_table", cs.palm_above_table(body, qn, max(clr.palm_rear, front), front))
         )
         w_max = ROBOT_LIMITS["palm_spin"]
-        ineq_blocks.append(("palm_spin_limit", ca.vertcat(x_next[NQ + 2] - w_max, -x_next[NQ + 2] - w_max)))
+        w_r = x_next[NQ + G_R]
+        ineq_blocks.append(("palm_spin_limit", ca.vertcat(w_r - w_max, -w_r - w_max)))
 
         # ---- costs (Eq. 9): running x̃ᵀQx̃ + uᵀRu (integral: × Δt), terminal x̃ᵀQ_f x̃
-        stage = {"approach": 0, "coast": 0, "collide": 1, "flight": 2, "roll": 2, "catch": 3,
-                 "grasp": 3}[pname]
+        stage = STAGES[pname]
         pose, vel = bc[stage]
-        xbar = [q[0], q[1], q[2], q[5]]
-        vbar = [v[0], v[1], v[2], v[5]]
         running = dt * (
-            ucost + _soft([(q[2], pose[2], W.q_angle), (q[5], pose[3], W.q_angle if case != "I" else 0)])
+            ucost + _soft([(q[G_R], pose[2], W.q_angle), (q[G_O], pose[3], W.q_angle if case != "I" else 0)])
         )
         if case == "F":
-            running = dt * (ucost + _soft([(v[5], bc[1][1][3], W.q_post_impact_spin)]))
+            running = dt * (ucost + _soft([(v[G_O], bc[1][1][3], W.q_post_impact_spin)]))
         elif smap is not None and pname in ("approach", "coast"):
             # the flight model strikes with C_r (tilt in the measured range), not at Table I's impact tilt
             running = dt * ucost
@@ -352,8 +361,8 @@ def build_ocp(
             te_blocks.append(
                 ("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height))
             )
-            te_blocks.append(("impact_velocity", ca.vertcat(v[0] + v_imp, v[1], v[2])))
-            term = _soft([(q[2], pose[2], W.qf_angle)])
+            te_blocks.append(("impact_velocity", ca.vertcat(v[X_R] + v_imp, v[Z_R], v[G_R])))
+            term = _soft([(q[G_R], pose[2], W.qf_angle)])
         elif pname == "approach":
             term = ca.SX(0)
         elif pname == "coast":
@@ -361,28 +370,27 @@ def build_ocp(
             te_blocks.append(
                 ("impact_contact_point", ca.vertcat(cr[0] - IMPACT_X, cr[1] - body.contact_height))
             )
-            te_blocks.append(("impact_palm_spin", ca.vertcat(v[2])))
-            term = _soft([(v[0], -v_imp, W.qf_impact_velocity)])
+            te_blocks.append(("impact_palm_spin", ca.vertcat(v[G_R])))
+            term = _soft([(v[X_R], -v_imp, W.qf_impact_velocity)])
         elif pname in ("roll", "flight"):
             if pname == "roll":
-                te_blocks.append(("landing_attitude", ca.vertcat(q[5] - q[2])))
-                te_blocks.append(("landing_relative_spin", ca.vertcat(v[5] - v[2])))
+                te_blocks.append(("landing_attitude", ca.vertcat(q[G_O] - q[G_R])))
+                te_blocks.append(("landing_relative_spin", ca.vertcat(v[G_O] - v[G_R])))
             else:
                 te_blocks.append(("landing_guard", cs.landing_match(body, q, v)))
             term = _soft(
                 [
-                    (q[2], pose[2], W.qf_angle),
-                    (v[0], vel[0], W.qf_velocity),
-                    (v[1], vel[1], W.qf_velocity),
-                    (v[2], vel[2], W.qf_angular_velocity),
+                    (q[G_R], pose[2], W.qf_angle),
+                    (v[X_R], vel[0], W.qf_velocity),
+                    (v[Z_R], vel[1], W.qf_velocity),
+                    (v[G_R], vel[2], W.qf_angular_velocity),
                 ]
             )
         elif pname == "collide":
             term = ca.SX(0)
         else:
-            te_blocks.append(("at_rest", ca.vertcat(v[0], v[1], v[2])))
-            term = _soft([(q[2], pose[2], W.qf_angle)])
-        del xbar, vbar
+            te_blocks.append(("at_rest", ca.vertcat(v[X_R], v[Z_R], v[G_R])))
+            term = _soft([(q[G_R], pose[2], W.qf_angle)])
         eq, eq_names = _stack(eq_blocks)
         ineq, ineq_names = _stack(ineq_blocks)
         te, te_names = _stack(te_blocks)
@@ -457,52 +465,52 @@ def initial_guess(ocp: TaskOCP) -> tuple[list[np.ndarray], list[np.ndarray], lis
                 xr1, zr1 = body.impact_palm_pose(g1)
                 xr1, zr1 = xr1 + v * coast.duration, zr1 - lift * coast.duration
             # x(s) reaches the impact point with speed v: quadratic in s
-            xs0 = x[0]
+            xs0 = x[X_R]
             d = xr1 - xs0
             a2 = -v * T - d  # x = xs0 + b s + a2 s^2 with x(1) = xr1, dx/ds(1) = -v T
             b = d - a2
-            Q[:, 0] = xs0 + b * s + a2 * s * s
-            dz = zr1 - x[1]  # cubic in s from rest to the lift speed
-            Q[:, 1] = x[1] + (3 * dz - lift * T) * s * s + (lift * T - 2 * dz) * s**3
-            Q[:, 2] = x[2] + (g1 - x[2]) * _smooth(s)
-            Q[:, 3:6] = x[3:6]
+            Q[:, X_R] = xs0 + b * s + a2 * s * s
+            dz = zr1 - x[Z_R]  # cubic in s from rest to the lift speed
+            Q[:, Z_R] = x[Z_R] + (3 * dz - lift * T) * s * s + (lift * T - 2 * dz) * s**3
+            Q[:, G_R] = x[G_R] + (g1 - x[G_R]) * _smooth(s)
+            Q[:, OBJECT] = x[OBJECT]
         elif ph.name == "coast":
-            Q = np.hstack([x[:3] + np.outer(s * T, x[NQ : NQ + 3]), np.tile(x[3:6], (N + 1, 1))])
+            Q = np.hstack([x[PALM] + np.outer(s * T, x[NQ:][PALM]), np.tile(x[OBJECT], (N + 1, 1))])
         elif ph.name in ("collide", "flight"):
             Q, V = _flight_guess(body, ph, x, T, hold=ph.name == "collide")
         else:
             pose, vel = bc[2] if ph.name == "roll" else bc[3]
-            gr0 = x[2]
+            gr0 = x[G_R]
             gr1 = pose[2] if pose[2] is not None else gr0
-            vx = [x[6]] * 2 if ph.name != "roll" else [x[6], vel[0]]
+            vx = [x[NQ + X_R]] * 2 if ph.name != "roll" else [x[NQ + X_R], vel[0]]
             if ph.name == "roll":
-                vz = [x[7], vel[1]]
-                Q[:, 0] = x[0] + T * (vx[0] * s + 0.5 * (vx[1] - vx[0]) * s * s)
-                Q[:, 1] = x[1] + T * (vz[0] * s + 0.5 * (vz[1] - vz[0]) * s * s)
-                go0 = x[5]
-                Q[:, 2] = gr0 + (gr1 - gr0) * _smooth(s)
+                vz = [x[NQ + Z_R], vel[1]]
+                Q[:, X_R] = x[X_R] + T * (vx[0] * s + 0.5 * (vx[1] - vx[0]) * s * s)
+                Q[:, Z_R] = x[Z_R] + T * (vz[0] * s + 0.5 * (vz[1] - vz[0]) * s * s)
+                go0 = x[G_O]
+                Q[:, G_R] = gr0 + (gr1 - gr0) * _smooth(s)
                 # object: from go0 to gr1 with its initial spin, ending with the palm's
-                w0 = x[11] * T
+                w0 = x[NQ + G_O] * T
                 c = 3 * (gr1 - go0) - 2 * w0 - 0.0
-                Q[:, 5] = go0 + w0 * s + c * s * s + (gr1 - go0 - w0 - c) * s**3
-                Q[:, 5] = np.maximum(Q[:, 5], Q[:, 2])
+                Q[:, G_O] = go0 + w0 * s + c * s * s + (gr1 - go0 - w0 - c) * s**3
+                Q[:, G_O] = np.maximum(Q[:, G_O], Q[:, G_R])
             else:
-                v0 = x[6:8]
+                v0 = x[NQ:][[X_R, Z_R]]
                 # decelerate linearly to rest over T: x = x0 + v0 T (s - s^2/2)
-                Q[:, 0] = x[0] + v0[0] * T * (s - 0.5 * s * s)
-                Q[:, 1] = x[1] + v0[1] * T * (s - 0.5 * s * s)
-                w0 = x[8] * T
+                Q[:, X_R] = x[X_R] + v0[0] * T * (s - 0.5 * s * s)
+                Q[:, Z_R] = x[Z_R] + v0[1] * T * (s - 0.5 * s * s)
+                w0 = x[NQ + G_R] * T
                 # cubic from gr0 (slope w0) to gr1 (slope 0)
                 a3 = w0 - 2 * (gr1 - gr0)
                 a2 = 3 * (gr1 - gr0) - 2 * w0
-                Q[:, 2] = gr0 + w0 * s + a2 * s * s + a3 * s**3
-                Q[:, 5] = Q[:, 2]
+                Q[:, G_R] = gr0 + w0 * s + a2 * s * s + a3 * s**3
+                Q[:, G_O] = Q[:, G_R]
             for n in range(N + 1):
                 co = body.palm_point(Q[n], body.palm_contact_local)
                 lx, lz = body.object_contact_local
-                gx = np.cos(Q[n, 5]) * lx - np.sin(Q[n, 5]) * lz
-                gz = np.sin(Q[n, 5]) * lx + np.cos(Q[n, 5]) * lz
-                Q[n, 3], Q[n, 4] = co[0] - gx, co[1] - gz
+                gx = np.cos(Q[n, G_O]) * lx - np.sin(Q[n, G_O]) * lz
+                gz = np.sin(Q[n, G_O]) * lx + np.cos(Q[n, G_O]) * lz
+                Q[n, X_O], Q[n, Z_O] = co[0] - gx, co[1] - gz
         if ph.name not in ("collide", "flight"):
             Q[0] = x[:NQ]
             V = np.zeros((N + 1, NQ))
@@ -540,20 +548,20 @@ def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bo
     def ballistic(t_end):
         h = t_end / N
         q, v = x[:NQ].copy(), x[NQ:].copy()
-        Qo, Vo = [q[3:6].copy()], [v[3:6].copy()]
+        Qo, Vo = [q[OBJECT].copy()], [v[OBJECT].copy()]
         for _ in range(N):
-            v[4] -= 9.81 * h
-            q[3:6] += h * v[3:6]
-            Qo.append(q[3:6].copy())
-            Vo.append(v[3:6].copy())
+            v[Z_O] -= GRAVITY * h
+            q[OBJECT] += h * v[OBJECT]
+            Qo.append(q[OBJECT].copy())
+            Vo.append(v[OBJECT].copy())
         return np.array(Qo), np.array(Vo)
 
     Qo, Vo = ballistic(T)
     if hold:
         h = T / N
         V = np.tile(x[NQ:], (N + 1, 1))
-        V[:, 3:] = Vo
-        Qr = x[:3] + np.arange(N + 1)[:, None] * h * x[NQ : NQ + 3]
+        V[:, OBJECT] = Vo
+        Qr = x[PALM] + np.arange(N + 1)[:, None] * h * x[NQ:][PALM]
         return np.hstack([Qr, Qo]), V
     g, w = Qo[-1, 2], Vo[-1, 2]
     ox, oz = sp.rotate(g, body.palm_contact_local)
@@ -562,15 +570,15 @@ def _flight_guess(body: TwoBody, ph: PhaseOCP, x: np.ndarray, T: float, hold: bo
                                      body.object_contact_local)
     p1 = np.array([co[0] - ox, co[1] - oz, g])
     v1 = np.array([vco[0] + w * oz, vco[1] - w * ox, w])
-    p0, v0 = x[:3], x[NQ : NQ + 3]
+    p0, v0 = x[PALM], x[NQ:][PALM]
     s = np.linspace(0.0, 1.0, N + 1)[:, None]
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
     Qr = h00 * p0 + h10 * T * v0 + h01 * p1 + h11 * T * v1
     Q = np.hstack([Qr, Qo])
     V = np.zeros((N + 1, NQ))
     V[0] = x[NQ:]
-    V[1:, :3] = np.diff(Qr, axis=0) / (T / N)
-    V[:, 3:] = Vo
+    V[1:, PALM] = np.diff(Qr, axis=0) / (T / N)
+    V[:, OBJECT] = Vo
     return Q, V
 
 
@@ -581,19 +589,19 @@ def _inverse_dynamics(body: TwoBody, ph: PhaseOCP, q, v, qdd):
         # inverse of spatial.classical_acceleration
         return np.array([dw, acc[0] + dw * ref[1] + w * vref[1], acc[1] - dw * ref[0] - w * vref[0]])
 
-    a_r = a_hat((q[0], q[1]), (v[0], v[1]), v[2], qdd[:2], qdd[2])
+    a_r = a_hat((q[X_R], q[Z_R]), (v[X_R], v[Z_R]), v[G_R], qdd[X_R : Z_R + 1], qdd[G_R])
     I_r, p_r = body.spatial_inertia_r(q), body.bias_r(q, v)
     if ph.case in ("I", "F"):
         F_r = I_r @ a_r + p_r
         F_o = np.zeros(3)
     else:
-        a_o = a_hat((q[3], q[4]), (v[3], v[4]), v[5], qdd[3:5], qdd[5])
+        a_o = a_hat((q[X_O], q[Z_O]), (v[X_O], v[Z_O]), v[G_O], qdd[X_O : Z_O + 1], qdd[G_O])
         F_o = body.spatial_inertia_o(q) @ a_o + body.bias_o(q, v)
         F_r = I_r @ a_r + p_r + F_o
-    f_r = np.array([F_r[0] - sp.cross2((q[0], q[1]), (F_r[1], F_r[2])), F_r[1], F_r[2]])
+    f_r = np.array([F_r[0] - sp.cross2((q[X_R], q[Z_R]), (F_r[1], F_r[2])), F_r[1], F_r[2]])
     if ph.case in ("I", "F"):
         return f_r
-    f_o = np.array([F_o[0] - sp.cross2((q[3], q[4]), (F_o[1], F_o[2])), F_o[1], F_o[2]])
+    f_o = np.array([F_o[0] - sp.cross2((q[X_O], q[Z_O]), (F_o[1], F_o[2])), F_o[1], F_o[2]])
     out = [f_r, f_o]
     ncont = (ph.nu - 6) // 2
     if ncont:
@@ -629,7 +637,7 @@ def to_solver_problem(ocp: TaskOCP, durations: list[float] | None = None, jit: b
         )
         T = ph.duration if durations is None else durations[i]
         phases.append(
-            Phase(
+            SolverPhase(
                 model,
                 n_knots=ph.n_knots,
                 duration=T,

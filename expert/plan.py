@@ -9,9 +9,10 @@ import casadi as ca
 import numpy as np
 
 from dyngrasp_env.tasks import TaskSpec, get_task
+from dyngrasp_env.vocabulary import PlanStatus
 
 from .interrupts import sigint_noted
-from .model.dynamics import NQ, TwoBody
+from .model.dynamics import G_O, G_R, NQ, X_R, Z_R, TwoBody
 from .model.impact import impulse
 from .model.strike import StrikeMap
 from .ocp import FlightSettings, Margins, TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
@@ -25,9 +26,7 @@ FEAS_TOL = 1e-6
 class PlanResult:
     task: str
     solver: str
-    status: str
-    """``converged``, ``infeasible`` (a boundary condition or constraint cannot be met; see
-    ``violated_constraint``) or ``not_converged`` (the solver stopped early)."""
+    status: PlanStatus
     iterations: int
     cost: float
     durations: list[float]
@@ -87,7 +86,7 @@ class PlanResult:
             lines.append(f"  {k}: {v}")
         if self.violated_constraint:
             lines.append(f"  violated: {self.violated_constraint}")
-        if self.status != "converged":
+        if self.status != PlanStatus.CONVERGED:
             lines.append(f"  solver message: {self.message}")
         return "\n".join(lines)
 
@@ -218,7 +217,7 @@ def plan(
     (rx, rz), _, stick = (impulse(ocp.body, np.asarray(xs[0][-1], float)) if pinned
                           else ((0.0, 0.0), None, True))
     if not stick and (ok or solver_infeasible or solver == "ipopt"):
-        n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])
+        n = np.array([-np.sin(xs[0][-1][G_O]), np.cos(xs[0][-1][G_O])])
         rho = np.array([rx, rz])
         ratio = abs(rho @ np.array([n[1], -n[0]])) / max(rho @ n, 1e-12)
         worst = (
@@ -229,19 +228,20 @@ def plan(
         )
         ok, feasible, solver_infeasible = False, False, True
     if ok and feasible:
-        status, violated = "converged", None
+        status, violated = PlanStatus.CONVERGED, None
     elif solver_infeasible or (ok and not feasible):
-        status, violated = "infeasible", f"{worst[0]} (by {worst[1]:.3g})"
+        status, violated = PlanStatus.INFEASIBLE, f"{worst[0]} (by {worst[1]:.3g})"
     else:
-        status, violated = "not_converged", f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
+        status = PlanStatus.NOT_CONVERGED
+        violated = f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
     cum = np.cumsum(T)
     extras = {}
     k_imp = next(i for i, r in enumerate(ocp.resets) if r is not None)
     if r is not None:
         extras["stationarity"] = float(r.stationarity)  # the KKT residual the solver certified
-    if status == "converged":
-        extras["post_impact_object_spin"] = round(float(xs[k_imp][-1 if k_imp > 1 else 0, 11]), 4)
-        extras["landing_spin"] = round(float(xs[-2][-1, 11]), 4)
+    if status == PlanStatus.CONVERGED:
+        extras["post_impact_object_spin"] = round(float(xs[k_imp][-1 if k_imp > 1 else 0, NQ + G_O]), 4)
+        extras["landing_spin"] = round(float(xs[-2][-1, NQ + G_O]), 4)
     return PlanResult(
         task.name,
         solver,
@@ -256,8 +256,8 @@ def plan(
         msg,
         violated,
         list(task.paper_switching_times),
-        xs if status == "converged" else [],
-        us if status == "converged" else [],
+        xs if status == PlanStatus.CONVERGED else [],
+        us if status == PlanStatus.CONVERGED else [],
         extras,
         ocp=ocp,
         solver_result=r,
@@ -293,7 +293,7 @@ def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
     its, secs = its + r.iterations, secs + r.solve_time_s
     for _ in range(refine_strike if r.success else 0):
         x = r.xs[1][-1]  # the end of the coast: the strike's speed, lift and tilt
-        s, w, g = -x[NQ], x[NQ + 1], x[2]
+        s, w, g = -x[NQ + X_R], x[NQ + Z_R], x[G_R]
         offset = measure_plan_strike(ocp, r.xs, r.us, r.durations) - ocp.strike_map.predict(s, w, g)
         ocp = _flight_ocp(ocp, strike_map=ocp.strike_map.shifted(offset))
         r2 = solve_ipopt(ocp, init=(r.xs, r.us, r.durations), max_iter=max_iter)
@@ -329,10 +329,10 @@ def required_sticking_friction(ocp: TaskOCP, n_angles: int = 13) -> float:
     need = np.inf
     for g in np.linspace(lo, hi, n_angles):
         x = np.array(ocp.x0, float).copy()
-        x[0], x[1] = body.impact_palm_pose(float(g))
-        x[2] = g
+        x[X_R], x[Z_R] = body.impact_palm_pose(float(g))
+        x[G_R] = g
         x[NQ:] = 0.0
-        x[NQ] = -(ocp.impact_speed if ocp.impact_speed is not None else ocp.task.impact_speed)
+        x[NQ + X_R] = -(ocp.impact_speed if ocp.impact_speed is not None else ocp.task.impact_speed)
         need = min(need, _sticking_ratio(ocp, x))
     return float(need)
 
@@ -347,7 +347,7 @@ def _impact_infeasible(task: TaskSpec, ocp: TaskOCP, need: float, Ts) -> PlanRes
     return PlanResult(
         task.name,
         "ftcddp",
-        "infeasible",
+        PlanStatus.INFEASIBLE,
         0,
         float("nan"),
         [float(t) for t in Ts],
@@ -366,6 +366,6 @@ def _sticking_ratio(ocp: TaskOCP, x) -> float:
     """``|ρ_t| / ρ_n`` of the sticking (plastic) impulse at pre-impact state ``x``."""
     b = TwoBody(ocp.body.palm, dataclasses.replace(ocp.body.obj, friction=1e6))
     (rx, rz), _, _ = impulse(b, np.asarray(x, float))
-    n = np.array([-np.sin(x[5]), np.cos(x[5])])
+    n = np.array([-np.sin(x[G_O]), np.cos(x[G_O])])
     rho = np.array([rx, rz])
     return float(abs(rho @ np.array([n[1], -n[0]])) / (rho @ n))

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from .model.dynamics import NQ  # noqa: E402
+from .model.dynamics import G_O, G_R, NQ, X_O, X_R, Z_O, Z_R  # noqa: E402
 
 
 def plot_formats() -> tuple[str, ...]:
@@ -51,11 +51,11 @@ def plot_plan(res, path: str, frames: int = 8) -> None:
     for j, i in enumerate(idx):
         shift = 0.25 * j
         q = X[i, :NQ]
-        palm = _box(q[0] + shift, q[1], q[2], body.palm.length, body.palm.thickness)
+        palm = _box(q[X_R] + shift, q[Z_R], q[G_R], body.palm.length, body.palm.thickness)
         obj = _box(
-            q[3] + shift,
-            q[4],
-            q[5],
+            q[X_O] + shift,
+            q[Z_O],
+            q[G_O],
             body.obj.length,
             body.obj.thickness,
             -body.obj.length / 2,
@@ -84,8 +84,8 @@ def plot_plan(res, path: str, frames: int = 8) -> None:
     phases(ax)
     ax.set_title("palm position")
     ax = fig.add_subplot(gs[1, 1])
-    ax.plot(t, X[:, 2], label="γ_r")
-    ax.plot(t, X[:, 5], label="γ_o")
+    ax.plot(t, X[:, G_R], label="γ_r")
+    ax.plot(t, X[:, G_O], label="γ_o")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("rad")
     ax.legend(fontsize=8)

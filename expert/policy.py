@@ -99,9 +99,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from dyngrasp_env.envs.base import OBS_INDEX, OBS_SLICE, DynGraspEnv, wrap_angle
+from dyngrasp_env.envs.base import OBS_INDEX, OBS_SLICE, DynGraspEnv
 from dyngrasp_env.tasks import ObjectSpec, TaskSpec, get_task
+from dyngrasp_env.vocabulary import GRAVITY, Phase, PlanStatus, wrap_angle
 from expert.estimation import StateEstimator
+from expert.model.constraints import PALM_REAR_CLEARANCE
+from expert.model.dynamics import G_O, G_R, NQ, PALM, X_O, X_R
 from expert.mpc import RollingMPC
 from expert.plan import plan
 from expert.replan import RecedingHorizon, Replan, warm_start_for
@@ -281,6 +284,10 @@ figures in the comments are those of the search that found each entry; README ha
 env's fell_off_palm fix of 2026-12-14 moved CatchHigh's, whose gains it did not change, from 65 to 78 %)."""
 
 
+PLAN_PHASES = (Phase.APPROACH, Phase.ROLL, Phase.HOLD)
+"""The pinned model's plan phases in order (its collide takes no time: the impact map, Eq. 4)."""
+
+
 @dataclass(frozen=True)
 class PalmPlan:
     """The parts of a plan a tracker needs, on one time axis (s)."""
@@ -288,7 +295,7 @@ class PalmPlan:
     t: np.ndarray  # (K,) knot times
     pose: np.ndarray  # (K, 3) palm x, z, γ_r
     object_angle: np.ndarray  # (K,) γ_o
-    phase: np.ndarray  # (K,) 0 approach, 1 roll, 2 catch/grasp (knot's phase; boundaries duplicated)
+    phase: np.ndarray  # (K,) each knot's Phase: APPROACH, ROLL, HOLD (boundaries duplicated)
     phase_end: tuple[float, float, float]
     object_x0: float
     palm_start: np.ndarray
@@ -304,19 +311,20 @@ class PalmPlan:
         for i, (X, T) in enumerate(zip(res.xs, res.durations, strict=True)):
             n = len(X) - 1
             ts.append(t0 + np.linspace(0.0, T, n + 1))
-            poses.append(np.asarray(X)[:, :3])
-            angles.append(np.asarray(X)[:, 5])
-            phases.append(np.full(n + 1, i))
+            poses.append(np.asarray(X)[:, PALM])
+            angles.append(np.asarray(X)[:, G_O])
+            phases.append(np.full(n + 1, PLAN_PHASES[i]))
             t0 += T
         ends = np.cumsum(res.durations)
         R, F = np.asarray(res.xs[1]), np.asarray(res.xs[2])
-        phi, phidot = R[:, 5] - R[:, 2], R[:, 11] - R[:, 8]
+        phi, phidot = R[:, G_O] - R[:, G_R], R[:, NQ + G_O] - R[:, NQ + G_R]
         order = np.argsort(phi)
         return cls(np.concatenate(ts), np.vstack(poses), np.concatenate(angles), np.concatenate(phases),
-                   (float(ends[0]), float(ends[1]), float(ends[2])), float(res.xs[0][0][3]),
-                   np.asarray(res.xs[0][0][:3], float), phi[order], phidot[order], F[:, 2], F[:, 8])
+                   (float(ends[0]), float(ends[1]), float(ends[2])), float(res.xs[0][0][X_O]),
+                   np.asarray(res.xs[0][0][PALM], float), phi[order], phidot[order], F[:, G_R],
+                   F[:, NQ + G_R])
 
-    def pose_at(self, t: float, phase: int | None = None) -> np.ndarray:
+    def pose_at(self, t: float, phase: Phase | None = None) -> np.ndarray:
         """Palm pose at plan time ``t`` (linear between knots), optionally within one phase."""
         if phase is None:
             tt, pp = self.t, self.pose
@@ -327,13 +335,13 @@ class PalmPlan:
 
     def roll_pose_at_angle(self, gamma_o: float) -> np.ndarray:
         """Palm pose the rolling phase plans for object angle ``gamma_o`` (γ_o decreases while rolling)."""
-        m = self.phase == 1
+        m = self.phase == Phase.ROLL
         g, pp = self.object_angle[m][::-1], self.pose[m][::-1]
         return np.array([np.interp(gamma_o, g, pp[:, j]) for j in range(3)])
 
     @property
     def landing_angle(self) -> float:
-        return float(self.object_angle[self.phase == 1][-1])
+        return float(self.object_angle[self.phase == Phase.ROLL][-1])
 
 
 def plan_for(task: str, object_name: str | None, solver: str, friction: float | None = None) -> Any:
@@ -348,7 +356,7 @@ def plan_for(task: str, object_name: str | None, solver: str, friction: float | 
         res = _PLAN_CACHE[key]
     else:
         res = plan(task, solver=solver, object_name=object_name)
-    if res.status != "converged":
+    if res.status != PlanStatus.CONVERGED:
         raise RuntimeError(
             f"no plan for {task!r} ({solver})"
             + (f" with the planner's friction {friction}" if friction else "") + f": {res.status}"
@@ -498,7 +506,8 @@ class ExpertPolicy:
             steps = math.ceil((replan_period if replan_latency is None else replan_latency) / self.dt - 1e-9)
             self.replan_latency = max(steps, 1) * self.dt
         # the plan's palm x velocity at impact (< 0), scaled with the approach's clock
-        self._v_impact = self._base_v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
+        v_impact = float(self.result.xs[0][-1][NQ + X_R])
+        self._v_impact = self._base_v_impact = v_impact * float(self.approach_speed)
         body = self.result.ocp.body  # the planner's two-body geometry (same bodies as the env)
         self._c_o = body.object_contact_local
         self._palm_thickness = body.palm.thickness
@@ -606,13 +615,13 @@ class ExpertPolicy:
                                   or float(info.get("object_friction", o.friction)))
         t0 = time.perf_counter()
         res = self._base_result if obj == o else plan_for_object(self._task, obj, self._solver)
-        ok = res.status == "converged"
+        ok = res.status == PlanStatus.CONVERGED
         self.episode_plans.append(EpisodePlan(float(obs[OBS_INDEX["object_x"]]), obj.mass, obj.length,
                                               obj.thickness, obj.friction, str(res.status),
                                               time.perf_counter() - t0, ok))
         self.result = res if ok else self._base_result
         self.plan = PalmPlan.from_result(self.result)
-        self._v_impact = float(self.result.xs[0][-1][6]) * float(self.approach_speed)
+        self._v_impact = float(self.result.xs[0][-1][NQ + X_R]) * float(self.approach_speed)
         if self.ddp_gains:
             key = ("episode", *object_key(self._task, obj, self._solver))
             self._gains = (self._base_gains if self.result is self._base_result
@@ -768,7 +777,7 @@ class ExpertPolicy:
         """Track the re-solve's plan from plan time ``tau0`` on (its impact velocity included)."""
         p = PalmPlan.from_result(r)
         self.plan = dataclasses.replace(p, t=p.t + tau0, phase_end=tuple(e + tau0 for e in p.phase_end))
-        self._v_impact = float(r.xs[0][-1][6]) * float(self.approach_speed)
+        self._v_impact = float(r.xs[0][-1][NQ + X_R]) * float(self.approach_speed)
         self._start_offset = np.zeros(3)  # the re-plan starts where the palm is (its x0)
         self._rh_prev, self._rh_tau0 = r, tau0
         if self._gains is not None:  # the re-solve's own gains, from its first knot on
@@ -809,7 +818,7 @@ class ExpertPolicy:
             tau = self.approach_speed * t_next  # plan time: the approach replayed at approach_speed
             blend = max(0.0, 1.0 - tau / t_imp)
             if tau <= t_imp:
-                pose = p.pose_at(tau, phase=0)
+                pose = p.pose_at(tau, phase=Phase.APPROACH)
             else:  # late strike: keep the planned impact velocity until contact
                 v_imp = (p.pose_at(t_imp, 0) - p.pose_at(t_imp - self.dt, 0)) / self.dt
                 pose = p.pose_at(t_imp, 0) + v_imp * (tau - t_imp)
@@ -913,7 +922,8 @@ class ExpertPolicy:
                                                         self.max_slide_speed)
         vx = vx_f + (self._v_impact - vx_f) * math.exp(-tc / self.strike_time_constant)
         x_r = ref[0] + vx * self.dt + th * (math.sin(g_r) - math.sin(ref[2]))
-        z_floor = max(self.roll_height + th * (1 - math.cos(g_r)), 0.003 - self._palm_length * math.sin(g_r))
+        z_floor = max(self.roll_height + th * (1 - math.cos(g_r)),
+                      PALM_REAR_CLEARANCE - self._palm_length * math.sin(g_r))
         z_r = z_floor
         off_table = obs[OBS_INDEX["contact_object_table"]] < 0.5
         if self.gap_gain > 0.0 and (self.gap_on_table or off_table):  # close the gap to its lowest corner
@@ -922,7 +932,7 @@ class ExpertPolicy:
 
     def _law_spin(self, g_o: np.ndarray, w_o: np.ndarray, g_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The rolling law's palm spin command (:meth:`_roll_target`, vectorised, for :mod:`expert.mpc`)."""
-        phi = (g_o - g_ref + np.pi) % (2 * np.pi) - np.pi
+        phi = wrap_angle(g_o - g_ref)
         ph = phi - self.closing_offset
         knee = self.closing_knee
         c = np.where(ph < knee, np.sqrt(2.0 * self.closing_decel * np.maximum(ph, 0.0)),
@@ -943,7 +953,8 @@ class ExpertPolicy:
         keeps its rear and leading edge off the table, and the x shift th·sin γ that keeps the top
         leading edge still."""
         th = self._palm_thickness
-        z = np.maximum(self.roll_height + th * (1 - np.cos(g)), 0.003 - self._palm_length * np.sin(g))
+        z = np.maximum(self.roll_height + th * (1 - np.cos(g)),
+                       PALM_REAR_CLEARANCE - self._palm_length * np.sin(g))
         return z, th * np.sin(g)
 
     def _close_gap(self, obs: np.ndarray, x_r: float, z_r: float, g_r: float,
@@ -956,7 +967,7 @@ class ExpertPolicy:
         ovx, ovz, ow = (float(v) for v in obs[OBS_SLICE["object_velocity"]])
         g_o = og + ow * dt
         cx = ox + ovx * dt
-        cz = oz + ovz * dt - 0.5 * 9.81 * dt * dt
+        cz = oz + ovz * dt - 0.5 * GRAVITY * dt * dt
         co, so = math.cos(g_o), math.sin(g_o)
         nx, nz = -math.sin(g_r), math.cos(g_r)
         a, b = 0.5 * self._obj_len, 0.5 * self._obj_th
@@ -983,5 +994,6 @@ class ExpertPolicy:
         x_l, z_l, v_l = self._land_palm
         x = x_l + v_l * T * hv + 0.5 * v_l * T * h
         th = self._palm_thickness
-        z = max(self.roll_height + th * (1 - math.cos(g)), 0.003 - self._palm_length * math.sin(g))
+        z = max(self.roll_height + th * (1 - math.cos(g)),
+                PALM_REAR_CLEARANCE - self._palm_length * math.sin(g))
         return np.array([x, z, g])

@@ -30,8 +30,9 @@ import mujoco
 import numpy as np
 
 from dyngrasp_env.envs.base import OBS_INDEX
+from dyngrasp_env.vocabulary import PlanStatus
 
-from .model.dynamics import NQ
+from .model.dynamics import G_O, G_R, NQ, X_O, Z_O
 
 
 def plan_timeline(result: Any, velocities: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +55,7 @@ class PlanReplay:
     name = "plan-replay"
 
     def __init__(self, env: gym.Env, result: Any, feedforward: bool = True) -> None:
-        if getattr(result, "status", None) != "converged" or not result.xs:
+        if getattr(result, "status", None) != PlanStatus.CONVERGED or not result.xs:
             raise ValueError(
                 f"PlanReplay needs a converged plan, got status {getattr(result, 'status', None)!r}"
             )
@@ -230,7 +231,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     xp = _state_at(t_c0 + window, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
     if math.isfinite(t_c_sim):
         xs_ = _state_at(t_c0 + window, ts_sim, X_sim)
-        spin_sim, vel_sim = float(xs_[11]), [float(xs_[9]), float(xs_[10])]
+        spin_sim, vel_sim = float(xs_[NQ + G_O]), [float(xs_[NQ + X_O]), float(xs_[NQ + Z_O])]
     else:
         spin_sim, vel_sim = math.nan, [math.nan, math.nan]
     ends = np.cumsum(result.durations)
@@ -239,9 +240,9 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         flight_w, contact_w = [float(ends[i - 1]), float(ends[i])], [float(ends[i]), float(ends[i]) + 0.05]
         fw = (ts_sim > flight_w[0] + 1e-9) & (ts_sim <= flight_w[1] + 1e-9)
         planned = _state_at(ts_sim[fw], t_pl, X_pl)
-        flight_err = (float(np.max(np.hypot(*(X_sim[fw, 3:5] - planned[:, 3:5]).T)) * 1e3)
+        flight_err = (float(np.max(np.hypot(*(X_sim[fw, X_O : Z_O + 1] - planned[:, X_O : Z_O + 1]).T)) * 1e3)
                       if fw.any() else math.nan)
-        palm_err = float(np.max(np.abs(X_sim[fw, 2] - planned[:, 2]))) if fw.any() else math.nan
+        palm_err = float(np.max(np.abs(X_sim[fw, G_R] - planned[:, G_R]))) if fw.any() else math.nan
     else:
         flight_w, contact_w, flight_err, palm_err = [], [t_c0, t_land], math.nan, math.nan
     window = (ts_sim > contact_w[0] + 1e-9) & (ts_sim <= contact_w[1] + 1e-9)
@@ -253,17 +254,17 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         pin.append(math.hypot(cr[0] - co[0], cr[1] - co[1]))
     pin_a = np.array(pin) * 1e3 if pin else np.array([math.nan])
     last = np.asarray(result.xs[-1])[-1]
-    spin_land_plan = float(_state_at(t_land - 1e-9, t_pl, X_pl)[11])
+    spin_land_plan = float(_state_at(t_land - 1e-9, t_pl, X_pl)[NQ + G_O])
     after_impact = t_pl > t_c0 + 1e-9
-    low = np.nonzero(after_impact & (np.abs(X_pl[:, 5] - X_pl[:, 2]) < u.landing_angle))[0]
+    low = np.nonzero(after_impact & (np.abs(X_pl[:, G_O] - X_pl[:, G_R]) < u.landing_angle))[0]
     detect_plan = float(t_pl[low[0]]) if len(low) else math.nan
     landed = bool(u._landed)
     return ReplayReport(
         task=result.task, randomization=randomization, seed=int(seed),
         success=bool(info["is_success"]), failure=u.failure_name,
         impact_time_plan=t_c0, impact_time_sim=float(t_c_sim),
-        spin_plan=float(xp[11]), spin_sim=spin_sim,
-        velocity_plan=[float(xp[9]), float(xp[10])], velocity_sim=vel_sim,
+        spin_plan=float(xp[NQ + G_O]), spin_sim=spin_sim,
+        velocity_plan=[float(xp[NQ + X_O]), float(xp[NQ + Z_O])], velocity_sim=vel_sim,
         contact_window=contact_w, contact_fraction=frac, flight_window=flight_w,
         flight_error_max_mm=flight_err,
         palm_tilt_error_max=palm_err,
@@ -271,7 +272,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         landing_time_plan=t_land, landing_time_sim=float(u._landing_time) if landed else math.nan,
         landing_detect_time_plan=detect_plan,
         landing_object_spin_plan=spin_land_plan,
-        landing_object_spin_sim=(float(_state_at(float(u._landing_time), ts_sim, X_sim)[11]) if landed
+        landing_object_spin_sim=(float(_state_at(float(u._landing_time), ts_sim, X_sim)[NQ + G_O]) if landed
                                  else math.nan),
         landing_spin_sim=float(info["landing_spin"]) if landed else math.nan,
         final_palm_plan=[float(v) for v in last[:3]], final_palm_sim=[float(v) for v in X_sim[-1, :3]],

@@ -22,8 +22,8 @@ from scipy.stats import binomtest
 from tqdm.auto import tqdm
 
 import dyngrasp_env  # noqa: F401 - registers the ids
-from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.show import write_video
+from dyngrasp_env.vocabulary import FAILURES
 
 
 class Policy(Protocol):

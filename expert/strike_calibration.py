@@ -18,6 +18,7 @@ import numpy as np
 
 import dyngrasp_env  # noqa: F401  (registers the ids)
 from dyngrasp_env.tasks import get_task
+from dyngrasp_env.vocabulary import PlanStatus
 
 from .model import spatial as sp
 from .model.dynamics import TwoBody
@@ -64,7 +65,7 @@ def measure_plan_strike(ocp, xs, us, durations) -> np.ndarray:
     ends = np.cumsum(durations)
     names = [ph.name for ph in ocp.phases]
     t_hold = float(ends[names.index("collide")])
-    result = SimpleNamespace(status="converged", xs=xs, us=us, durations=list(durations), ocp=ocp,
+    result = SimpleNamespace(status=PlanStatus.CONVERGED, xs=xs, us=us, durations=list(durations), ocp=ocp,
                              phase_end_times=[float(t) for t in ends[1:]])
     env = gym.make(ocp.task.env_id, frame_skip=1, max_episode_seconds=5.0, max_episode_steps=5000)
     try:

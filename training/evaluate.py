@@ -25,8 +25,8 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 from tqdm.auto import tqdm
 
-from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.tasks import resolve_env_id
+from dyngrasp_env.vocabulary import FAILURES
 from expert.parallel import Backend, run_seeds
 from training.algos import algo_class
 from training.envs import (

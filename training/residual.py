@@ -15,7 +15,8 @@ sees raw observations. ``action_penalty`` > 0 is a control-effort cost on the re
 raw action in [-1, 1]): a critic learns it exactly, so the actor leaves the base action only where the
 task return pays for it (``info["residual_penalty"]`` is what was subtracted).
 
-``phases`` (a set of the env's ``info["phase"]`` values: 0 approach, 1 collide, 2 roll, 3 catch/hold)
+``phases`` (a set of the env's ``info["phase"]``, :class:`~dyngrasp_env.vocabulary.Phase` values: 0 approach,
+1 collide, 2 roll, 3 catch/hold)
 gates the residual: in any other phase the base action is applied unchanged, obs' ends with the gate
 (1.0 on, 0.0 off) so a critic can tell inert steps apart, and no penalty is charged. Collide and roll
 only, because the expert's successes do not survive action noise in the approach (a 1 mm skim over the

@@ -26,14 +26,10 @@ from dyngrasp_env.scene import (
     build_model,
 )
 from dyngrasp_env.tasks import TaskSpec, get_object, get_task, upright_object_pose
+from dyngrasp_env.vocabulary import FAILURES, GRAVITY, Failure, Phase, wrap_angle
 
-APPROACH, COLLIDE, ROLL, HOLD = 0, 1, 2, 3
-"""Phase indices of ``info["phase"]``; names in :attr:`DynGraspEnv.phase_names` (task's Table I phases)."""
-
-FAILURES = ("none", "hard_landing", "fell_on_table", "fell_off_palm", "palm_hit_table", "timeout",
-            "object_lost")
-"""Names of ``info["failure"]`` codes."""
-_HARD_LANDING, _FELL_ON_TABLE, _FELL_OFF_PALM, _PALM_HIT_TABLE, _TIMEOUT, _OBJECT_LOST = range(1, 7)
+APPROACH, COLLIDE, ROLL, HOLD = Phase
+""":class:`~dyngrasp_env.vocabulary.Phase` of ``info["phase"]``; names in :attr:`DynGraspEnv.phase_names`."""
 WORKSPACE = {"x": 1.3, "z_low": -0.1, "z_high": 1.5}
 """The object's centroid box (m): past the 2 m table's ends and the palm's reach (its edge within ±1 m, its
 face 0.2 m long), below the table's top (it fell off the edge) or thrown this high, the object is lost and
@@ -109,11 +105,6 @@ def observation_bounds(n_extra: int) -> tuple[np.ndarray, np.ndarray]:
     if n_extra:
         low[27] = 0.0
     return low, high
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle to [-π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class DynGraspEnv(MujocoEnv, utils.EzPickle):
@@ -267,8 +258,8 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._ctrl_array[:] = ctrl
         sd, qpos = self._sd_view, self._qpos_view
         po, pt = self._sens["palm_object"], self._sens["palm_table"]
-        track = self._phase >= ROLL
-        watch_landing = self._phase >= COLLIDE and not self._landed
+        track = self._phase >= Phase.ROLL
+        watch_landing = self._phase >= Phase.COLLIDE and not self._landed
         first_contact = self._first_contact_time is None
         q_or, q_pr = self._qo[2], self._qp[2]
         tol = self.landing_angle
@@ -391,7 +382,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         terminated, failure = self._check_outcome()
         truncated = False
         if not terminated and self._snap["t"] >= self.max_episode_seconds - 1e-9:
-            truncated, failure = True, _TIMEOUT
+            truncated, failure = True, Failure.TIMEOUT
         self._failure = failure
         obs = self._get_obs()
         reward = self._reward()
@@ -452,7 +443,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
 
     def _get_obs(self) -> np.ndarray:
         sn = self._snap
-        weight = self.params.object.mass * 9.81
+        weight = self.params.object.mass * GRAVITY
         obs = np.array(
             sn["pr"] + sn["vr"] + sn["po"] + sn["vo"] + sn["rel_p"] + sn["rel_v"] + sn["servo_err"]
             + [float(sn["c_po"]), float(sn["c_ot"]), sn["f_po"] / weight,
@@ -506,7 +497,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
 
     # ------------------------------------------------------------------ phases and outcome
     def _reset_episode_state(self) -> None:
-        self._phase = APPROACH
+        self._phase = Phase.APPROACH
         self._first_contact_time: float | None = None
         self._landed = False
         self._landing_time = math.nan
@@ -517,7 +508,7 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         self._no_contact = 0.0
         self._on_table = 0.0
         self._success = False
-        self._failure = 0
+        self._failure = Failure.NONE
         self._action_clipped = False
         if not hasattr(self, "_warned_clip"):
             self._warned_clip = False
@@ -526,45 +517,45 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         """Phase from contacts (monotonic): approach → collide (first palm–object contact, for
         ``collide_duration``) → roll → catch/grasp (the object lands flat on the palm)."""
         t = self._snap["t"]
-        if self._phase == APPROACH and self._first_contact_time is not None:
-            self._phase = COLLIDE
-        if self._phase == COLLIDE and t - self._first_contact_time >= self.collide_duration - 1e-9:
-            self._phase = ROLL
-        if self._landed and self._phase < HOLD:
-            self._phase = HOLD
+        if self._phase == Phase.APPROACH and self._first_contact_time is not None:
+            self._phase = Phase.COLLIDE
+        if self._phase == Phase.COLLIDE and t - self._first_contact_time >= self.collide_duration - 1e-9:
+            self._phase = Phase.ROLL
+        if self._landed and self._phase < Phase.HOLD:
+            self._phase = Phase.HOLD
 
-    def _check_outcome(self) -> tuple[bool, int]:
-        """``(terminated, failure code)``; success sets ``self._success``."""
+    def _check_outcome(self) -> tuple[bool, Failure]:
+        """``(terminated, failure)``; success sets ``self._success``."""
         sn, dt = self._snap, self._dt
         x_o, z_o = sn["po"][0], sn["po"][1]
         if abs(x_o) > WORKSPACE["x"] or not WORKSPACE["z_low"] <= z_o <= WORKSPACE["z_high"]:
-            return True, _OBJECT_LOST
+            return True, Failure.OBJECT_LOST
         if self._palm_table_peak > self.palm_table_force_tol:
-            return True, _PALM_HIT_TABLE
+            return True, Failure.PALM_HIT_TABLE
         if self._landed and self._landing_spin > self.soft_landing_tol:
             # the outcome is decided; terminate after the window, so that the slam's force is seen
             done = sn["t"] - self._landing_time >= self.landing_window - 1e-9
-            return done, _HARD_LANDING if done else 0
+            return done, Failure.HARD_LANDING if done else Failure.NONE
         # time without palm contact *since landing*: a landing is declared up to ``landing_gap`` above the
         # palm, so an object that has not touched it for a while before (a soft landing) is no fall
         self._no_contact = 0.0 if sn["c_po"] or not self._landed else self._no_contact + dt
         tipped = abs(wrap_angle(sn["po"][2] - math.pi / 2.0)) > 0.6
-        if self._phase >= ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
+        if self._phase >= Phase.ROLL and sn["c_ot"] and not sn["c_po"] and tipped:
             self._on_table += dt
         else:
             self._on_table = 0.0
         if self._on_table > self.lost_contact_time + 1e-9:
-            return True, _FELL_OFF_PALM if self._landed else _FELL_ON_TABLE
+            return True, Failure.FELL_OFF_PALM if self._landed else Failure.FELL_ON_TABLE
         if self._landed and self._no_contact > self.lost_contact_time + 1e-9:
-            return True, _FELL_OFF_PALM
+            return True, Failure.FELL_OFF_PALM
         if self._landed and self._held():
             self._hold += dt
         else:
             self._hold = 0.0
         if self._hold >= self.hold_time - 1e-9:
             self._success = True
-            return True, 0
-        return False, 0
+            return True, Failure.NONE
+        return False, Failure.NONE
 
     def _held(self) -> bool:
         """Object at rest on the palm at the target attitude, palm at rest (Table I, last stage)."""
@@ -591,10 +582,10 @@ class DynGraspEnv(MujocoEnv, utils.EzPickle):
         # (docs/notes/2026-12-13-scene-and-rewards.md)
         g = self.target_attitude
         cost = abs(wrap_angle(po[2] - g)) + abs(wrap_angle(pr[2] - g)) + 0.5 * abs(sn["rel_p"][2])
-        if self._phase == APPROACH:
+        if self._phase == Phase.APPROACH:
             face_x = po[0] + self.params.object.thickness / 2.0
             cost += abs(pr[0] - face_x) + abs(pr[1] - self.params.palm.clearance)
-        elif self._phase == HOLD:
+        elif self._phase == Phase.HOLD:
             cost += 0.5 * (math.hypot(vr[0], vr[1]) + math.hypot(vo[0], vo[1]))
         reward = -cost * self._dt
         if self._success:

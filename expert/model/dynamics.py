@@ -37,13 +37,18 @@ import casadi as ca
 import numpy as np
 
 from dyngrasp_env.tasks import IMPACT_X, ObjectSpec, PalmSpec, TaskSpec, get_object, upright_object_pose
+from dyngrasp_env.vocabulary import GRAVITY
 
 from . import spatial as sp
 
-GRAVITY = 9.81
 NQ = 6
 NX = 12
-IDX_XBAR = (0, 1, 2, 5)
+X_R, Z_R, G_R, X_O, Z_O, G_O = range(NQ)
+"""Entries of ``q`` (and of ``q̇ = x[NQ:]``): the palm's x, z and angle γ_r, the object's x, z and angle γ_o;
+in the state ``x = [q, q̇]`` the rate of entry ``i`` is ``x[NQ + i]``."""
+PALM, OBJECT = slice(X_R, G_R + 1), slice(X_O, G_O + 1)
+"""The palm's and the object's pose ``(x, z, γ)`` in ``q`` (and their velocity in ``q̇``)."""
+IDX_XBAR = (X_R, Z_R, G_R, G_O)
 """Indices of the paper's ``x̄ = [x_r, y_r, γ_r, γ_o]`` in ``q``."""
 
 
