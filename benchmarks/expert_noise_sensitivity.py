@@ -36,8 +36,8 @@ from tqdm import tqdm
 
 import dyngrasp_env  # noqa: F401  (registers the env ids)
 from dyngrasp_env.envs.base import FAILURES
+from dyngrasp_eval.episodes import wilson_interval
 from expert.policy import ExpertPolicy
-from expert.rollout import wilson_interval
 from training.envs import eval_test_seed
 
 

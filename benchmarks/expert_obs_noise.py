@@ -41,8 +41,8 @@ import numpy as np
 from tqdm import tqdm
 
 import dyngrasp_env  # noqa: F401  (registers the env ids)
+from dyngrasp_eval.episodes import run_episode, wilson_interval
 from expert.policy import ExpertPolicy
-from expert.rollout import run_episode, wilson_interval
 
 BLOCKS: dict[str, tuple[int, ...]] = {
     "all": tuple(range(18)), "palm": (0, 1, 2), "object": (6, 7, 8), "object-x": (6,),

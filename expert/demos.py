@@ -1,28 +1,19 @@
-"""Demonstration datasets: seeded episodes of a policy written as a Minari dataset.
+"""Demonstration datasets: seeded episodes of a policy written as a Minari dataset (``dyngrasp demos``).
 
 Episodes run on the workers of an :mod:`expert.parallel` backend — local processes or Ray, each building
 its env and policy once — and come back to the driver in seed order, so the dataset is the same whatever
-the backend or the number of workers. The driver alone writes the dataset, once, with
-``minari.create_dataset_from_buffers`` from ``EpisodeBuffer`` objects — Minari's documented path that
-needs no jax (its ``DataCollector`` pulls ``minari[create]``, ≈0.5 GB).
-The dataset is written under a temporary root and moved into place only when complete, so an
-interrupted run leaves nothing under the final id. The temporary root holds its writer's pid: a writer
-killed (SIGKILL, power loss) before it could clean up leaves a ``.tmp-*`` folder, which the next
-:func:`generate_demos` under the same datasets root removes once that pid is gone (and reports).
-Failed episodes are kept or, with ``only_success``, dropped — and counted either way.
+the backend or the number of workers. The driver alone writes the dataset, once, with the evaluation
+layer's writer (:func:`dyngrasp_eval.datasets.write_dataset`: a temporary root moved into place when
+complete); before it runs, the temporary folders of killed writers under the same datasets root are
+removed (:func:`~dyngrasp_eval.datasets.remove_stale_tmp`, reported). Failed episodes are kept or, with
+``only_success``, dropped — and counted either way.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import re
-import shutil
-import socket
 import subprocess
 import time
-import uuid
-import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -31,12 +22,20 @@ import gymnasium as gym
 import numpy as np
 
 import dyngrasp_env  # noqa: F401 - registers the ids
+from dyngrasp_eval.datasets import (  # noqa: F401 - the dataset layer, re-exported for the expert's users
+    DatasetExistsError,
+    check_dataset_id,
+    datasets_root,
+    episode_differences,
+    remove_stale_tmp,
+    write_dataset,
+)
+from dyngrasp_eval.datasets import load_dataset as load_demos  # noqa: F401 - dyngrasp demos' name
+from dyngrasp_eval.episodes import run_episode
+from dyngrasp_eval.seeds import REFERENCE_SEED_OFFSET, episode_seeds
 from expert.episode_tasks import PolicyEpisodes
 from expert.parallel import Backend, run_seeds
 from expert.policies import make_policy
-from expert.rollout import run_episode
-
-_DATASET_ID = re.compile(r"^[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)*-v\d+$")
 
 
 @dataclass
@@ -69,70 +68,6 @@ class DemoReport:
         return asdict(self)
 
 
-def datasets_root() -> Path:
-    """Minari's datasets root (``MINARI_DATASETS_PATH`` or ``~/.minari/datasets``)."""
-    return Path(os.environ.get("MINARI_DATASETS_PATH", Path.home() / ".minari" / "datasets"))
-
-
-def check_dataset_id(dataset_id: str) -> None:
-    if not _DATASET_ID.match(dataset_id):
-        raise ValueError(
-            f"invalid dataset id {dataset_id!r}: expected (namespace/)name-vN, "
-            "e.g. dyngrasp/catch-low/expert-v0"
-        )
-
-
-# ---------------------------------------------------------------------------- temporary roots
-TMP_PREFIX = ".tmp-"
-WRITER_FILE = "writer.pid"
-
-
-def _new_tmp_root(root: Path) -> Path:
-    """A fresh temporary datasets root under ``root``, holding this writer's pid and host."""
-    tmp = root / f"{TMP_PREFIX}{uuid.uuid4().hex}"
-    tmp.mkdir(parents=True)
-    (tmp / WRITER_FILE).write_text(f"{os.getpid()} {socket.gethostname()}\n")
-    return tmp
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)  # signal 0: only asks whether the process exists
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, another user's
-        return True
-    return True
-
-
-def remove_stale_tmp(root: Path) -> tuple[list[Path], list[Path]]:
-    """Remove the temporary folders under ``root`` whose writer (pid on this host) is gone.
-
-    Returns ``(removed, unknown)``: ``unknown`` are folders whose writer cannot be told (no pid file: an
-    older version's, or another host's on a shared disk); they are left in place and warned about."""
-    removed, unknown = [], []
-    if not root.is_dir():
-        return removed, unknown
-    for d in sorted(root.glob(f"{TMP_PREFIX}*")):
-        if not d.is_dir():
-            continue
-        try:
-            pid_text, host = (d / WRITER_FILE).read_text().split()
-            pid = int(pid_text)
-        except (OSError, ValueError):
-            unknown.append(d)
-            continue
-        if host != socket.gethostname():
-            unknown.append(d)
-        elif not _pid_alive(pid):
-            shutil.rmtree(d, ignore_errors=True)
-            removed.append(d)
-    if unknown:
-        warnings.warn(f"temporary dataset folders of unknown writers left in place (remove them by hand if "
-                      f"no dataset is being written): {', '.join(map(str, unknown))}", stacklevel=2)
-    return removed, unknown
-
-
 # ---------------------------------------------------------------------------- dataset
 def _git_commit() -> str | None:
     try:
@@ -148,21 +83,10 @@ def _reference_min_score(env_id: str, randomization: str, env_kwargs: dict[str, 
     """Mean return of a uniform random policy on held-out seeds (Minari's ``ref_min_score``)."""
     env = gym.make(env_id, randomization=randomization, **env_kwargs)
     policy = make_policy("random", env, seed=seed)
-    returns = [run_episode(env, policy, seed + 10_000_000 + i).episode_return for i in range(episodes)]
+    returns = [run_episode(env, policy, s).episode_return
+               for s in episode_seeds(seed + REFERENCE_SEED_OFFSET, episodes)]
     env.close()
     return float(np.mean(returns))
-
-
-class DatasetExistsError(FileExistsError):
-    """The dataset id is taken; ``overwrite=True`` (``dyngrasp demos --overwrite``) replaces it."""
-
-    def __init__(self, dataset_id: str, path: Path, how: str = "pass overwrite=True") -> None:
-        super().__init__(f"dataset {dataset_id!r} already exists at {path}; {how} to replace it")
-        self.dataset_id, self.path = dataset_id, path
-
-    def for_cli(self, flag: str = "--overwrite") -> DatasetExistsError:
-        """The same error in a command line's words."""
-        return DatasetExistsError(self.dataset_id, self.path, f"add {flag}")
 
 
 def generate_demos(
@@ -188,8 +112,7 @@ def generate_demos(
 
     ``backend`` runs them (:class:`expert.parallel.Backend`; default: ``workers`` local processes); the
     dataset is the same whatever it is."""
-    import minari  # the demos extra (h5py and its stack): only when a dataset is written or read
-    from minari.data_collector import EpisodeBuffer
+    from minari.data_collector import EpisodeBuffer  # the demos extra (h5py and its stack), only here
 
     check_dataset_id(dataset_id)
     if episodes < 1 or workers < 1:
@@ -210,7 +133,7 @@ def generate_demos(
         ok = sum(r.success for _, r in done)
         return {"success": f"{ok}/{len(done)}", "kept": len(done) if not only_success else ok}
 
-    collected, stats = run_seeds(task, range(seed, seed + episodes), backend, progress=progress,
+    collected, stats = run_seeds(task, episode_seeds(seed, episodes), backend, progress=progress,
                                  desc=f"demos {dataset_id}", postfix=postfix)
     buffers: list[EpisodeBuffer] = []
     kept_returns: list[float] = []
@@ -241,26 +164,15 @@ def generate_demos(
         f"({len(buffers)} kept). Generated by dyngrasp{f' at commit {commit}' if commit else ''}."
     )
     env = gym.make(env_id, randomization=randomization, **env_kwargs)
-    tmp_root = _new_tmp_root(root)
-    old = os.environ.get("MINARI_DATASETS_PATH")
     try:
-        os.environ["MINARI_DATASETS_PATH"] = str(tmp_root)
-        minari.create_dataset_from_buffers(
-            dataset_id=dataset_id, buffer=buffers, env=env, eval_env=env.spec,
+        write_dataset(
+            dataset_id, buffers, env, overwrite=overwrite, eval_env=env.spec,
             algorithm_name=f"dyngrasp {policy}" + (" (FT-CDDP)" if policy == "expert" else ""),
             author=author, author_email=author_email, code_permalink=code_permalink,
             ref_min_score=ref_min, ref_max_score=float(np.mean(kept_returns)),
             description=description, requirements=["dyngrasp"],
         )
-        if final.exists():
-            shutil.rmtree(final)
-        _move_into_place(tmp_root, root, dataset_id)
     finally:
-        if old is None:
-            os.environ.pop("MINARI_DATASETS_PATH", None)
-        else:
-            os.environ["MINARI_DATASETS_PATH"] = old
-        shutil.rmtree(tmp_root, ignore_errors=True)
         env.close()
     wall = time.perf_counter() - t0
     return DemoReport(
@@ -270,64 +182,3 @@ def generate_demos(
         episodes_per_s=n_run / wall, stale_removed=[str(p) for p in stale], backend=backend.name,
         retried_episodes=stats.retried_episodes, startup_s=stats.startup_s,
     )
-
-
-def _move_into_place(tmp_root: Path, root: Path, dataset_id: str) -> None:
-    """Move the finished dataset (and any missing namespace metadata) from ``tmp_root`` into ``root``."""
-    parts = dataset_id.split("/")
-    for depth in range(1, len(parts)):
-        ns = Path(*parts[:depth])
-        (root / ns).mkdir(parents=True, exist_ok=True)
-        meta = tmp_root / ns / "namespace_metadata.json"
-        if meta.exists() and not (root / ns / "namespace_metadata.json").exists():
-            shutil.copy2(meta, root / ns / "namespace_metadata.json")
-    os.replace(tmp_root / dataset_id, root / dataset_id)
-
-
-EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
-
-
-def episode_differences(a: Any, b: Any) -> list[str]:
-    """Where two Minari datasets' episodes differ (ids, arrays and infos, bit for bit); empty if nowhere."""
-    if a.total_episodes != b.total_episodes:
-        return [f"{a.total_episodes} episodes against {b.total_episodes}"]
-    diffs = []
-    for ea, eb in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):
-        arrays = [(name, getattr(ea, name), getattr(eb, name)) for name in EPISODE_FIELDS]
-        if ea.infos.keys() != eb.infos.keys():
-            diffs.append(f"episode {ea.id}: info keys {sorted(ea.infos)} against {sorted(eb.infos)}")
-        else:
-            arrays += [(f"infos[{k!r}]", ea.infos[k], eb.infos[k]) for k in ea.infos]
-        if ea.id != eb.id:
-            diffs.append(f"episode {ea.id} against {eb.id}")
-        diffs += [f"episode {ea.id}: {name}" for name, x, y in arrays
-                  if np.shape(x) != np.shape(y) or not np.array_equal(x, y)]
-    return diffs
-
-
-def load_demos(dataset_id: str, env_id: str | None = None):
-    """``minari.load_dataset`` with clear errors for a missing or corrupt dataset, or wrong spaces."""
-    import minari  # the demos extra (h5py and its stack): only when a dataset is written or read
-
-    check_dataset_id(dataset_id)
-    path = datasets_root() / dataset_id
-    if not path.exists():
-        local = sorted(minari.list_local_datasets()) if datasets_root().exists() else []
-        raise FileNotFoundError(
-            f"dataset {dataset_id!r} not found under {datasets_root()}; local datasets: {local or 'none'}"
-        )
-    try:
-        ds = minari.load_dataset(dataset_id)
-        next(ds.iterate_episodes())  # the metadata alone loads lazily: read one episode's data
-    except Exception as exc:  # minari/h5py raise many types for a damaged file
-        raise ValueError(f"dataset {dataset_id!r} at {path} is corrupt or unreadable: {exc}") from exc
-    if env_id is not None:
-        env = gym.make(env_id)
-        for name in ("observation_space", "action_space"):
-            if getattr(ds, name) != getattr(env, name):
-                raise ValueError(
-                    f"dataset {dataset_id!r} has {name} {getattr(ds, name)}, "
-                    f"but {env_id} has {getattr(env, name)}"
-                )
-        env.close()
-    return ds

@@ -3,7 +3,7 @@
 
 A worker builds the env and the policy once (:meth:`PolicyEpisodes.setup`: the expert plans once per
 process) and runs episodes by seed; with ``record`` it also returns the episode's transitions for a
-Minari dataset. Everything an episode does follows from its seed (:func:`expert.rollout.run_episode`
+Minari dataset. Everything an episode does follows from its seed (:func:`dyngrasp_eval.episodes.run_episode`
 seeds a stochastic policy per episode), so the results do not depend on which worker ran it.
 """
 
@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 import dyngrasp_env  # noqa: F401 - registers the ids
+from dyngrasp_eval.episodes import EpisodeResult, RolloutSummary, record_episode, run_episode, summarize
+from dyngrasp_eval.seeds import episode_seeds
 from expert.parallel import Backend, RunStats, run_seeds
 from expert.policies import make_policy
-from expert.rollout import EpisodeResult, RolloutSummary, run_episode, summarize
 
 
 @dataclass
@@ -58,42 +58,6 @@ def _control_period(env_id: str) -> float:
         env.close()
 
 
-def record_episode(env: gym.Env, policy: Any, seed: int) -> tuple[dict[str, Any], EpisodeResult]:
-    """One episode and its transitions, as the arrays of a Minari ``EpisodeBuffer``."""
-    obs_l: list[np.ndarray] = []
-    act_l: list[np.ndarray] = []
-    rew_l: list[float] = []
-    term_l: list[bool] = []
-    trunc_l: list[bool] = []
-    infos: dict[str, list] = {}
-
-    def on_reset(obs, info):
-        obs_l.append(obs)
-        for k, v in info.items():
-            infos[k] = [v]
-
-    def record(obs, action, reward, terminated, truncated, info):
-        obs_l.append(obs)
-        act_l.append(np.asarray(action, dtype=env.action_space.dtype))
-        rew_l.append(float(reward))
-        term_l.append(bool(terminated))
-        trunc_l.append(bool(truncated))
-        for k, v in info.items():
-            infos[k].append(v)
-
-    result = run_episode(env, policy, seed, record=record, on_reset=on_reset)
-    episode = {
-        "seed": seed,
-        "observations": np.asarray(obs_l),
-        "actions": np.asarray(act_l),
-        "rewards": rew_l,
-        "terminations": term_l,
-        "truncations": trunc_l,
-        "infos": {k: np.asarray(v) for k, v in infos.items()},
-    }
-    return episode, result
-
-
 def evaluate_on(
     task: PolicyEpisodes,
     episodes: int,
@@ -105,7 +69,7 @@ def evaluate_on(
     ``seed + episodes − 1``), the same summary; also the run's :class:`~expert.parallel.RunStats`."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    out, stats = run_seeds(task, range(seed, seed + episodes), backend, progress=progress,
+    out, stats = run_seeds(task, episode_seeds(seed, episodes), backend, progress=progress,
                            desc=f"{task.env_id} {task.policy}",
                            postfix=lambda done: {"success": f"{sum(r.success for _, r in done)}/{len(done)}"})
     results = [r for _, r in out]

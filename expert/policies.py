@@ -8,9 +8,9 @@ from typing import Any
 
 import gymnasium as gym
 
+from dyngrasp_eval.policy import Policy
 from expert.baselines import RandomPolicy, SlideUnderPolicy, SpinMatchPolicy, ZeroPolicy
 from expert.policy import ExpertPolicy
-from expert.rollout import Policy
 
 
 def _expert(env: gym.Env, **kwargs: Any) -> ExpertPolicy:

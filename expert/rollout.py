@@ -1,174 +1,29 @@
-"""Seeded episodes of a policy in a dyngrasp environment, and their statistics.
+"""Seeded runs of a policy in a dyngrasp environment: :func:`evaluate` (``dyngrasp rollout``).
 
-A policy here is anything with ``reset(obs, info)`` and ``act(obs, info) -> action`` (the expert,
-the baselines of :mod:`expert.baselines`, a residual RL policy). Episode ``i`` of a run with seed ``s``
-resets the env with ``seed = s + i``, so a run is reproducible and two runs with different seeds
-share no episode. Success rates come with a Wilson 95 % confidence interval.
+The episode, its summary and the Wilson interval are the evaluation layer's
+(:mod:`dyngrasp_eval.episodes`, re-exported here); this module adds the progress bar, the first episode's
+video and the re-planning expert's re-solve counts.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from collections import Counter
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from scipy.stats import binomtest
 from tqdm.auto import tqdm
 
 import dyngrasp_env  # noqa: F401 - registers the ids
 from dyngrasp_env.show import write_video
-from dyngrasp_env.vocabulary import FAILURES
+from dyngrasp_eval.episodes import EpisodeResult, RolloutSummary, run_episode, summarize, wilson_interval
+from dyngrasp_eval.policy import Policy
+from dyngrasp_eval.seeds import episode_seeds
 
-
-class Policy(Protocol):
-    """What a rollout needs of a policy (the expert, a baseline, a residual RL policy).
-
-    A stochastic policy may also have ``seed(episode_seed)``; :func:`run_episode` calls it before
-    ``reset`` so its episode does not depend on which episodes ran before it (workers, ordering).
-    """
-
-    def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None: ...
-
-    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray: ...
-
-
-@dataclass
-class EpisodeResult:
-    """Outcome and catch quality of one episode (from the env's final ``info``)."""
-
-    seed: int
-    success: bool
-    failure: str
-    steps: int
-    episode_return: float
-    landed: bool
-    landing_spin: float | None
-    peak_contact_force: float
-    duration_s: float
-    act_latency_s: list[float] = field(default_factory=list, repr=False)
-
-
-@dataclass
-class RolloutSummary:
-    """Statistics of a run of episodes (what ``dyngrasp rollout --json`` prints)."""
-
-    env_id: str
-    policy: str
-    randomization: str
-    seed: int
-    episodes: int
-    successes: int
-    success_rate: float
-    success_ci95: tuple[float, float]
-    failures: dict[str, int]
-    landing_spin_median: float | None
-    landing_spin_p90: float | None
-    peak_force_median: float | None
-    peak_force_p90: float | None
-    mean_return: float
-    latency_median_ms: float | None
-    latency_p99_ms: float | None
-    latency_max_ms: float | None
-    control_period_ms: float
-    wall_time_s: float
-    replans: dict[str, Any] | None = None
-    """Re-planning expert only (:mod:`expert.replan`): re-solves launched, adopted, not converged, late
-    (slower than their latency), solve time median/p99/max (ms), latency (ms)."""
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    def table(self) -> str:
-        lo, hi = self.success_ci95
-        lines = [
-            f"{self.env_id}  policy={self.policy}  randomization={self.randomization}  "
-            f"episodes={self.episodes} (seeds {self.seed}..{self.seed + self.episodes - 1})",
-            f"  success        {self.successes}/{self.episodes} = {100 * self.success_rate:.1f} % "
-            f"(95 % CI {100 * lo:.1f}–{100 * hi:.1f} %)",
-            "  failures       " + (", ".join(f"{k} {v}" for k, v in self.failures.items()) or "none"),
-            f"  landing spin   median {_fmt(self.landing_spin_median)}  "
-            f"p90 {_fmt(self.landing_spin_p90)} rad/s",
-            f"  peak force     median {_fmt(self.peak_force_median)}  p90 {_fmt(self.peak_force_p90)} N",
-        ]
-        if self.latency_median_ms is not None:
-            lines.append(
-                f"  act latency    median {self.latency_median_ms:.2f}  p99 {self.latency_p99_ms:.2f}  "
-                f"max {self.latency_max_ms:.2f} ms (control period {self.control_period_ms:.0f} ms)"
-            )
-        if self.replans is not None:
-            r = self.replans
-            lines.append(
-                f"  re-plans       {r['launched']} launched, {r['adopted']} adopted, "
-                f"{r['not_converged']} not converged, {r['late']} slower than their "
-                f"{r['latency_ms']:.0f} ms latency; solve median {_fmt(r['solve_median_ms'])} "
-                f"p99 {_fmt(r['solve_p99_ms'])} ms"
-            )
-        lines.append(f"  wall time      {self.wall_time_s:.1f} s")
-        return "\n".join(lines)
-
-
-def _fmt(v: float | None) -> str:
-    return "—" if v is None else f"{v:.2f}"
-
-
-def wilson_interval(successes: int, n: int) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate (scipy's ``binomtest``)."""
-    if n == 0:
-        return (0.0, 1.0)
-    ci = binomtest(successes, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return (float(ci.low), float(ci.high))
-
-
-def run_episode(
-    env: gym.Env,
-    policy: Policy,
-    seed: int,
-    record: Callable[[np.ndarray, np.ndarray, float, bool, bool, dict], None] | None = None,
-    on_reset: Callable[[np.ndarray, dict], None] | None = None,
-    render: Callable[[], None] | None = None,
-) -> EpisodeResult:
-    """One episode with ``reset(seed=seed)``; ``record`` sees every transition, ``render`` every step."""
-    if hasattr(policy, "seed"):
-        policy.seed(seed)
-    obs, info = env.reset(seed=seed)
-    if on_reset is not None:
-        on_reset(obs, info)
-    policy.reset(obs, info)
-    if render is not None:
-        render()
-    ret, steps, latency = 0.0, 0, []
-    terminated = truncated = False
-    while not (terminated or truncated):
-        t0 = time.perf_counter()
-        action = policy.act(obs, info)
-        # a re-planning expert may wait for its worker thread where simulation outruns real time: not
-        # part of the control step (expert.replan)
-        latency.append(time.perf_counter() - t0 - getattr(policy, "last_replan_wait_s", 0.0))
-        obs, reward, terminated, truncated, info = env.step(action)
-        ret += float(reward)
-        steps += 1
-        if record is not None:
-            record(obs, action, reward, terminated, truncated, info)
-        if render is not None:
-            render()
-    return EpisodeResult(
-        seed=seed,
-        success=bool(info["is_success"]),
-        failure=FAILURES[int(info["failure"])],
-        steps=steps,
-        episode_return=ret,
-        landed=bool(info["landed"]),
-        landing_spin=float(info["landing_spin"]) if info["landed"] else None,
-        peak_contact_force=float(info["peak_contact_force"]),
-        duration_s=float(info["time"]),
-        act_latency_s=latency,
-    )
+__all__ = ["EpisodeResult", "Policy", "RolloutSummary", "evaluate", "replan_summary", "run_episode",
+           "summarize", "wilson_interval"]
 
 
 def replan_summary(replans: list, latency_s: float) -> dict[str, Any]:
@@ -183,32 +38,6 @@ def replan_summary(replans: list, latency_s: float) -> dict[str, Any]:
         "solve_p99_ms": float(np.percentile(t, 99)) if len(t) else None,
         "solve_max_ms": float(t.max()) if len(t) else None, "latency_ms": 1e3 * latency_s,
     }
-
-
-def summarize(results: list[EpisodeResult], env_id: str, policy: str, randomization: str, seed: int,
-              control_period_s: float, wall_time_s: float) -> RolloutSummary:
-    """Success rate with its interval, failure modes counted, catch quality and latency percentiles."""
-    n = len(results)
-    k = sum(r.success for r in results)
-    spins = [r.landing_spin for r in results if r.landing_spin is not None]
-    forces = [r.peak_contact_force for r in results if r.landed]
-    lat = np.concatenate([r.act_latency_s for r in results]) * 1e3 if results else np.zeros(0)
-
-    def pct(v, q):
-        return float(np.percentile(v, q)) if len(v) else None
-
-    fails = Counter(r.failure for r in results if not r.success)
-    return RolloutSummary(
-        env_id=env_id, policy=policy, randomization=randomization, seed=seed, episodes=n, successes=k,
-        success_rate=k / n if n else math.nan, success_ci95=wilson_interval(k, n),
-        failures={name: fails[name] for name in FAILURES if fails[name]},
-        landing_spin_median=pct(spins, 50), landing_spin_p90=pct(spins, 90),
-        peak_force_median=pct(forces, 50), peak_force_p90=pct(forces, 90),
-        mean_return=float(np.mean([r.episode_return for r in results])) if n else math.nan,
-        latency_median_ms=pct(lat, 50), latency_p99_ms=pct(lat, 99),
-        latency_max_ms=float(lat.max()) if len(lat) else None,
-        control_period_ms=1e3 * control_period_s, wall_time_s=wall_time_s,
-    )
 
 
 def evaluate(
@@ -231,9 +60,9 @@ def evaluate(
     policy = make_policy(env)
     results: list[EpisodeResult] = []
     t0 = time.perf_counter()
-    bar = tqdm(range(episodes), desc=f"{env_id} {policy_name}", unit="ep", disable=not progress)
+    bar = tqdm(episode_seeds(seed, episodes), desc=f"{env_id} {policy_name}", unit="ep", disable=not progress)
     try:
-        for i in bar:
+        for i, episode_seed in enumerate(bar):
             frames: list[np.ndarray] = []
             render = None
             if video is not None and i == 0:
@@ -245,7 +74,7 @@ def evaluate(
                         frames.append(env.render())
                     counter["k"] += 1
 
-            res = run_episode(env, policy, seed + i, render=render)
+            res = run_episode(env, policy, episode_seed, render=render)
             results.append(res)
             if frames:
                 write_video(frames, video, fps=video_fps)

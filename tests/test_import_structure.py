@@ -1,6 +1,6 @@
-"""The import structure: one way (``dyngrasp`` > ``training`` > ``expert`` > ``dyngrasp_env``, the
-contracts of pyproject.toml), no cycle between modules, and function-local imports only for the optional
-heavy dependencies, each with its reason."""
+"""The import structure: one way (``dyngrasp`` > ``training`` > ``expert`` > ``dyngrasp_eval`` >
+``dyngrasp_env``, the contracts of pyproject.toml), no cycle between modules, and function-local imports
+only for the optional heavy dependencies, each with its reason."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import grimp
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("dyngrasp", "training", "expert", "dyngrasp_env")
+PACKAGES = ("dyngrasp", "training", "expert", "dyngrasp_eval", "dyngrasp_env")
 
 HEAVY = {"torch", "stable_baselines3", "sb3_contrib", "minari", "matplotlib", "imageio", "imageio_ffmpeg",
          "tensorboard", "ray", "optuna"}

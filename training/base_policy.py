@@ -3,29 +3,17 @@ registry (:mod:`expert.policies`: the FT-CDDP expert and the baselines of :mod:`
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
+from dyngrasp_eval.policy import Policy
 from expert.policies import make_policy, policy_names
 
-
-@runtime_checkable
-class BasePolicy(Protocol):
-    """A (possibly stateful) controller in the env's own action space.
-
-    A stateful base may also define ``observe_applied_action(action)``: the residual wrapper and DAgger
-    then tell it, after every step, the action the env actually executed (the expert dead-reckons its
-    servo reference from it)."""
-
-    def reset(self, obs: np.ndarray, info: dict) -> None:
-        """New episode: plan from the observed start."""
-        ...
-
-    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        """The action for ``obs`` (the env's raw observation) and the env's ``info``."""
-        ...
+BasePolicy = Policy
+"""A (possibly stateful) controller in the env's own action space: the evaluation layer's
+:class:`~dyngrasp_eval.policy.Policy` (its optional ``observe_applied_action(action)`` is what the residual
+wrapper and DAgger call after every step)."""
 
 
 BASE_POLICIES = tuple(policy_names(aliases=True))

@@ -11,8 +11,6 @@ as the expert.
 
 from __future__ import annotations
 
-import os
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,6 +21,7 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from dyngrasp_eval.datasets import load_dataset, write_dataset
 from training.algos import actor_parameters
 from training.base_policy import BasePolicy, make_base_policy
 from training.envs import train_seed
@@ -45,7 +44,7 @@ def collect_demos(
     max_attempts: int | None = None,
     description: str | None = None,
 ) -> Any:
-    """Roll out a base policy and write a Minari dataset with ``create_dataset_from_buffers``.
+    """Roll out a base policy and write a Minari dataset (:func:`dyngrasp_eval.datasets.write_dataset`).
 
     Written under ``$MINARI_DATASETS_PATH`` (Minari's default: ``~/.minari/datasets``). Seeds default
     to training seeds of run 999 (disjoint from evaluation seeds). Returns the ``MinariDataset``.
@@ -96,10 +95,10 @@ def collect_demos(
             f"only {len(buffers)} of {n_episodes} episodes collected in {k} attempts "
             f"(only_successful={only_successful})"
         )
-    ds = minari.create_dataset_from_buffers(
+    write_dataset(
         dataset_id,
         buffers,
-        env=env,
+        env,
         eval_env=env,
         algorithm_name=f"dyngrasp base policy {base!r}",
         description=description
@@ -109,7 +108,7 @@ def collect_demos(
         code_permalink="https://example.org/dyngrasp",
     )
     env.close()
-    return ds
+    return minari.load_dataset(dataset_id)
 
 
 def load_demos(
@@ -120,26 +119,7 @@ def load_demos(
     A dataset whose observation or action space differs raises ``ValueError`` naming both; one recorded
     on another env id with the same spaces only warns (CatchLow and CatchHigh share spaces).
     """
-    import minari  # h5py and its stack: only when demos are written or read
-
-    try:
-        ds = minari.load_dataset(dataset_id)
-    except (FileNotFoundError, ValueError) as e:
-        where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
-        raise FileNotFoundError(f"Minari dataset {dataset_id!r} not found under {where}: {e}") from e
-    if env is not None:
-        for name, ds_space, env_space in (
-            ("observation", ds.observation_space, env.observation_space),
-            ("action", ds.action_space, env.action_space),
-        ):
-            if ds_space != env_space:
-                raise ValueError(
-                    f"dataset {dataset_id!r} has {name} space {ds_space}, but the env "
-                    f"{env_id or ''} has {env_space}: it was recorded on another task or env version"
-                )
-    spec_id = getattr(ds.spec.env_spec, "id", None) if ds.spec.env_spec is not None else None
-    if env_id is not None and spec_id is not None and spec_id != env_id:
-        warnings.warn(f"dataset {dataset_id!r} was recorded on {spec_id}, used for {env_id}", stacklevel=2)
+    ds = load_dataset(dataset_id, env_id, env)
     obs, acts = [], []
     for ep in ds.iterate_episodes():
         obs.append(np.asarray(ep.observations)[:-1])

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from training.evaluate import wilson_interval
+from dyngrasp_eval.episodes import wilson_interval
 from training.runs import RUN_JSON, test_eval_files, write_json
 
 METHOD_ORDER = ("alone", "residual", "from scratch", "BC from demos", "BC +", "DAgger")

@@ -1,19 +1,5 @@
-"""Env construction for training and evaluation, and the seed scheme.
-
-**Seeds.** Every episode is reset with an explicit integer seed, so each episode's randomised
-parameters and noise are a function of its seed, and the three sets below are disjoint:
-
-===========  ==========================================================  ===========================
-set          seed of episode ``k`` of env ``j``                           used by
-===========  ==========================================================  ===========================
-train        ``run_seed · 10⁶ + j · 10⁵ + k``  (run_seed < 1000, k < 10⁵)  training rollouts, DAgger
-validation   ``10⁹ + k``                                                 periodic evaluation (curves)
-test         ``2 · 10⁹ + k``                                             final evaluation (tables)
-===========  ==========================================================  ===========================
-
-Validation uses the same episodes at every evaluation (common random numbers, so curves compare);
-the test set is never seen during training or model selection.
-"""
+"""Env construction for training and evaluation on the seed scheme of :mod:`dyngrasp_eval.seeds`
+(train, validation and test seeds, disjoint)."""
 
 from __future__ import annotations
 
@@ -27,30 +13,15 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 import dyngrasp_env  # noqa: F401  (registers the ids)
+from dyngrasp_eval.seeds import (  # noqa: F401 - the seed scheme, re-exported for the training modules
+    TEST_SEED0,
+    VALIDATION_SEED0,
+    eval_test_seed,
+    train_seed,
+    validation_seed,
+)
 from training.base_policy import make_base_policy
 from training.residual import ResidualActionWrapper
-
-VALIDATION_SEED0 = 1_000_000_000
-TEST_SEED0 = 2_000_000_000
-_TRAIN_RUN_STRIDE, _TRAIN_ENV_STRIDE = 1_000_000, 100_000
-
-
-def train_seed(run_seed: int, env_index: int, episode: int) -> int:
-    """Seed of training episode ``episode`` of env ``env_index`` in the run seeded ``run_seed``."""
-    if not (0 <= run_seed < 1000 and 0 <= env_index < 10 and 0 <= episode < _TRAIN_ENV_STRIDE):
-        raise ValueError(
-            f"training seed out of range: run_seed={run_seed} (<1000), env={env_index} (<10), "
-            f"episode={episode} (<{_TRAIN_ENV_STRIDE})"
-        )
-    return run_seed * _TRAIN_RUN_STRIDE + env_index * _TRAIN_ENV_STRIDE + episode
-
-
-def validation_seed(episode: int) -> int:
-    return VALIDATION_SEED0 + episode
-
-
-def eval_test_seed(episode: int) -> int:
-    return TEST_SEED0 + episode
 
 
 class EpisodeSeedWrapper(gym.Wrapper):

@@ -10,9 +10,7 @@ residual, which is what a zero-initialised residual policy does at step 0.
 
 from __future__ import annotations
 
-import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,28 +25,17 @@ from tqdm.auto import tqdm
 
 from dyngrasp_env.tasks import resolve_env_id
 from dyngrasp_env.vocabulary import FAILURES
+from dyngrasp_eval.episodes import wilson_interval
+from dyngrasp_eval.seeds import seed_fn
 from expert.parallel import Backend, run_seeds
 from training.algos import algo_class
 from training.envs import (
     EpisodeSeedWrapper,
-    eval_test_seed,
     find_wrapper,
     inner_envs,
     make_vec_env,
-    validation_seed,
 )
 from training.runs import check_env_id, model_files, read_run, write_json, write_test_eval
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % for z = 1.96)."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 class ZeroResidualAgent:
@@ -190,17 +177,6 @@ def summarize(episodes: list[dict[str, Any]], wall_s: float | None = None) -> di
     if wall_s is not None:
         out["wall_s"] = wall_s
     return out
-
-
-def seed_fn(seed_set: str) -> Callable[[int], int]:
-    if seed_set == "validation":
-        return validation_seed
-    if seed_set == "test":
-        return eval_test_seed
-    raise ValueError(
-        f"unknown seed set {seed_set!r}; valid: 'validation', 'test' (training seeds are never "
-        "used for evaluation)"
-    )
 
 
 def make_eval_env(
