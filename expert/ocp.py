@@ -25,6 +25,7 @@ Control bounds are the robot's limits in :data:`ROBOT_LIMITS`.
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from dataclasses import dataclass, field
@@ -42,7 +43,7 @@ from .model import spatial as sp
 from .model.dynamics import G_O, G_R, NQ, NX, OBJECT, PALM, X_O, X_R, Z_O, Z_R, TwoBody, initial_state
 from .model.impact import impact_map
 from .model.strike import StrikeMap, load_strike_map
-from .solver import CasadiActionModel, Problem, ResetMap
+from .solver import CasadiActionModel, IpoptResult, Problem, ResetMap
 from .solver import Phase as SolverPhase
 
 ROBOT_LIMITS = {"force": 60.0, "torque": 6.0, "palm_spin": 18.0}
@@ -141,6 +142,35 @@ class Weights:
     where the free object's spin is the post-impact one)."""
 
 
+class ConstraintKind(enum.Enum):
+    """How a block of constraint rows is held, as Aligator's constraint sets: what a violation of it is."""
+
+    DYNAMICS = "dynamics"
+    """``x_{k+1} = f(x_k, u_k, Δt)``: the defect between knots."""
+    EQUALITY = "equality"
+    """``g(x_k, u_k, Δt) = 0`` on every knot of the phase."""
+    INEQUALITY = "inequality"
+    """``h(x_k, u_k, Δt) ≤ 0`` on every knot (the negative orthant)."""
+    TERMINAL = "terminal"
+    """``g_f(x_N, Δt) = 0`` at the phase's end."""
+    BOUNDS = "bounds"
+    """``u_lb ≤ u_k ≤ u_ub`` (a box)."""
+
+    @property
+    def is_inequality(self) -> bool:
+        """Whether a violation is the excess over a bound (else the absolute residual of an equality)."""
+        return self in (ConstraintKind.INEQUALITY, ConstraintKind.BOUNDS)
+
+
+@dataclass(frozen=True)
+class ConstraintBlock:
+    """One named block of a phase's constraint rows: its name, its number of rows and its kind."""
+
+    name: str
+    size: int
+    kind: ConstraintKind
+
+
 @dataclass
 class PhaseOCP:
     name: str
@@ -168,6 +198,13 @@ class PhaseOCP:
     @property
     def nu(self) -> int:
         return int(self.u.numel())
+
+    @property
+    def constraints(self) -> list[ConstraintBlock]:
+        """The phase's constraint blocks with their kinds, in row order within each kind."""
+        kinds = ((self.eq_names, ConstraintKind.EQUALITY), (self.ineq_names, ConstraintKind.INEQUALITY),
+                 (self.te_names, ConstraintKind.TERMINAL))
+        return [ConstraintBlock(nm, n, kind) for names, kind in kinds for nm, n in names]
 
     @property
     def stage(self) -> Phase:
@@ -656,28 +693,6 @@ def to_solver_problem(ocp: TaskOCP, durations: list[float] | None = None, jit: b
 
 
 # --------------------------------------------------------------------------- IPOPT transcription
-@dataclass
-class IpoptResult:
-    status: str
-    success: bool
-    xs: list[np.ndarray]
-    us: list[np.ndarray]
-    durations: list[float]
-    cost: float
-    iterations: int
-    solve_time_s: float
-    max_eq_violation: float
-    max_ineq_violation: float
-    message: str
-    multipliers: dict | None = None
-    """IPOPT's constraint duals split like FT-CDDP's multipliers (same sign convention, ``L = J + λᵀc``):
-    ``{"eq": [(N_i, ng_i)], "ineq": [(N_i, nh_i)], "te": [(nte_i,)]}``."""
-    cost_at_feasibility: float = float("nan")
-    """``J + Σ λ_i r_i``: the cost to first order once the residuals ``r`` that IPOPT's bound relaxation
-    (``bound_relax_factor`` 1e-8 relative) and ``constr_viol_tol`` leave are removed; with multipliers up
-    to 1e7 at the impact this differs from ``cost`` by up to 1e-4 relative."""
-
-
 def solve_ipopt(
     ocp: TaskOCP,
     init=None,
@@ -864,7 +879,10 @@ def solve_ipopt(
 __all__ = [
     "ROBOT_LIMITS",
     "Weights",
+    "ConstraintBlock",
+    "ConstraintKind",
     "PhaseOCP",
+    "STAGES",
     "TaskOCP",
     "build_ocp",
     "initial_guess",

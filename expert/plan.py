@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -15,7 +16,16 @@ from .interrupts import sigint_noted
 from .model.dynamics import G_O, G_R, NQ, X_R, Z_R, TwoBody
 from .model.impact import impulse
 from .model.strike import StrikeMap
-from .ocp import FlightSettings, Margins, TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
+from .ocp import (
+    ConstraintKind,
+    FlightSettings,
+    Margins,
+    TaskOCP,
+    build_ocp,
+    initial_guess,
+    solve_ipopt,
+    to_solver_problem,
+)
 from .solver import FTCDDP, SolverOptions, SolverResult, SolverStatus
 from .strike_calibration import measure_plan_strike
 
@@ -91,8 +101,19 @@ class PlanResult:
         return "\n".join(lines)
 
 
-def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]]:
-    """Worst violation of every named constraint block (dynamics defects and resets included)."""
+class Violation(NamedTuple):
+    """The worst violation of one constraint block of a plan (:func:`constraint_violations`)."""
+
+    label: str
+    """``"<phase>: <block>"`` (``"<phase> end: <block>"`` for a terminal one)."""
+    value: float
+    """Largest ``|g|`` of an equality, largest ``max(h, 0)`` of an inequality or bound."""
+    kind: ConstraintKind
+
+
+def constraint_violations(ocp: TaskOCP, xs, us, durations) -> list[Violation]:
+    """Worst violation of every named constraint block (dynamics defects and resets included), typed by
+    the block's :class:`~expert.ocp.ConstraintKind`."""
     out = []
     for i, ph in enumerate(ocp.phases):
         dt = durations[i] / ph.n_knots
@@ -112,26 +133,26 @@ def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]
             defect = max(defect, float(np.max(np.abs(xn - xs[i][k + 1]))))
             G.append(g)
             H.append(h)
-        out.append((f"{ph.name}: dynamics", defect))
-        for names, vals, kind in ((ph.eq_names, G, "eq"), (ph.ineq_names, H, "ineq")):
-            if not names:
-                continue
-            V = np.array(vals)
-            off = 0
-            for nm, n in names:
-                blk = V[:, off : off + n]
-                viol = np.abs(blk) if kind == "eq" else np.maximum(blk, 0.0)
-                out.append((f"{ph.name}: {nm}", float(viol.max())))
-                off += n
-        te = np.asarray(ft(xs[i][-1], dt)).ravel()
-        off = 0
-        for nm, n in ph.te_names:
-            out.append((f"{ph.name} end: {nm}", float(np.max(np.abs(te[off : off + n])))))
-            off += n
+        out.append(Violation(f"{ph.name}: dynamics", defect, ConstraintKind.DYNAMICS))
+        rows = {ConstraintKind.EQUALITY: np.array(G), ConstraintKind.INEQUALITY: np.array(H),
+                ConstraintKind.TERMINAL: np.asarray(ft(xs[i][-1], dt)).ravel()}
+        offset = dict.fromkeys(rows, 0)
+        for c in ph.constraints:
+            off = offset[c.kind]
+            blk = rows[c.kind][..., off : off + c.size]
+            viol = np.maximum(blk, 0.0) if c.kind.is_inequality else np.abs(blk)
+            end = " end" if c.kind is ConstraintKind.TERMINAL else ""
+            out.append(Violation(f"{ph.name}{end}: {c.name}", float(viol.max()), c.kind))
+            offset[c.kind] = off + c.size
         lo = np.maximum(ph.u_lb - us[i], 0).max() if len(us[i]) else 0.0
         hi = np.maximum(us[i] - ph.u_ub, 0).max() if len(us[i]) else 0.0
-        out.append((f"{ph.name}: control bounds", float(max(lo, hi))))
+        out.append(Violation(f"{ph.name}: control bounds", float(max(lo, hi)), ConstraintKind.BOUNDS))
     return out
+
+
+def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]]:
+    """Worst violation of every named constraint block (dynamics defects and resets included)."""
+    return [(v.label, v.value) for v in constraint_violations(ocp, xs, us, durations)]
 
 
 def plan(
@@ -205,12 +226,10 @@ def plan(
         it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, f"{r.status.value}: {r.message}"
     else:
         raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")
-    report = constraint_report(ocp, xs, us, T)
-    ineq = {f"{ph.name}: {nm}" for ph in ocp.phases for nm, _ in ph.ineq_names}
-    ineq |= {f"{ph.name}: control bounds" for ph in ocp.phases}
-    eqv = max(v for n, v in report if n not in ineq)
-    inv = max([v for n, v in report if n in ineq] or [0.0])
-    worst = max(report, key=lambda nv: nv[1])
+    report = constraint_violations(ocp, xs, us, T)
+    eqv = max(v.value for v in report if not v.kind.is_inequality)
+    inv = max([v.value for v in report if v.kind.is_inequality] or [0.0])
+    worst = max(report, key=lambda v: v.value)[:2]
     feasible = max(eqv, inv) <= FEAS_TOL
     # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the rolling
     # phase (Eq. 5) cannot start from it, whatever the solver reports (the flight model has no pin).

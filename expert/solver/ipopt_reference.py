@@ -19,16 +19,28 @@ from .problem import Problem
 
 @dataclass
 class IpoptResult:
+    """IPOPT's answer: this reference transcription's (:class:`IpoptTranscription`) and the task OCP's
+    (:func:`expert.ocp.solve_ipopt`, which also fills ``message``, ``multipliers`` and
+    ``cost_at_feasibility``)."""
+
     success: bool
     status: str
     xs: list[np.ndarray]
     us: list[np.ndarray]
-    durations: np.ndarray
+    durations: np.ndarray | list[float]
     cost: float
     max_eq_violation: float
     max_ineq_violation: float
     iterations: int
     solve_time_s: float
+    message: str = ""
+    multipliers: dict | None = None
+    """IPOPT's constraint duals split like FT-CDDP's multipliers (same sign convention, ``L = J + λᵀc``):
+    ``{"eq": [(N_i, ng_i)], "ineq": [(N_i, nh_i)], "te": [(nte_i,)]}``."""
+    cost_at_feasibility: float = float("nan")
+    """``J + Σ λ_i r_i``: the cost to first order once the residuals ``r`` that IPOPT's bound relaxation
+    (``bound_relax_factor`` 1e-8 relative) and ``constr_viol_tol`` leave are removed; with multipliers up
+    to 1e7 at the impact this differs from ``cost`` by up to 1e-4 relative."""
 
 
 class IpoptTranscription:
