@@ -52,6 +52,7 @@ not_in_nav: |
   results/*.md
 nav:
   - Home: index.md
+  - Architecture: architecture.md
   - Environments: environments.md
   - Model: model.md
   - Solver: solver.md
@@ -68,11 +69,16 @@ nav:
       - Residual RL: benchmarks/residual.md
   - API reference:
       - dyngrasp_env: reference/dyngrasp_env.md
+      - dyngrasp_eval: reference/dyngrasp_eval.md
+      - expert.model: reference/expert_model.md
       - expert.solver: reference/expert_solver.md
-      - expert.plan: reference/expert_plan.md
       - expert.ocp: reference/expert_ocp.md
+      - expert.plan: reference/expert_plan.md
+      - expert.policy: reference/expert_policy.md
       - expert.estimation: reference/expert_estimation.md
+      - expert runs and datasets: reference/expert_runs.md
       - training: reference/training.md
+      - dyngrasp (CLI): reference/dyngrasp_cli.md
   - Notes:
       - notes/index.md
       - 2026-12-13 Env definitions: notes/2026-12-13-scene-and-rewards.md

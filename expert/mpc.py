@@ -46,12 +46,15 @@ class RollingMPC:
         candidates: ``(δω, α, δn)`` triples: offset (rad/s) and rate (rad/s²) on the law's spin
             command, offset (m/s) of the palm's velocity along its normal; ``(0, 0, 0)`` is added first.
         landing_tol: the policy's landing switch |φ|; after it the predicted palm holds its spin.
-        no_landing_cost, table_cost, tipped_cost: score terms (rad/s units), see the module doc.
+        no_landing_cost: score of a candidate predicted not to land (rad/s units), see the module doc.
+        table_cost: added where the palm is predicted to hit the table (rad/s units).
+        tipped_cost: times the fraction of the horizon the tipped object touches the table without the palm.
         margin: another candidate replaces the law's command only where it is predicted to land and
             its score is lower by at least this much.
     """
 
-    def __init__(self, env: Any, candidates, horizon: float = 0.06, landing_tol: float = 0.05,
+    def __init__(self, env: Any, candidates: list[tuple[float, float, float]], horizon: float = 0.06,
+                 landing_tol: float = 0.05,
                  no_landing_cost: float = 2.5, table_cost: float = 10.0, tipped_cost: float = 2.0,
                  margin: float = 0.5) -> None:
         u = env.unwrapped

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .solver import SolverResult
+
 X, XDOT = 0, 6  # palm x and its velocity in the model's state (Eq. 3: q = palm x, z, γ_r, object x, z, γ_o)
 FX = 1  # f_x in the palm wrench u = (moment, f_x, f_z) of the approach (Case I)
 
@@ -30,7 +32,7 @@ class ApproachGains:
         tau0: plan time of the result's first knot (a receding-horizon re-solve starts later than 0).
     """
 
-    def __init__(self, result, tau0: float = 0.0) -> None:
+    def __init__(self, result: SolverResult, tau0: float = 0.0) -> None:
         self.xs = np.asarray(result.xs[0], float)
         self.K = np.asarray(result.K[0], float)[:, :, [X, XDOT]]
         self.n = self.K.shape[0]

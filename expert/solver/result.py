@@ -10,6 +10,9 @@ import numpy as np
 
 
 class SolverStatus(str, enum.Enum):
+    """How an FT-CDDP solve ended (:attr:`SolverResult.status`; a plan's own status is
+    :class:`dyngrasp_env.vocabulary.PlanStatus`)."""
+
     CONVERGED = "converged"
     MAX_ITERATIONS = "max_iterations"
     INFEASIBLE = "infeasible"
