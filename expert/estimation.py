@@ -50,6 +50,7 @@ observation-fed law (the expert's) can act on the estimate unchanged. Its parame
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,8 +67,20 @@ from dyngrasp_env.vocabulary import wrap_angle
 CONFIG_PATH = Path(__file__).parent / "configs" / "estimator.yaml"
 """The shipped estimator settings."""
 
-STANDING, STRUCK = "standing", "struck"
-"""The estimator's phases (:attr:`StateEstimator.phase`)."""
+class EstimatorMode(str, enum.Enum):
+    """Which model the estimator predicts the object with (:attr:`StateEstimator.phase`), decided from the
+    measurements: not the env's :class:`~dyngrasp_env.vocabulary.Phase` (the strike is detected here)."""
+
+    STANDING = "standing"
+    """The object stands on the table, static."""
+    STRUCK = "struck"
+    """From the detected strike on: the object moves at constant velocity."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+STANDING, STRUCK = EstimatorMode.STANDING, EstimatorMode.STRUCK
 
 NZ = 18
 """Observation entries the filter measures: poses and velocities of palm, object and object-in-palm."""

@@ -41,7 +41,8 @@ class PlanResult:
     cost: float
     durations: list[float]
     phase_end_times: list[float]
-    """Table I's switching times ``t_f = [t^[1], t^[2], t^[3], t^[4]]`` (colliding takes no time)."""
+    """Table I's switching times ``t_f = [t^[1], t^[2], t^[3], t^[4]]`` (colliding takes no time): the end of
+    each :class:`~dyngrasp_env.vocabulary.Phase`, ``phase_end_times[Phase.ROLL]`` the landing."""
     max_eq_violation: float
     max_ineq_violation: float
     solve_time_s: float

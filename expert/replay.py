@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from dyngrasp_env.envs.base import OBS_INDEX
-from dyngrasp_env.vocabulary import PlanStatus
+from dyngrasp_env.vocabulary import Phase, PlanStatus
 
 from .model.dynamics import G_O, G_R, NQ, X_O, Z_O
 
@@ -77,7 +77,7 @@ class PlanReplay:
                 i = names.index("coast")
                 held = (self.t >= ends[i] - 1e-9) & (self.t <= ends[i + 2] + 1e-9)
                 self.lead[held] = 0.0
-        self.t_landing = float(result.phase_end_times[2])
+        self.t_landing = float(result.phase_end_times[Phase.ROLL])
         self.dt = float(u.dt)
         self.scale = np.asarray(u.action_scale, float)
         self.t_max = float(u.max_episode_seconds)
@@ -203,7 +203,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     policy = PlanReplay(env, result)
     obs, info = env.reset(seed=seed)
     policy.reset(obs, info)
-    t_c0, t_land = float(result.phase_end_times[0]), float(result.phase_end_times[2])
+    t_c0, t_land = float(result.phase_end_times[Phase.APPROACH]), float(result.phase_end_times[Phase.ROLL])
     rows: list[tuple[float, ...]] = []
     done = False
     while not done:
@@ -226,7 +226,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     after = slice(k_imp, None)  # the phases after the impact, on one time line
     names = [ph.name for ph in result.ocp.phases]
     # the flight model's strike is compared where its measured map holds, at the end of the hold
-    window = float(result.phase_end_times[1] - t_c0) if "collide" in names else STRIKE_WINDOW
+    window = float(result.phase_end_times[Phase.COLLIDE] - t_c0) if "collide" in names else STRIKE_WINDOW
     t_pl, X_pl = np.concatenate(ts_plan), np.vstack(X_plan)
     xp = _state_at(t_c0 + window, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
     if math.isfinite(t_c_sim):

@@ -33,7 +33,7 @@ import math
 import casadi as ca
 
 from . import spatial as sp
-from .dynamics import TwoBody
+from .dynamics import G_O, G_R, TwoBody
 
 NORMAL_FORCE_MIN = 0.1
 """``f^L`` of Eq. 8 (N): the contact stays loaded (a zero-force "contact" would be free flight with the
@@ -46,7 +46,7 @@ ROLL_ANGLE_MARGIN = 0.05
 
 def contact_frame(q):
     """``(n, t)`` of the object's struck face in world coordinates."""
-    return sp.rotate(q[5], (0.0, 1.0)), sp.rotate(q[5], (1.0, 0.0))
+    return sp.rotate(q[G_O], (0.0, 1.0)), sp.rotate(q[G_O], (1.0, 0.0))
 
 
 def contact_force_world(q, fc):
@@ -59,7 +59,7 @@ def grasp_map_wrench(body: TwoBody, q, contacts):
     ``contacts = [(local_point_on_object, (f_n, f_t)), ...]``."""
     n_tot, fx_tot, fz_tot = 0.0, 0.0, 0.0
     for local, fc in contacts:
-        r = sp.rotate(q[5], local)
+        r = sp.rotate(q[G_O], local)
         f = contact_force_world(q, fc)
         n_tot = n_tot + sp.cross2(r, f)
         fx_tot = fx_tot + f[0]
@@ -91,7 +91,7 @@ def motion_linkage_stick(body: TwoBody, q):
     c1 = motion_linkage_roll(body, q)
     cr2 = body.palm_point(q, second_corner_palm_local(body))
     co2 = body.object_point(q, body.object_far_corner_local)
-    nr = sp.rotate(q[2], (0.0, 1.0))  # palm top normal
+    nr = sp.rotate(q[G_R], (0.0, 1.0))  # palm top normal
     gap = (co2[0] - cr2[0]) * nr[0] + (co2[1] - cr2[1]) * nr[1]
     return ca.vertcat(c1, gap)
 
@@ -132,7 +132,7 @@ def palm_edge_outside_face(body: TwoBody, q, gap: float = 0.0, opening: float = 
     the palm (``φ = γ_o − γ_r`` → 0 at the landing guard)."""
     co = body.object_point(q, body.object_contact_local)
     n, _ = contact_frame(q)
-    g = gap * ca.tanh((math.pi / 2 - q[5]) / opening) * ca.tanh((q[5] - q[2]) / closing) if gap else 0.0
+    g = gap * ca.tanh((math.pi / 2 - q[G_O]) / opening) * ca.tanh((q[G_O] - q[G_R]) / closing) if gap else 0.0
     rows = []
     for local in (body.palm_contact_local, body.palm_bottom_corners_local[0]):  # the palm's front face's ends
         p = body.palm_point(q, local)
@@ -145,7 +145,7 @@ def landing_funnel(q, v, spin0: float, slope: float, curvature: float = 0.0):
     relative angle ``φ = γ_o − γ_r`` as the face comes down onto the palm, so it is small over the last part
     of the approach, not only at the contact (the env measures a landing's spin once ``φ`` is below its
     ``landing_angle``)."""
-    phi, dphi = q[5] - q[2], v[5] - v[2]
+    phi, dphi = q[G_O] - q[G_R], v[G_O] - v[G_R]
     bound = spin0 + slope * phi + curvature * phi * phi
     return ca.vertcat(dphi - bound, -dphi - bound)
 
@@ -167,7 +167,7 @@ def touchdown_funnel(body: TwoBody, q, v, speed0: float, rate: float, eps: float
 def landing_match(body: TwoBody, q, v):
     """The landing guard at the end of a flight (6 entries): :func:`touchdown_match` and the face flat on
     the palm, turning with it, ``γ_o − γ_r = 0``, ``γ̇_o − γ̇_r = 0`` (the state Case III starts from)."""
-    return ca.vertcat(touchdown_match(body, q, v), q[5] - q[2], v[5] - v[2])
+    return ca.vertcat(touchdown_match(body, q, v), q[G_O] - q[G_R], v[G_O] - v[G_R])
 
 
 def touchdown_match(body: TwoBody, q, v):
@@ -181,5 +181,5 @@ def touchdown_match(body: TwoBody, q, v):
 
 def roll_angle_bounds(q, margin=ROLL_ANGLE_MARGIN, lower: float = 0.0):
     """``lower ≤ φ = γ_o − γ_r ≤ π/2 + margin`` as two ``≤ 0`` entries."""
-    phi = q[5] - q[2]
+    phi = q[G_O] - q[G_R]
     return ca.vertcat(lower - phi, phi - (math.pi / 2 + margin))

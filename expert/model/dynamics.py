@@ -117,23 +117,23 @@ class TwoBody:
     # ----------------------------------------------------------------- kinematics
     @staticmethod
     def palm_point(q, local):
-        ox, oz = sp.rotate(q[2], local)
-        return (q[0] + ox, q[1] + oz)
+        ox, oz = sp.rotate(q[G_R], local)
+        return (q[X_R] + ox, q[Z_R] + oz)
 
     @staticmethod
     def object_point(q, local):
-        ox, oz = sp.rotate(q[5], local)
-        return (q[3] + ox, q[4] + oz)
+        ox, oz = sp.rotate(q[G_O], local)
+        return (q[X_O] + ox, q[Z_O] + oz)
 
     @staticmethod
     def palm_point_velocity(q, v, local):
-        ox, oz = sp.rotate(q[2], local)
-        return (v[0] - v[2] * oz, v[1] + v[2] * ox)
+        ox, oz = sp.rotate(q[G_R], local)
+        return (v[X_R] - v[G_R] * oz, v[Z_R] + v[G_R] * ox)
 
     @staticmethod
     def object_point_velocity(q, v, local):
-        ox, oz = sp.rotate(q[5], local)
-        return (v[3] - v[5] * oz, v[4] + v[5] * ox)
+        ox, oz = sp.rotate(q[G_O], local)
+        return (v[X_O] - v[G_O] * oz, v[Z_O] + v[G_O] * ox)
 
     def palm_com(self, q):
         return self.palm_point(q, self.palm_com_local)
@@ -143,42 +143,44 @@ class TwoBody:
         return sp.mcI(self.palm.mass, self.palm_com(q), self.palm.inertia)
 
     def spatial_inertia_o(self, q):
-        return sp.mcI(self.obj.mass, (q[3], q[4]), self.obj.inertia)
+        return sp.mcI(self.obj.mass, (q[X_O], q[Z_O]), self.obj.inertia)
 
     def spatial_velocity_r(self, q, v):
-        return sp.spatial_velocity((q[0], q[1]), (v[0], v[1]), v[2])
+        return sp.spatial_velocity((q[X_R], q[Z_R]), (v[X_R], v[Z_R]), v[G_R])
 
     def spatial_velocity_o(self, q, v):
-        return sp.spatial_velocity((q[3], q[4]), (v[3], v[4]), v[5])
+        return sp.spatial_velocity((q[X_O], q[Z_O]), (v[X_O], v[Z_O]), v[G_O])
 
     def bias_r(self, q, v):
         """``p̂_r = v̂_r ×* Î_r v̂_r − f̂_g``."""
         vh = self.spatial_velocity_r(q, v)
-        g = sp.wrench_at(self.palm_com(q), (0.0 * q[0], -self.palm.mass * GRAVITY))
+        g = sp.wrench_at(self.palm_com(q), (0.0 * q[X_R], -self.palm.mass * GRAVITY))
         return sp.matvec(sp.crf(vh), sp.matvec(self.spatial_inertia_r(q), vh)) - g
 
     def bias_o(self, q, v):
         vh = self.spatial_velocity_o(q, v)
-        g = sp.wrench_at((q[3], q[4]), (0.0 * q[3], -self.obj.mass * GRAVITY))
+        g = sp.wrench_at((q[X_O], q[Z_O]), (0.0 * q[X_O], -self.obj.mass * GRAVITY))
         return sp.matvec(sp.crf(vh), sp.matvec(self.spatial_inertia_o(q), vh)) - g
 
     @staticmethod
     def spatial_force_r(q, f_r):
         """``f̂_r`` (moment about the palm frame) at O."""
-        return sp.shift_wrench(f_r[0], (q[0], q[1]), (f_r[1], f_r[2]))
+        return sp.shift_wrench(f_r[0], (q[X_R], q[Z_R]), (f_r[1], f_r[2]))
 
     @staticmethod
     def spatial_force_o(q, f_o):
         """``f̂_o`` (moment about the object centroid) at O."""
-        return sp.shift_wrench(f_o[0], (q[3], q[4]), (f_o[1], f_o[2]))
+        return sp.shift_wrench(f_o[0], (q[X_O], q[Z_O]), (f_o[1], f_o[2]))
 
     # ----------------------------------------------------------------- accelerations
     def _qdd_palm(self, q, v, a_hat):
-        ac = sp.classical_acceleration(a_hat, self.spatial_velocity_r(q, v), (q[0], q[1]), (v[0], v[1]))
+        ac = sp.classical_acceleration(a_hat, self.spatial_velocity_r(q, v), (q[X_R], q[Z_R]),
+                                       (v[X_R], v[Z_R]))
         return [ac[0], ac[1], a_hat[0]]
 
     def _qdd_object(self, q, v, a_hat):
-        ac = sp.classical_acceleration(a_hat, self.spatial_velocity_o(q, v), (q[3], q[4]), (v[3], v[4]))
+        ac = sp.classical_acceleration(a_hat, self.spatial_velocity_o(q, v), (q[X_O], q[Z_O]),
+                                       (v[X_O], v[Z_O]))
         return [ac[0], ac[1], a_hat[0]]
 
     def accelerations(self, case: str, q, v, f_r, f_o=None):
@@ -187,7 +189,7 @@ class TwoBody:
         F_r = self.spatial_force_r(q, f_r)
         if case in ("I", "F"):
             a_r = sp.solve3(I_r, F_r - self.bias_r(q, v))
-            zero = 0.0 * q[0]
+            zero = 0.0 * q[X_R]
             obj = [zero, zero, zero] if case == "I" else [zero, zero - GRAVITY, zero]
             return self._qdd_palm(q, v, a_r) + obj
         if case not in ("II", "III"):
@@ -221,7 +223,7 @@ class TwoBody:
     def joint_axis(self, q):
         """``ŝ``: the virtual revolute joint at ``C_r`` (rolling), a unit rotation about that point."""
         c = self.palm_point(q, self.palm_contact_local)
-        return sp._vec([1.0, c[1], -c[0]], like=(q[0],))
+        return sp._vec([1.0, c[1], -c[0]], like=(q[X_R],))
 
     def articulated_case_ii(self, q, v):
         """``(Î^A, p̂^A)`` of the palm carrying the object through the pin at ``C_r`` (Featherstone's
@@ -229,7 +231,7 @@ class TwoBody:
         I_o, p_o = self.spatial_inertia_o(q), self.bias_o(q, v)
         s = self.joint_axis(q)
         v_o = self.spatial_velocity_o(q, v)
-        dphi = v[5] - v[2]
+        dphi = v[G_O] - v[G_R]
         c = sp.matvec(sp.crm(v_o), s) * dphi  # velocity-product term of â_o = â_r + ŝ φ̈ + ċ
         U = sp.matvec(I_o, s)
         D = float(np.dot(s, U)) if not sp._is_ca(q) else ca.dot(s, U)
@@ -266,7 +268,8 @@ class TwoBody:
                 self.palm_com(q),
                 self.palm.mass,
             ),
-            ("object", self.spatial_inertia_o(q), self.spatial_velocity_o(q, v), (q[3], q[4]), self.obj.mass),
+            ("object", self.spatial_inertia_o(q), self.spatial_velocity_o(q, v), (q[X_O], q[Z_O]),
+             self.obj.mass),
         ):
             out[f"{name}_kinetic"] = 0.5 * float(vh @ inertia @ vh)
             out[f"{name}_potential"] = m * GRAVITY * float(com[1])
@@ -276,6 +279,6 @@ class TwoBody:
 def initial_state(body: TwoBody, task: TaskSpec) -> np.ndarray:
     """Palm at rest at ``task.palm_start``, object standing at rest on the table."""
     x0 = np.zeros(NX)
-    x0[:3] = task.palm_start
-    x0[3:6] = body.object_rest_q()
+    x0[PALM] = task.palm_start
+    x0[OBJECT] = body.object_rest_q()
     return x0

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from . import spatial as sp
-from .dynamics import NQ, TwoBody
+from .dynamics import G_O, NQ, X_O, Z_O, TwoBody
 
 
 def impulse(body: TwoBody, x):
@@ -27,7 +27,7 @@ def impulse(body: TwoBody, x):
     and a 0/1 flag, for the pre-impact state ``x``."""
     q, v = x[:NQ], x[NQ:]
     m, sig, mu = body.obj.mass, body.obj.inertia, body.obj.friction
-    ox, oz = sp.rotate(q[5], body.object_contact_local)
+    ox, oz = sp.rotate(q[G_O], body.object_contact_local)
     vr = body.palm_point_velocity(q, v, body.palm_contact_local)
     vo = body.object_point_velocity(q, v, body.object_contact_local)
     dvx, dvz = vr[0] - vo[0], vr[1] - vo[1]
@@ -38,8 +38,8 @@ def impulse(body: TwoBody, x):
     rho_x = (w22 * dvx - w12 * dvz) / det
     rho_z = (-w12 * dvx + w11 * dvz) / det
     # contact frame: n = inward normal of the struck face (object body +z), t = object body +x
-    nx_, nz_ = sp.rotate(q[5], (0.0, 1.0))
-    tx_, tz_ = sp.rotate(q[5], (1.0, 0.0))
+    nx_, nz_ = sp.rotate(q[G_O], (0.0, 1.0))
+    tx_, tz_ = sp.rotate(q[G_O], (1.0, 0.0))
     rn = rho_x * nx_ + rho_z * nz_
     rt = rho_x * tx_ + rho_z * tz_
     # sliding branch: ρ = ρ_n (n + s μ t) with s = sign of the sticking ρ_t; match the normal velocity
@@ -63,11 +63,11 @@ def impact_map(body: TwoBody, x):
     m, sig = body.obj.mass, body.obj.inertia
     dw = sp.cross2((ox, oz), (rx, rz)) / sig
     if sp._is_ca(x):
-        return ca.vertcat(x[: NQ + 3], x[NQ + 3] + rx / m, x[NQ + 4] + rz / m, x[NQ + 5] + dw)
+        return ca.vertcat(x[: NQ + X_O], x[NQ + X_O] + rx / m, x[NQ + Z_O] + rz / m, x[NQ + G_O] + dw)
     x = np.asarray(x, float).copy()
-    x[NQ + 3] += rx / m
-    x[NQ + 4] += rz / m
-    x[NQ + 5] += dw
+    x[NQ + X_O] += rx / m
+    x[NQ + Z_O] += rz / m
+    x[NQ + G_O] += dw
     return x
 
 

@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from .dynamics import GRAVITY, NQ, TwoBody
+from .dynamics import G_R, GRAVITY, NQ, X_R, Z_R, TwoBody
 
 STRIKE_FILE = Path(__file__).resolve().parent.parent / "configs" / "strike.yaml"
 """The measured strike maps, one per task (written by ``benchmarks/strike_model.py --write``)."""
@@ -85,7 +85,7 @@ class StrikeMap:
         semi-implicit Euler steps over :attr:`hold` end on Φ (``v_{n+1} = v_n − g h ẑ``,
         ``p_{n+1} = p_n + h v_{n+1}``, solved backwards)."""
         q, v = x[:NQ], x[NQ:]
-        y = self.predict(-v[0], v[1], q[2])
+        y = self.predict(-v[X_R], v[Z_R], q[G_R])
         rest = body.object_rest_q()
         h = self.hold / hold_knots
         n = hold_knots
@@ -94,7 +94,7 @@ class StrikeMap:
         px = rest[0] + y[0] - h * n * vx
         pz = rest[1] + y[1] - h * n * vz + GRAVITY * h * h * n * (n + 1) / 2
         pg = rest[2] + y[2] - h * n * w
-        return ca.vertcat(q[0], q[1], q[2], px, pz, pg, v[0], v[1], v[2], vx, vz, w)
+        return ca.vertcat(q[X_R], q[Z_R], q[G_R], px, pz, pg, v[X_R], v[Z_R], v[G_R], vx, vz, w)
 
     def shifted(self, offset) -> StrikeMap:
         """The map plus a constant ``offset`` (6 outputs): a measurement at one strike corrects it there."""
