@@ -21,8 +21,8 @@ import tempfile
 
 import gymnasium as gym
 
+from dyngrasp_eval.parallel import Backend
 from expert.demos import episode_differences, generate_demos, load_demos
-from expert.parallel import Backend
 from expert.policies import make_policy
 
 ROWS = (("local", 1), ("local", 2), ("ray", 1), ("ray", 2))

@@ -18,7 +18,7 @@ gains it leaves out start at the shipped policy's value where it has one).
 ``--backend ray`` runs the trials on Ray Tune with its Optuna searcher (``OptunaSearch``, the same seeded
 TPE sampler; ``--workers`` trials at once, so with more than one the proposals depend on which trial
 finished first); ``--workers K`` with the local backend runs each trial's episodes on K processes
-(:mod:`expert.parallel`). The held-out re-score runs on the same backend.
+(:mod:`dyngrasp_eval.parallel`). The held-out re-score runs on the same backend.
 Prints a table and one JSON line (``--out`` also writes the trials as JSON lines).
 
     python benchmarks/tune_expert.py --env dyngrasp/CatchLow-v0 --trials 270 --startup 150
@@ -36,8 +36,8 @@ import optuna
 from tqdm import tqdm
 
 from dyngrasp_env.tasks import get_task
+from dyngrasp_eval.parallel import Backend, ray_connect
 from expert.episode_tasks import PolicyEpisodes, evaluate_on
-from expert.parallel import Backend, ray_connect
 from expert.policy import DEFAULT_GAINS, TUNED_GAINS, ExpertPolicy
 from expert.rollout import evaluate
 

@@ -2,9 +2,10 @@
 
 The layer between the environments and the expert (``dyngrasp_env`` ← ``dyngrasp_eval`` ← ``expert`` ←
 ``training``): the policy protocol (:mod:`.policy`), seeded episodes and their summary with its Wilson
-interval (:mod:`.episodes`), the seed scheme (:mod:`.seeds`) and the Minari dataset writer and loader
-(:mod:`.datasets`). It imports no solver and no learning stack; Minari only where a dataset is written or
-read.
+interval (:mod:`.episodes`), the seed scheme (:mod:`.seeds`), the Minari dataset writer and loader
+(:mod:`.datasets`) and the parallel runner that spreads seeded episodes over local processes or Ray
+(:mod:`.parallel`, with the Ctrl-C handling of :mod:`.interrupts`). It imports no solver and no learning
+stack; Minari only where a dataset is written or read, Ray only on its backend.
 """
 
 from dyngrasp_eval.episodes import EpisodeResult, RolloutSummary, run_episode, summarize, wilson_interval

@@ -14,7 +14,7 @@ from pathlib import Path
 import yaml
 
 from dyngrasp_env.randomization import PRESETS, make_config
-from expert.parallel import BACKENDS, Backend
+from dyngrasp_eval.parallel import BACKENDS, Backend
 
 
 def integer(low: int, high: int | None = None) -> Callable[[str], int]:
@@ -119,7 +119,7 @@ def check_output_file(path: str | Path, flag: str, suffixes: tuple[str, ...] | N
 
 def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str = "workers") -> None:
     """``--backend local|ray``, ``--workers K`` and ``--ray-address ADDR``
-    (:class:`expert.parallel.Backend`)."""
+    (:class:`dyngrasp_eval.parallel.Backend`)."""
     p.add_argument("--backend", choices=BACKENDS, default="local",
                    help="local: worker processes on this machine; ray: Ray tasks (the ray extra)")
     p.add_argument("--workers", type=integer(1), default=None,
@@ -132,8 +132,8 @@ def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str = "worke
 
 
 def backend_from_args(a: argparse.Namespace) -> Backend:
-    """The :class:`~expert.parallel.Backend` of :func:`add_backend_arguments`' flags; a bad combination is a
-    ``ValueError`` naming the flag."""
+    """The :class:`~dyngrasp_eval.parallel.Backend` of :func:`add_backend_arguments`' flags; a bad combination
+    is a ``ValueError`` naming the flag."""
     try:
         return Backend(a.backend, a.workers, a.ray_address)
     except ValueError as e:

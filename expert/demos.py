@@ -1,12 +1,12 @@
 """Demonstration datasets: seeded episodes of a policy written as a Minari dataset (``dyngrasp demos``).
 
-Episodes run on the workers of an :mod:`expert.parallel` backend — local processes or Ray, each building
-its env and policy once — and come back to the driver in seed order, so the dataset is the same whatever
-the backend or the number of workers. The driver alone writes the dataset, once, with the evaluation
-layer's writer (:func:`dyngrasp_eval.datasets.write_dataset`: a temporary root moved into place when
-complete); before it runs, the temporary folders of killed writers under the same datasets root are
-removed (:func:`~dyngrasp_eval.datasets.remove_stale_tmp`, reported). Failed episodes are kept or, with
-``only_success``, dropped — and counted either way.
+Episodes run on the workers of a :mod:`dyngrasp_eval.parallel` backend — local processes or Ray, each
+building its env and policy once — and come back to the driver in seed order, so the dataset is the same
+whatever the backend or the number of workers. The driver alone writes the dataset, once, with the
+evaluation layer's writer (:func:`dyngrasp_eval.datasets.write_dataset`: a temporary root moved into
+place when complete); before it runs, the temporary folders of killed writers under the same datasets
+root are removed (:func:`~dyngrasp_eval.datasets.remove_stale_tmp`, reported). Failed episodes are kept
+or, with ``only_success``, dropped — and counted either way.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from dyngrasp_eval.datasets import (  # noqa: F401 - the dataset layer, re-expor
 )
 from dyngrasp_eval.datasets import load_dataset as load_demos  # noqa: F401 - dyngrasp demos' name
 from dyngrasp_eval.episodes import run_episode
+from dyngrasp_eval.parallel import Backend, run_seeds
 from dyngrasp_eval.seeds import REFERENCE_SEED_OFFSET, episode_seeds
 from expert.episode_tasks import PolicyEpisodes
-from expert.parallel import Backend, run_seeds
 from expert.policies import make_policy
 
 
@@ -110,7 +110,7 @@ def generate_demos(
 ) -> DemoReport:
     """Run ``episodes`` episodes (seeds ``seed … seed + episodes − 1``) and write them as a Minari dataset.
 
-    ``backend`` runs them (:class:`expert.parallel.Backend`; default: ``workers`` local processes); the
+    ``backend`` runs them (:class:`dyngrasp_eval.parallel.Backend`; default: ``workers`` local processes); the
     dataset is the same whatever it is."""
     from minari.data_collector import EpisodeBuffer  # the demos extra (h5py and its stack), only here
 

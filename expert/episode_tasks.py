@@ -1,4 +1,4 @@
-"""Seeded episodes of a named policy as a task of :mod:`expert.parallel`: what ``dyngrasp rollout`` and
+"""Seeded episodes of a named policy as a task of :mod:`dyngrasp_eval.parallel`: what ``dyngrasp rollout`` and
 ``dyngrasp demos`` hand their workers.
 
 A worker builds the env and the policy once (:meth:`PolicyEpisodes.setup`: the expert plans once per
@@ -16,8 +16,8 @@ import gymnasium as gym
 
 import dyngrasp_env  # noqa: F401 - registers the ids
 from dyngrasp_eval.episodes import EpisodeResult, RolloutSummary, record_episode, run_episode, summarize
+from dyngrasp_eval.parallel import Backend, RunStats, run_seeds
 from dyngrasp_eval.seeds import episode_seeds
-from expert.parallel import Backend, RunStats, run_seeds
 from expert.policies import make_policy
 
 
@@ -66,7 +66,7 @@ def evaluate_on(
     progress: bool = True,
 ) -> tuple[RolloutSummary, list[EpisodeResult], RunStats]:
     """:func:`expert.rollout.evaluate` on ``backend``'s workers: the same episodes (seeds ``seed`` ..
-    ``seed + episodes − 1``), the same summary; also the run's :class:`~expert.parallel.RunStats`."""
+    ``seed + episodes − 1``), the same summary; also the run's :class:`~dyngrasp_eval.parallel.RunStats`."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     out, stats = run_seeds(task, episode_seeds(seed, episodes), backend, progress=progress,

@@ -11,8 +11,8 @@ import numpy as np
 
 from dyngrasp_env.tasks import TaskSpec, get_task
 from dyngrasp_env.vocabulary import PlanStatus
+from dyngrasp_eval.interrupts import sigint_noted
 
-from .interrupts import sigint_noted
 from .model.dynamics import G_O, G_R, NQ, X_R, Z_R, TwoBody
 from .model.impact import impulse
 from .model.strike import StrikeMap

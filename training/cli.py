@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from dyngrasp_env.tasks import resolve_env_id
+from dyngrasp_eval.parallel import Backend
 from expert.cli_args import (
     RANDOMIZATION_HELP,
     add_backend_arguments,
@@ -29,7 +30,6 @@ from expert.cli_args import (
     randomization,
 )
 from expert.cli_output import print_json
-from expert.parallel import Backend
 from training import ALGOS
 from training.base_policy import BASE_POLICIES
 from training.runs import RUN_JSON, write_test_eval

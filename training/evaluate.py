@@ -1,10 +1,10 @@
 """Evaluation on held-out seeds: success rate with a Wilson 95 % interval, and catch quality from ``info``.
 
-Episodes are reset with the validation or test seeds of :mod:`training.envs` (never training seeds)
-and run with deterministic actions through SB3's ``evaluate_policy``, in this process or, with a
-``backend``, on the workers of :mod:`expert.parallel` (local processes or Ray: each loads the model once,
-:class:`HeldOutEpisodes`); an episode depends on its seed alone, so both give the same per-episode results.
-The base policy alone ("expert alone") is evaluated through the same residual wrapper with a zero
+Episodes are reset with the validation or test seeds of :mod:`training.envs` (never training seeds) and
+run with deterministic actions through SB3's ``evaluate_policy``, in this process or, with a ``backend``,
+on the workers of :mod:`dyngrasp_eval.parallel` (local processes or Ray: each loads the model once,
+:class:`HeldOutEpisodes`); an episode depends on its seed alone, so both give the same per-episode
+results. The base policy alone ("expert alone") is evaluated through the same residual wrapper with a zero
 residual, which is what a zero-initialised residual policy does at step 0.
 """
 
@@ -26,8 +26,8 @@ from tqdm.auto import tqdm
 from dyngrasp_env.tasks import resolve_env_id
 from dyngrasp_env.vocabulary import FAILURES
 from dyngrasp_eval.episodes import wilson_interval
+from dyngrasp_eval.parallel import Backend, run_seeds
 from dyngrasp_eval.seeds import seed_fn
-from expert.parallel import Backend, run_seeds
 from training.algos import algo_class
 from training.envs import (
     EpisodeSeedWrapper,
@@ -108,7 +108,8 @@ def run_episodes(agent: Any, venv: VecEnv, n_episodes: int, progress: bool = Fal
 
 @dataclass
 class HeldOutEpisodes:
-    """A task of :mod:`expert.parallel`: held-out episodes, by seed, of a trained run (``run_dir``, ``which``)
+    """A task of :mod:`dyngrasp_eval.parallel`: held-out episodes, by seed, of a trained run (``run_dir``,
+    ``which``)
     or of the base policy ``base`` alone; each worker loads the model and builds its eval env once."""
 
     env_id: str
@@ -145,7 +146,7 @@ class HeldOutEpisodes:
 def run_sharded(task: HeldOutEpisodes, n_episodes: int, backend: Backend, progress: bool = False
                 ) -> dict[str, Any]:
     """:func:`run_episodes` of ``task`` on ``backend``: the same held-out seeds and per-episode results, and
-    the run's :class:`~expert.parallel.RunStats` under ``parallel``."""
+    the run's :class:`~dyngrasp_eval.parallel.RunStats` under ``parallel``."""
     fn = seed_fn(task.seed_set)
     episodes, stats = run_seeds(task, [fn(k) for k in range(n_episodes)], backend, progress=progress,
                                 desc=f"eval {task.env_id}")

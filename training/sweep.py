@@ -50,7 +50,7 @@ from typing import Any
 import yaml
 
 from dyngrasp_env.tasks import resolve_env_id
-from expert.parallel import Backend, ray_connect
+from dyngrasp_eval.parallel import Backend, ray_connect
 from training import ALGOS
 from training.algos import load_config
 from training.base_policy import BASE_POLICIES

@@ -1,4 +1,4 @@
-# How expert.parallel cuts a run's seeds into shards and retries the shards of a worker that died.
+# How dyngrasp_eval.parallel cuts a run's seeds into shards and retries the shards of a worker that died.
 # A shard is a block of consecutive seeds that one worker runs and returns at once: smaller shards move
 # the progress bar more often and lose less work when a worker dies; larger ones cost less pickling and
 # scheduling per episode (an expert episode is ~13 ms of work: benchmarks/results/demo_throughput.txt).
