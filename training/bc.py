@@ -25,6 +25,7 @@ from dyngrasp_eval.datasets import load_dataset, write_dataset
 from training.algos import actor_parameters
 from training.base_policy import BasePolicy, make_base_policy
 from training.envs import train_seed
+from training.runs import RunSpec
 
 DAGGER_SEED_OFFSET = 50_000
 """DAgger rollouts use training seeds of env slot 9 from this episode on (training.envs scheme)."""
@@ -271,31 +272,32 @@ def dagger(
 def warm_start(
     model: BaseAlgorithm,
     venv: VecEnv,
-    meta: dict[str, Any],
+    spec: RunSpec,
     *,
     epochs: int = 50,
     dagger_episodes: int = 10,
     verbose: int = 0,
 ) -> dict[str, Any]:
-    """BC from ``meta['bc_dataset']`` and/or DAgger, before RL (used by :func:`training.train.train`)."""
-    if meta["residual"] is not None:
+    """BC from ``spec.bc_dataset`` and/or DAgger, before RL (used by :func:`training.train.train`); returns
+    what it did, for ``run.json``'s ``bc``."""
+    if spec.residual is not None:
         raise ValueError(
             "BC/DAgger warm starts are for the from-scratch policy: a residual policy is "
             "zero-initialised, i.e. it already is the base policy"
         )
-    env = gym.make(meta["env_id"])
+    env = gym.make(spec.env_id)
     data = None
     out: dict[str, Any] = {}
-    if meta["bc_dataset"]:
-        data = load_demos(meta["bc_dataset"], env, meta["env_id"])
+    if spec.bc_dataset:
+        data = load_demos(spec.bc_dataset, env, spec.env_id)
         if isinstance(venv, VecNormalize) and venv.norm_obs:
             venv.obs_rms.update(data["observations"])  # fit the normaliser to the demos first
         before = imitation_loss(model, data["observations"], data["actions"], venv)
         losses = bc_train(
-            model, data["observations"], data["actions"], venv, epochs=epochs, seed=meta["seed"]
+            model, data["observations"], data["actions"], venv, epochs=epochs, seed=spec.seed
         )
         out.update(
-            dataset=meta["bc_dataset"],
+            dataset=spec.bc_dataset,
             samples=len(data["actions"]),
             episodes=data["episodes"],
             loss_before=before,
@@ -304,21 +306,21 @@ def warm_start(
         )
         if verbose:
             print(
-                f"BC on {meta['bc_dataset']}: {len(data['actions'])} samples, "
+                f"BC on {spec.bc_dataset}: {len(data['actions'])} samples, "
                 f"loss {before:.4f} → {losses[-1]:.4f}"
             )
-    if meta["dagger_iterations"]:
+    if spec.dagger_iterations:
         out["dagger"] = dagger(
             model,
-            meta["env_id"],
-            meta["base"],
+            spec.env_id,
+            spec.base,
             venv,
-            iterations=meta["dagger_iterations"],
+            iterations=spec.dagger_iterations,
             episodes=dagger_episodes,
-            randomization=meta["randomization"],
+            randomization=spec.randomization,
             data=data,
             verbose=verbose,
-            base_kwargs=meta.get("base_kwargs"),
+            base_kwargs=spec.base_kwargs,
         )
     env.close()
     return out

@@ -14,8 +14,10 @@
 
 from __future__ import annotations
 
+import enum
 import json
 import re
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +25,106 @@ RUN_JSON = "run.json"
 CKPT_DIR = "checkpoints"
 PREFIX = "rl_model"
 _CKPT_RE = re.compile(rf"^{PREFIX}_(\d+)_steps\.zip$")
+
+
+class RunStatus(str, enum.Enum):
+    """Where a training run stands (``run.json``'s ``status``); equal to and printed as its value."""
+
+    CREATED = "created"
+    RUNNING = "running"
+    DONE = "done"
+    """It reached its ``steps``."""
+    STOPPED = "stopped"
+    """Learning returned before ``steps`` (a callback stopped it)."""
+    INTERRUPTED = "interrupted"
+    """Ctrl-C: resumable from its last complete checkpoint."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass
+class ResidualSpec:
+    """The residual action of a residual run (the config's ``residual`` section;
+    :class:`training.residual.ResidualActionWrapper`)."""
+
+    scale: float = 0.3
+    include_base_action: bool = True
+    action_penalty: float = 0.0
+    phases: list[int] | None = None
+    """The env phases (:class:`~dyngrasp_env.vocabulary.Phase` values) the residual acts in; ``None``: all."""
+
+
+_RUN_KEYS = ("env_id", "algo", "seed", "steps", "randomization", "residual", "base", "base_kwargs",
+             "env_kwargs", "bc_dataset", "dagger_iterations", "label", "config", "status", "timesteps", "bc",
+             "throughput", "evaluations")
+
+
+@dataclass
+class RunSpec:
+    """What a training run is and where it stands: ``run.json``, read and written with the run folder.
+
+    Written when the run is created (:func:`training.train.train`), updated as it runs; ``bc`` (the warm
+    start's losses), ``throughput`` and ``evaluations`` once they exist. Keys it does not know (a newer
+    version's) are kept in ``extra`` and written back."""
+
+    env_id: str
+    algo: str
+    seed: int
+    steps: int
+    randomization: Any
+    residual: ResidualSpec | None
+    base: str
+    label: str
+    config: dict[str, Any]
+    """The algorithm's config (``training/configs/<algo>.yaml`` with the run's overrides)."""
+    base_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    bc_dataset: str | None = None
+    dagger_iterations: int = 0
+    status: RunStatus = RunStatus.CREATED
+    timesteps: int = 0
+    bc: dict[str, Any] | None = None
+    throughput: dict[str, Any] | None = None
+    evaluations: int | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_envs(self) -> int:
+        """Training envs stepped together (the config's ``n_envs``, default 1)."""
+        return int(self.config.get("n_envs", 1))
+
+    def residual_dict(self) -> dict[str, Any] | None:
+        """The residual settings as :func:`training.envs.make_vec_env` takes them (``None``: from scratch)."""
+        return None if self.residual is None else asdict(self.residual)
+
+    def to_json(self) -> dict[str, Any]:
+        """``run.json``'s content, its keys in their order (``bc``, ``throughput``, ``evaluations`` once
+        set)."""
+        d: dict[str, Any] = {}
+        for k in _RUN_KEYS:
+            v = self.residual_dict() if k == "residual" else getattr(self, k)
+            if v is None and k in ("bc", "throughput", "evaluations"):
+                continue
+            d[k] = v.value if isinstance(v, RunStatus) else v
+        return {**d, **self.extra}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> RunSpec:
+        kw = {k: d[k] for k in _RUN_KEYS if k in d}
+        if kw.get("residual") is not None:
+            kw["residual"] = ResidualSpec(**kw["residual"])
+        kw["status"] = RunStatus(kw.get("status", RunStatus.CREATED))
+        return cls(**kw, extra={k: v for k, v in d.items() if k not in _RUN_KEYS})
+
+    @classmethod
+    def read(cls, run_dir: str | Path) -> RunSpec:
+        """The spec of the run in ``run_dir`` (:func:`read_run`'s errors)."""
+        return cls.from_json(read_run(run_dir))
+
+    def write(self, run_dir: str | Path) -> None:
+        """Write ``run.json`` into ``run_dir`` (atomically)."""
+        write_json(Path(run_dir) / RUN_JSON, self.to_json())
 
 
 def read_run(run_dir: str | Path) -> dict[str, Any]:

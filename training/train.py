@@ -16,6 +16,7 @@ import os
 import pickle
 import random
 import time
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -36,11 +37,12 @@ from training.runs import (
     CKPT_DIR,
     PREFIX,
     RUN_JSON,
+    ResidualSpec,
+    RunSpec,
+    RunStatus,
     checkpoint_files,
     checkpoints,
     model_files,
-    read_run,
-    write_json,
 )
 
 
@@ -184,18 +186,230 @@ class StderrProgressBar(BaseCallback):
             self.bar = None
 
 
-def _make_train_env(meta: dict[str, Any], episodes: list[int] | None = None) -> VecEnv:
-    cfg = meta["config"]
+def _make_train_env(spec: RunSpec, episodes: list[int] | None = None) -> VecEnv:
+    """The run's training envs on its training seeds (``episodes``: the seed counters to resume at)."""
     return make_vec_env(
-        meta["env_id"],
-        train_seed_fns(meta["seed"], int(cfg.get("n_envs", 1))),
+        spec.env_id,
+        train_seed_fns(spec.seed, spec.n_envs),
         episodes=episodes,
-        randomization=meta["randomization"],
-        residual=meta["residual"],
-        base=meta["base"],
-        base_kwargs=meta.get("base_kwargs"),
-        env_kwargs=meta.get("env_kwargs"),
+        randomization=spec.randomization,
+        residual=spec.residual_dict(),
+        base=spec.base,
+        base_kwargs=spec.base_kwargs,
+        env_kwargs=spec.env_kwargs,
     )
+
+
+def new_run(
+    env_id: str | None,
+    out: Path,
+    *,
+    algo: str,
+    residual: bool,
+    steps: int | None,
+    seed: int,
+    base: str,
+    randomization: Any,
+    config: str | Path | None,
+    overrides: dict[str, Any] | None,
+    bc_dataset: str | None,
+    dagger_iterations: int,
+    base_kwargs: dict[str, Any] | None,
+    env_kwargs: dict[str, Any] | None,
+    label: str | None,
+) -> RunSpec:
+    """The spec of a new run in ``out``, checked before anything is built (a bad ``--set`` is named)."""
+    if env_id is None:
+        raise ValueError("--env is required for a new run")
+    if not 0 <= int(seed) < 1000:
+        raise ValueError(f"seed must be in 0..999 (the training seed scheme, training.envs), got {seed}")
+    if (out / RUN_JSON).exists():
+        raise FileExistsError(
+            f"{out} already holds a run; pass --resume to continue it or choose another --out"
+        )
+    cfg = load_config(algo, env_id, config, overrides)
+    check_hyperparameters(algo, cfg, residual)  # before any env is built: a bad --set is named
+    check_env_kwargs(env_id, env_kwargs, randomization)
+    res_cfg = cfg.get("residual", {})
+    steps = int(cfg.get("n_timesteps", 50_000)) if steps is None else int(steps)
+    spec = RunSpec(
+        env_id=env_id,
+        algo=algo,
+        seed=int(seed),
+        steps=steps,
+        randomization=randomization,
+        residual=ResidualSpec(**{f.name: res_cfg[f.name] for f in fields(ResidualSpec) if f.name in res_cfg})
+        if residual
+        else None,
+        base=base,
+        base_kwargs=base_kwargs or {},
+        env_kwargs=env_kwargs or {},
+        bc_dataset=bc_dataset,
+        dagger_iterations=dagger_iterations,
+        label=label
+        or default_label(algo, residual, bc_dataset is not None, steps, dagger=dagger_iterations > 0),
+        config=cfg,
+    )
+    if not 1 <= spec.n_envs <= 10:
+        raise ValueError("n_envs must be in 1..10 (training seed scheme, training.envs)")
+    return spec
+
+
+def resumed_run(out: Path, env_id: str | None, steps: int | None) -> RunSpec:
+    """The spec of the run in ``out`` to continue (to ``steps`` env steps, when given)."""
+    spec = RunSpec.read(out)
+    if env_id is not None and env_id != spec.env_id:
+        raise ValueError(f"{out} is a run on {spec.env_id}, cannot resume it on {env_id}")
+    if steps is not None:
+        spec.steps = int(steps)
+    return spec
+
+
+@dataclass
+class _Learner:
+    """The model and its envs, and what a resumed run carries over (validation history, throughput)."""
+
+    model: BaseAlgorithm
+    venv: VecEnv
+    history: list[dict[str, Any]] = field(default_factory=list)
+    throughput_steps: int = 0
+    throughput_seconds: float = 0.0
+
+
+def build_learner(out: Path, spec: RunSpec, *, bc_epochs: int, dagger_episodes: int,
+                  verbose: int) -> _Learner:
+    """A new run's envs and model (warm-started by BC/DAgger when asked); writes ``run.json`` only once
+    they were built, so a bad ``--env`` or ``--set`` leaves nothing that would block the next try."""
+    cfg = spec.config
+    venv = _make_train_env(spec)
+    if cfg.get("normalize"):
+        norm = dict(cfg["normalize"]) if isinstance(cfg["normalize"], dict) else {}
+        venv = VecNormalize(venv, gamma=float(cfg.get("gamma", 0.99)), **norm)
+    model = build_model(spec.algo, venv, cfg, residual=spec.residual is not None, seed=spec.seed, verbose=0)
+    if spec.bc_dataset or spec.dagger_iterations:
+        spec.bc = warm_start(model, venv, spec, epochs=bc_epochs, dagger_episodes=dagger_episodes,
+                             verbose=verbose)
+    out.mkdir(parents=True, exist_ok=True)
+    spec.write(out)
+    return _Learner(model, venv)
+
+
+def restore_learner(out: Path, spec: RunSpec, *, verbose: int) -> _Learner:
+    """The latest complete checkpoint of the run in ``out``: model, optimiser, replay buffer, VecNormalize,
+    seed counters, RNG states, the validation history and throughput up to it."""
+    files = model_files(out, "latest")
+    with open(files["state"], "rb") as f:
+        state = pickle.load(f)
+    venv = _make_train_env(spec, episodes=state["episode_counters"])
+    if spec.config.get("normalize"):
+        venv = VecNormalize.load(str(files["vecnormalize"]), venv)
+    model = algo_class(spec.algo).load(str(files["model"]), env=venv, device="cpu")
+    if files["replay_buffer"].is_file() and hasattr(model, "replay_buffer"):
+        model.load_replay_buffer(str(files["replay_buffer"]))
+    set_rng_state(model, state["rng"])
+    history = []
+    eval_path = out / "evaluations.json"
+    if eval_path.is_file():
+        history = json.loads(eval_path.read_text())[: state["n_evaluations"]]
+    if verbose:
+        print(f"resuming {out} at {model.num_timesteps} env steps, target {spec.steps}")
+    return _Learner(model, venv, history, state["throughput_steps"], state["throughput_seconds"])
+
+
+@dataclass
+class _Callbacks:
+    """What runs beside learning: validation, throughput, checkpoints (and burn-in, a progress bar)."""
+
+    eval_env: VecEnv
+    eval: HeldOutEvalCallback
+    throughput: ThroughputCallback
+    checkpoint: RunCheckpointCallback
+    bar: StderrProgressBar | None
+    all: CallbackList
+
+
+def run_callbacks(out: Path, spec: RunSpec, learner: _Learner, *, progress_bar: bool,
+                  extra: list[BaseCallback] | None, verbose: int) -> _Callbacks:
+    """The run's callbacks: validation on the validation seeds (the learning curve, the best model), its
+    throughput, checkpoints on a ``num_timesteps`` schedule, the critic burn-in of a residual run."""
+    cfg = spec.config
+    eval_cfg = cfg.get("eval", {})
+    eval_env = make_eval_env(
+        spec.env_id,
+        residual=spec.residual_dict(),
+        base=spec.base,
+        randomization=spec.randomization,
+        seed_set="validation",
+        base_kwargs=spec.base_kwargs,
+        env_kwargs=spec.env_kwargs,
+    )
+    if cfg.get("normalize"):
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
+    eval_cb = HeldOutEvalCallback(
+        eval_env,
+        eval_cfg.get("episodes", 20),
+        eval_cfg.get("freq", 5000),
+        out / "evaluations.json",
+        best_dir=out / "best",
+        history=learner.history,
+        verbose=verbose,
+    )
+    thr_cb = ThroughputCallback(eval_cb, learner.throughput_steps, learner.throughput_seconds)
+    ckpt_cb = RunCheckpointCallback(
+        int(cfg.get("checkpoint", {}).get("freq", 10_000)), out / CKPT_DIR, thr_cb, eval_cb
+    )
+    callbacks: list[BaseCallback] = [thr_cb, eval_cb, ckpt_cb]
+    burn_in = int(cfg.get("residual", {}).get("burn_in_steps", 0)) if spec.residual else 0
+    if burn_in > 0:
+        callbacks.insert(0, CriticBurnIn(burn_in, verbose=verbose))
+    bar = StderrProgressBar() if progress_bar else None
+    if bar is not None:
+        callbacks.append(bar)
+    callbacks += list(extra or [])
+    return _Callbacks(eval_env, eval_cb, thr_cb, ckpt_cb, bar, CallbackList(callbacks))
+
+
+def learn(out: Path, spec: RunSpec, learner: _Learner, cbs: _Callbacks, *, resume: bool) -> None:
+    """Learn to ``spec.steps`` env steps; whatever happens (done, stopped, Ctrl-C), checkpoint, save the
+    model and normaliser and write the run's status, timesteps and throughput to ``run.json``."""
+    model = learner.model
+    spec.status = RunStatus.RUNNING
+    spec.write(out)
+    remaining = spec.steps - model.num_timesteps
+    try:
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=cbs.all,
+                progress_bar=False,  # StderrProgressBar instead: SB3's draws on stdout
+                reset_num_timesteps=not resume,
+                tb_log_name=spec.label,
+            )
+        else:
+            cbs.all.init_callback(model)
+            cbs.all.on_training_start(locals(), globals())
+            cbs.all.on_training_end()
+        spec.status = RunStatus.DONE if model.num_timesteps >= spec.steps else RunStatus.STOPPED
+    except KeyboardInterrupt:
+        spec.status = RunStatus.INTERRUPTED
+        raise
+    finally:
+        if cbs.bar is not None:
+            cbs.bar.close()  # interrupted: before anything else is printed
+        if cbs.checkpoint.model is None:
+            cbs.checkpoint.init_callback(model)
+        if not checkpoint_files(out, model.num_timesteps)["state"].is_file():
+            cbs.checkpoint.save()
+        model.save(out / "model.zip")
+        if model.get_vec_normalize_env() is not None:
+            model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))
+        n, s = cbs.throughput.totals()
+        spec.timesteps = int(model.num_timesteps)
+        spec.throughput = {"env_steps": n, "train_seconds": s, "steps_per_s": n / s if s > 0 else None}
+        spec.evaluations = len(cbs.eval.history)
+        spec.write(out)
+        learner.venv.close()
+        cbs.eval_env.close()
 
 
 def train(
@@ -222,183 +436,39 @@ def train(
     verbose: int = 1,
     extra_callbacks: list[BaseCallback] | None = None,
 ) -> dict[str, Any]:
-    """Train (or with ``resume`` continue) a run in ``out``; returns its ``run.json`` content."""
+    """Train (or with ``resume`` continue) a run in ``out``; returns its ``run.json`` content.
+
+    The steps: the run's :class:`~training.runs.RunSpec` (:func:`new_run` or :func:`resumed_run`), its model
+    and envs (:func:`build_learner` or :func:`restore_learner`), the callbacks (:func:`run_callbacks`) and
+    learning (:func:`learn`)."""
     out = Path(out)
     torch.set_num_threads(1)
     env_id = None if env_id is None else resolve_env_id(env_id)  # task names too (catch-low)
     if steps is not None and int(steps) < 0:
         raise ValueError(f"steps must be >= 0, got {steps}")
     if resume:
-        meta = read_run(out)
-        if env_id is not None and env_id != meta["env_id"]:
-            raise ValueError(f"{out} is a run on {meta['env_id']}, cannot resume it on {env_id}")
-        if steps is not None:
-            meta["steps"] = int(steps)
+        spec = resumed_run(out, env_id, steps)
+        learner = restore_learner(out, spec, verbose=verbose)
     else:
-        if env_id is None:
-            raise ValueError("--env is required for a new run")
-        if not 0 <= int(seed) < 1000:
-            raise ValueError(f"seed must be in 0..999 (the training seed scheme, training.envs), got {seed}")
-        if (out / RUN_JSON).exists():
-            raise FileExistsError(
-                f"{out} already holds a run; pass --resume to continue it or choose another --out"
-            )
-        cfg = load_config(algo, env_id, config, overrides)
-        check_hyperparameters(algo, cfg, residual)  # before any env is built: a bad --set is named
-        check_env_kwargs(env_id, env_kwargs, randomization)
-        res_cfg = cfg.get("residual", {})
-        steps = int(cfg.get("n_timesteps", 50_000)) if steps is None else int(steps)
-        meta = {
-            "env_id": env_id,
-            "algo": algo,
-            "seed": int(seed),
-            "steps": steps,
-            "randomization": randomization,
-            "residual": (
-                {
-                    "scale": res_cfg.get("scale", 0.3),
-                    "include_base_action": res_cfg.get("include_base_action", True),
-                    "action_penalty": res_cfg.get("action_penalty", 0.0),
-                    "phases": res_cfg.get("phases"),
-                }
-                if residual
-                else None
-            ),
-            "base": base,
-            "base_kwargs": base_kwargs or {},
-            "env_kwargs": env_kwargs or {},
-            "bc_dataset": bc_dataset,
-            "dagger_iterations": dagger_iterations,
-            "label": label
-            or default_label(algo, residual, bc_dataset is not None, steps, dagger=dagger_iterations > 0),
-            "config": cfg,
-            "status": "created",
-            "timesteps": 0,
-        }
-        if not 1 <= int(cfg.get("n_envs", 1)) <= 10:
-            raise ValueError("n_envs must be in 1..10 (training seed scheme, training.envs)")
-    cfg = meta["config"]
-    cls = algo_class(meta["algo"])
-    tb = _tensorboard_available()
-    history: list[dict[str, Any]] = []
-    thr_steps, thr_seconds = 0, 0.0
-
-    if resume:
-        files = model_files(out, "latest")
-        with open(files["state"], "rb") as f:
-            state = pickle.load(f)
-        venv = _make_train_env(meta, episodes=state["episode_counters"])
-        if cfg.get("normalize"):
-            venv = VecNormalize.load(str(files["vecnormalize"]), venv)
-        model = cls.load(str(files["model"]), env=venv, device="cpu")
-        if files["replay_buffer"].is_file() and hasattr(model, "replay_buffer"):
-            model.load_replay_buffer(str(files["replay_buffer"]))
-        set_rng_state(model, state["rng"])
-        eval_path = out / "evaluations.json"
-        if eval_path.is_file():
-            history = json.loads(eval_path.read_text())[: state["n_evaluations"]]
-        thr_steps, thr_seconds = state["throughput_steps"], state["throughput_seconds"]
-        if verbose:
-            print(f"resuming {out} at {model.num_timesteps} env steps, target {meta['steps']}")
-    else:
-        venv = _make_train_env(meta)
-        if cfg.get("normalize"):
-            norm = dict(cfg["normalize"]) if isinstance(cfg["normalize"], dict) else {}
-            venv = VecNormalize(venv, gamma=float(cfg.get("gamma", 0.99)), **norm)
-        model = build_model(
-            meta["algo"], venv, cfg, residual=meta["residual"] is not None, seed=meta["seed"], verbose=0
-        )
-        if meta["bc_dataset"] or meta["dagger_iterations"]:
-            meta["bc"] = warm_start(
-                model, venv, meta, epochs=bc_epochs, dagger_episodes=dagger_episodes, verbose=verbose
-            )
-        # the run directory only once env, config and model were built: a bad --env or --set leaves
-        # nothing behind that would block the next try with the same --out
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / RUN_JSON, meta)
-    log_dir = out / "logs" / f"from_{model.num_timesteps}"
-    model.set_logger(configure(str(log_dir), ["csv", "tensorboard"] if tb else ["csv"]))
-
-    eval_cfg = cfg.get("eval", {})
-    eval_env = make_eval_env(
-        meta["env_id"],
-        residual=meta["residual"],
-        base=meta["base"],
-        randomization=meta["randomization"],
-        seed_set="validation",
-        base_kwargs=meta.get("base_kwargs"),
-        env_kwargs=meta.get("env_kwargs"),
-    )
-    if cfg.get("normalize"):
-        eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
-    eval_cb = HeldOutEvalCallback(
-        eval_env,
-        eval_cfg.get("episodes", 20),
-        eval_cfg.get("freq", 5000),
-        out / "evaluations.json",
-        best_dir=out / "best",
-        history=history,
-        verbose=verbose,
-    )
-    thr_cb = ThroughputCallback(eval_cb, thr_steps, thr_seconds)
-    ckpt_cb = RunCheckpointCallback(
-        int(cfg.get("checkpoint", {}).get("freq", 10_000)), out / CKPT_DIR, thr_cb, eval_cb
-    )
-    callbacks: list[BaseCallback] = [thr_cb, eval_cb, ckpt_cb]
-    burn_in = int(cfg.get("residual", {}).get("burn_in_steps", 0)) if meta["residual"] else 0
-    if burn_in > 0:
-        callbacks.insert(0, CriticBurnIn(burn_in, verbose=verbose))
-    bar = StderrProgressBar() if progress_bar else None
-    if bar is not None:
-        callbacks.append(bar)
-    callbacks += list(extra_callbacks or [])
-    cb = CallbackList(callbacks)
-
-    meta["status"] = "running"
-    write_json(out / RUN_JSON, meta)
-    remaining = meta["steps"] - model.num_timesteps
-    try:
-        if remaining > 0:
-            model.learn(
-                total_timesteps=remaining,
-                callback=cb,
-                progress_bar=False,  # StderrProgressBar instead: SB3's draws on stdout
-                reset_num_timesteps=not resume,
-                tb_log_name=meta["label"],
-            )
-        else:
-            cb.init_callback(model)
-            cb.on_training_start(locals(), globals())
-            cb.on_training_end()
-        meta["status"] = "done" if model.num_timesteps >= meta["steps"] else "stopped"
-    except KeyboardInterrupt:
-        meta["status"] = "interrupted"
-        raise
-    finally:
-        if bar is not None:
-            bar.close()  # interrupted: before anything else is printed
-        if ckpt_cb.model is None:
-            ckpt_cb.init_callback(model)
-        if not checkpoint_files(out, model.num_timesteps)["state"].is_file():
-            ckpt_cb.save()
-        model.save(out / "model.zip")
-        if model.get_vec_normalize_env() is not None:
-            model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))
-        n, s = thr_cb.totals()
-        meta["timesteps"] = int(model.num_timesteps)
-        meta["throughput"] = {"env_steps": n, "train_seconds": s, "steps_per_s": n / s if s > 0 else None}
-        meta["evaluations"] = len(eval_cb.history)
-        write_json(out / RUN_JSON, meta)
-        venv.close()
-        eval_env.close()
+        spec = new_run(env_id, out, algo=algo, residual=residual, steps=steps, seed=seed, base=base,
+                       randomization=randomization, config=config, overrides=overrides,
+                       bc_dataset=bc_dataset, dagger_iterations=dagger_iterations, base_kwargs=base_kwargs,
+                       env_kwargs=env_kwargs, label=label)
+        learner = build_learner(out, spec, bc_epochs=bc_epochs, dagger_episodes=dagger_episodes,
+                                verbose=verbose)
+    log_dir = out / "logs" / f"from_{learner.model.num_timesteps}"
+    formats = ["csv", "tensorboard"] if _tensorboard_available() else ["csv"]
+    learner.model.set_logger(configure(str(log_dir), formats))
+    cbs = run_callbacks(out, spec, learner, progress_bar=progress_bar, extra=extra_callbacks, verbose=verbose)
+    learn(out, spec, learner, cbs, resume=resume)
     if verbose:
-        thr = meta["throughput"]["steps_per_s"]
+        thr = spec.throughput["steps_per_s"]
         print(
-            f"{meta['label']} on {meta['env_id']}: {model.num_timesteps} env steps"
+            f"{spec.label} on {spec.env_id}: {learner.model.num_timesteps} env steps"
             + (f", {thr:.1f} steps/s" if thr else "")
             + f" → {out}"
         )
-    return meta
+    return spec.to_json()
 
 
 def checkpoint_steps(out: str | Path) -> list[int]:
