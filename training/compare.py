@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from dyngrasp_eval.episodes import wilson_interval
-from training.runs import RUN_JSON, test_eval_files, write_json
+from training.runs import RUN_JSON, RunSpec, test_eval_files, write_json
 
 METHOD_ORDER = ("alone", "residual", "from scratch", "BC from demos", "BC +", "DAgger")
 
@@ -58,18 +58,18 @@ def load_entry(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     test, note = choose_test(path)
     if (path / RUN_JSON).is_file():
-        meta = json.loads((path / RUN_JSON).read_text())
+        spec = RunSpec.read(path)
         ev = path / "evaluations.json"
         curve = json.loads(ev.read_text()) if ev.is_file() else []
         return {
             "dir": str(path),
-            "label": meta["label"],
-            "env_id": meta["env_id"],
-            "seed": meta["seed"],
-            "timesteps": meta.get("timesteps", 0),
+            "label": spec.label,
+            "env_id": spec.env_id,
+            "seed": spec.seed,
+            "timesteps": spec.timesteps,
             "test": test,
             "curve": curve,
-            "steps_per_s": (meta.get("throughput") or {}).get("steps_per_s"),
+            "steps_per_s": (spec.throughput or {}).get("steps_per_s"),
             "note": note,
         }
     if test is None:

@@ -35,7 +35,7 @@ from training.envs import (
     inner_envs,
     make_vec_env,
 )
-from training.runs import check_env_id, model_files, read_run, write_json, write_test_eval
+from training.runs import RunSpec, check_env_id, model_files, write_json, write_test_eval
 
 
 class ZeroResidualAgent:
@@ -252,21 +252,22 @@ def load_trained(
     which: str | int = "final",
     randomization: Any = None,
     seed_set: str = "test",
-) -> tuple[BaseAlgorithm, VecEnv, dict]:
-    """Load a run's model with an eval env over held-out seeds (its VecNormalize statistics frozen)."""
-    meta = read_run(run_dir)
-    check_env_id(meta, None if env_id is None else resolve_env_id(env_id), run_dir)
+) -> tuple[BaseAlgorithm, VecEnv, RunSpec]:
+    """Load a run's model with an eval env over held-out seeds (its VecNormalize statistics frozen), and the
+    run's spec."""
+    spec = RunSpec.read(run_dir)
+    check_env_id(spec, None if env_id is None else resolve_env_id(env_id), run_dir)
     files = model_files(run_dir, which)
     venv = make_eval_env(
-        meta["env_id"],
-        residual=meta["residual"],
-        base=meta["base"],
-        randomization=meta["randomization"] if randomization is None else randomization,
+        spec.env_id,
+        residual=spec.residual_dict(),
+        base=spec.base,
+        randomization=spec.randomization if randomization is None else randomization,
         seed_set=seed_set,
-        base_kwargs=meta.get("base_kwargs"),
-        env_kwargs=meta.get("env_kwargs"),
+        base_kwargs=spec.base_kwargs,
+        env_kwargs=spec.env_kwargs,
     )
-    if meta["config"].get("normalize"):
+    if spec.config.get("normalize"):
         if not files["vecnormalize"].is_file():
             raise FileNotFoundError(
                 f"{files['vecnormalize']} is missing: the model of {run_dir} was trained "
@@ -274,8 +275,8 @@ def load_trained(
             )
         venv = VecNormalize.load(str(files["vecnormalize"]), venv)
         venv.training, venv.norm_reward = False, False
-    model = algo_class(meta["algo"]).load(str(files["model"]), env=venv, device="cpu")
-    return model, venv, meta
+    model = algo_class(spec.algo).load(str(files["model"]), env=venv, device="cpu")
+    return model, venv, spec
 
 
 def evaluate_run(
@@ -294,30 +295,30 @@ def evaluate_run(
     ``backend``: on its workers (the same per-episode results); ``progress``: a progress bar on stderr."""
     _check_episodes(n_episodes)
     if backend is not None:
-        meta = read_run(run_dir)
-        check_env_id(meta, None if env_id is None else resolve_env_id(env_id), run_dir)
+        spec = RunSpec.read(run_dir)
+        check_env_id(spec, None if env_id is None else resolve_env_id(env_id), run_dir)
         seed_fn(seed_set)
         model_zip = model_files(run_dir, which)["model"]
         timesteps = int(load_from_zip_file(str(model_zip), load_data=True)[0]["num_timesteps"])
-        task = HeldOutEpisodes(meta["env_id"], run_dir=str(run_dir), which=which, randomization=randomization,
+        task = HeldOutEpisodes(spec.env_id, run_dir=str(run_dir), which=which, randomization=randomization,
                                seed_set=seed_set)
         res = run_sharded(task, n_episodes, backend, progress=progress)
     else:
-        model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
-        res = run_episodes(model, venv, n_episodes, progress, f"eval {meta['env_id']}")
+        model, venv, spec = load_trained(run_dir, env_id, which, randomization, seed_set)
+        res = run_episodes(model, venv, n_episodes, progress, f"eval {spec.env_id}")
         timesteps = int(model.num_timesteps)
         venv.close()
     out = {
-        "env_id": meta["env_id"],
-        "label": meta.get("label"),
-        "algo": meta["algo"],
-        "seed": meta["seed"],
-        "residual": meta["residual"] is not None,
-        "base": meta["base"],
+        "env_id": spec.env_id,
+        "label": spec.label,
+        "algo": spec.algo,
+        "seed": spec.seed,
+        "residual": spec.residual is not None,
+        "base": spec.base,
         "model": str(which),
         "timesteps": timesteps,
         "seed_set": seed_set,
-        "randomization": meta["randomization"] if randomization is None else randomization,
+        "randomization": spec.randomization if randomization is None else randomization,
         **res,
     }
     if write and seed_set == "test":

@@ -186,12 +186,12 @@ def _jsonable(x: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-def check_env_id(meta: dict[str, Any], env_id: str | None, run_dir: str | Path) -> None:
+def check_env_id(spec: RunSpec, env_id: str | None, run_dir: str | Path) -> None:
     """Refuse a model trained for one env id on another (spaces may even agree: CatchLow/CatchHigh)."""
-    if env_id is not None and meta["env_id"] != env_id:
+    if env_id is not None and spec.env_id != env_id:
         raise ValueError(
-            f"the model in {run_dir} was trained on {meta['env_id']}, not {env_id}; "
-            f"evaluate it with --env {meta['env_id']} or train one for {env_id}"
+            f"the model in {run_dir} was trained on {spec.env_id}, not {env_id}; "
+            f"evaluate it with --env {spec.env_id} or train one for {env_id}"
         )
 
 

@@ -54,7 +54,7 @@ from dyngrasp_eval.parallel import Backend, ray_connect
 from training import ALGOS
 from training.algos import load_config
 from training.base_policy import BASE_POLICIES
-from training.runs import RUN_JSON, read_run, test_eval_files, write_json
+from training.runs import RUN_JSON, RunSpec, RunStatus, test_eval_files, write_json
 
 TRAIN_ARGS = ("seed", "algo", "steps", "residual", "base", "randomization")
 """Grid or search keys that set a :func:`~training.train.train` argument; any other key is a ``--set``."""
@@ -216,29 +216,29 @@ def run_trial(params: dict[str, Any], cfg: SweepConfig, out: str) -> dict[str, A
 
     run_dir = Path(out) / TRIALS_DIR / trial_name(params)
     args = {k: params.get(k, getattr(cfg, k)) for k in TRAIN_ARGS}
-    meta = read_run(run_dir) if (run_dir / RUN_JSON).is_file() else None
-    if meta is not None and meta["status"] != "done":
+    spec = RunSpec.read(run_dir) if (run_dir / RUN_JSON).is_file() else None
+    if spec is not None and spec.status != RunStatus.DONE:
         try:
-            meta = train(None, run_dir, resume=True, progress_bar=False, verbose=0)
+            spec = RunSpec.from_json(train(None, run_dir, resume=True, progress_bar=False, verbose=0))
         except FileNotFoundError:  # stopped before its first complete checkpoint: nothing to resume from
             shutil.rmtree(run_dir)
-            meta = None
-    if meta is None:
+            spec = None
+    if spec is None:
         if run_dir.exists():
             shutil.rmtree(run_dir)  # a folder without run.json: a trial killed while it set up
-        meta = train(cfg.env, run_dir, algo=args["algo"], residual=bool(args["residual"]),
-                     steps=args["steps"], seed=int(args["seed"]), base=args["base"],
-                     randomization=args["randomization"], config=cfg.config,
-                     overrides=overrides(cfg.set, params), progress_bar=False,
-                     label=method_label(cfg, params), verbose=0)
+        spec = RunSpec.from_json(train(
+            cfg.env, run_dir, algo=args["algo"], residual=bool(args["residual"]), steps=args["steps"],
+            seed=int(args["seed"]), base=args["base"], randomization=args["randomization"], config=cfg.config,
+            overrides=overrides(cfg.set, params), progress_bar=False, label=method_label(cfg, params),
+            verbose=0))
     test = None
     if cfg.test_episodes:
         done = [f for f in test_eval_files(run_dir) if _episodes(f) >= cfg.test_episodes]
         test = (json.loads(done[0].read_text()) if done
                 else evaluate_run(run_dir, cfg.env, cfg.test_episodes, seed_set="test"))
     return {
-        "trial": trial_name(params), "run_dir": str(run_dir), "status": meta["status"],
-        "timesteps": int(meta["timesteps"]), "evaluations": int(meta.get("evaluations", 0)),
+        "trial": trial_name(params), "run_dir": str(run_dir), "status": spec.status.value,
+        "timesteps": int(spec.timesteps), "evaluations": int(spec.evaluations or 0),
         "validation_best": _best_validation(run_dir),
         "test_success_rate": None if test is None else float(test["success_rate"]),
         "test_episodes": 0 if test is None else int(test["episodes"]),
