@@ -104,7 +104,7 @@ from dyngrasp_env.tasks import ObjectSpec, TaskSpec, get_task
 from dyngrasp_env.vocabulary import GRAVITY, Phase, PlanStatus, wrap_angle
 from expert.estimation import StateEstimator
 from expert.model.constraints import PALM_REAR_CLEARANCE
-from expert.model.dynamics import G_O, G_R, NQ, PALM, X_O, X_R
+from expert.model.dynamics import G_O, G_R, NQ, NX, PALM, X_O, X_R
 from expert.mpc import RollingMPC
 from expert.plan import plan
 from expert.replan import RecedingHorizon, Replan, warm_start_for
@@ -752,15 +752,16 @@ class ExpertPolicy:
             return
         tau_new = tau0 + n * dt0
         # the observed palm in the plan's frame (x relative to the object's shift) and on its clock (÷ s)
-        x_obs = np.zeros(12)
-        x_obs[0:3] = obs[OBS_SLICE["palm_pose"]]
-        x_obs[6:9] = np.asarray(obs[OBS_SLICE["palm_velocity"]], float) / s
-        x_obs[0] -= self._dx
+        x_obs = np.zeros(NX)
+        x_obs[PALM] = obs[OBS_SLICE["palm_pose"]]
+        x_obs[NQ:][PALM] = np.asarray(obs[OBS_SLICE["palm_velocity"]], float) / s
+        x_obs[X_R] -= self._dx
         x_now, x0 = self._plan_state(s * t), self._plan_state(tau_new)
         # the palm's x from the observation carried along the plan; its z and tilt (and their rates) stay
         # the plan's: the tracker skims flat instead of following them (module doc), and a re-plan from
         # the flat palm would put off the impact each time to tilt first
-        x0[[0, 6]] += x_obs[[0, 6]] - x_now[[0, 6]]
+        xs = [X_R, NQ + X_R]  # the palm's x and its rate
+        x0[xs] += x_obs[xs] - x_now[xs]
         # the object stays the plan's: it stands where the plan was shifted to (``_dx``) until struck, and
         # the model's object is the nominal one (a randomised size puts its observed centroid elsewhere)
         rec = Replan(launched_t=t, adopt_t=t + self.replan_latency, tau0=tau_new, x0=x0)
