@@ -1,7 +1,8 @@
 """Residual RL on top of a base policy (the FT-CDDP expert, or a scripted baseline).
 
 Modules: :mod:`.base_policy` (the interface, over :mod:`expert.policies`' registry),
-:mod:`.residual` (the residual action wrapper), :mod:`.envs` (env construction and the seed scheme),
+:mod:`.residual` (the residual action wrapper), :mod:`.envs` (env construction on the seed scheme of
+:mod:`dyngrasp_eval.seeds`), :mod:`.runs` (the run folder and its :class:`~training.runs.RunSpec`),
 :mod:`.algos` (SB3 algorithms from YAML configs, zero-init, critic burn-in), :mod:`.bc` (Minari demos,
 behaviour cloning, DAgger), :mod:`.train`, :mod:`.evaluate`, :mod:`.compare` and :mod:`.cli`.
 """
