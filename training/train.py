@@ -266,7 +266,7 @@ def resumed_run(out: Path, env_id: str | None, steps: int | None) -> RunSpec:
 
 
 @dataclass
-class _Learner:
+class Learner:
     """The model and its envs, and what a resumed run carries over (validation history, throughput)."""
 
     model: BaseAlgorithm
@@ -277,7 +277,7 @@ class _Learner:
 
 
 def build_learner(out: Path, spec: RunSpec, *, bc_epochs: int, dagger_episodes: int,
-                  verbose: int) -> _Learner:
+                  verbose: int) -> Learner:
     """A new run's envs and model (warm-started by BC/DAgger when asked); writes ``run.json`` only once
     they were built, so a bad ``--env`` or ``--set`` leaves nothing that would block the next try."""
     cfg = spec.config
@@ -291,10 +291,10 @@ def build_learner(out: Path, spec: RunSpec, *, bc_epochs: int, dagger_episodes: 
                              verbose=verbose)
     out.mkdir(parents=True, exist_ok=True)
     spec.write(out)
-    return _Learner(model, venv)
+    return Learner(model, venv)
 
 
-def restore_learner(out: Path, spec: RunSpec, *, verbose: int) -> _Learner:
+def restore_learner(out: Path, spec: RunSpec, *, verbose: int) -> Learner:
     """The latest complete checkpoint of the run in ``out``: model, optimiser, replay buffer, VecNormalize,
     seed counters, RNG states, the validation history and throughput up to it."""
     files = model_files(out, "latest")
@@ -313,11 +313,11 @@ def restore_learner(out: Path, spec: RunSpec, *, verbose: int) -> _Learner:
         history = json.loads(eval_path.read_text())[: state["n_evaluations"]]
     if verbose:
         print(f"resuming {out} at {model.num_timesteps} env steps, target {spec.steps}")
-    return _Learner(model, venv, history, state["throughput_steps"], state["throughput_seconds"])
+    return Learner(model, venv, history, state["throughput_steps"], state["throughput_seconds"])
 
 
 @dataclass
-class _Callbacks:
+class RunCallbacks:
     """What runs beside learning: validation, throughput, checkpoints (and burn-in, a progress bar)."""
 
     eval_env: VecEnv
@@ -328,8 +328,8 @@ class _Callbacks:
     all: CallbackList
 
 
-def run_callbacks(out: Path, spec: RunSpec, learner: _Learner, *, progress_bar: bool,
-                  extra: list[BaseCallback] | None, verbose: int) -> _Callbacks:
+def run_callbacks(out: Path, spec: RunSpec, learner: Learner, *, progress_bar: bool,
+                  extra: list[BaseCallback] | None, verbose: int) -> RunCallbacks:
     """The run's callbacks: validation on the validation seeds (the learning curve, the best model), its
     throughput, checkpoints on a ``num_timesteps`` schedule, the critic burn-in of a residual run."""
     cfg = spec.config
@@ -366,10 +366,10 @@ def run_callbacks(out: Path, spec: RunSpec, learner: _Learner, *, progress_bar: 
     if bar is not None:
         callbacks.append(bar)
     callbacks += list(extra or [])
-    return _Callbacks(eval_env, eval_cb, thr_cb, ckpt_cb, bar, CallbackList(callbacks))
+    return RunCallbacks(eval_env, eval_cb, thr_cb, ckpt_cb, bar, CallbackList(callbacks))
 
 
-def learn(out: Path, spec: RunSpec, learner: _Learner, cbs: _Callbacks, *, resume: bool) -> None:
+def learn(out: Path, spec: RunSpec, learner: Learner, cbs: RunCallbacks, *, resume: bool) -> None:
     """Learn to ``spec.steps`` env steps; whatever happens (done, stopped, Ctrl-C), checkpoint, save the
     model and normaliser and write the run's status, timesteps and throughput to ``run.json``."""
     model = learner.model
@@ -476,4 +476,5 @@ def checkpoint_steps(out: str | Path) -> list[int]:
     return list(checkpoints(out))
 
 
-__all__ = ["train", "checkpoint_files", "checkpoint_steps", "default_label"]
+__all__ = ["train", "new_run", "resumed_run", "build_learner", "restore_learner", "run_callbacks", "learn",
+           "Learner", "RunCallbacks", "checkpoint_files", "checkpoint_steps", "default_label"]
