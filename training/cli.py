@@ -32,7 +32,7 @@ from expert.cli_args import (
 from expert.cli_output import print_json
 from training import ALGOS
 from training.base_policy import BASE_POLICIES
-from training.runs import RUN_JSON, RunSpec, RunStatus, write_test_eval
+from training.runs import RUN_JSON, RunStatus, write_test_eval
 
 
 def _which(s: str) -> str | int:
@@ -84,7 +84,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise
     if args.json:
         print_json({k: v for k, v in meta.items() if k != "config"} | {"out": str(args.resume or args.out)})
-    return 0 if RunSpec.from_json(meta).status == RunStatus.DONE else 1
+    return 0 if meta["status"] == RunStatus.DONE else 1
 
 
 def _train(args: argparse.Namespace, env_id: str | None, overrides: dict[str, Any],
