@@ -21,7 +21,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from dyngrasp_env.vocabulary import FAILURES
-from dyngrasp_eval.policy import Policy
+from dyngrasp_eval.policy import Policy, SeededPolicy
 
 
 @dataclass
@@ -120,7 +120,7 @@ def run_episode(
     render: Callable[[], None] | None = None,
 ) -> EpisodeResult:
     """One episode with ``reset(seed=seed)``; ``record`` sees every transition, ``render`` every step."""
-    if hasattr(policy, "seed"):
+    if isinstance(policy, SeededPolicy):
         policy.seed(seed)
     obs, info = env.reset(seed=seed)
     if on_reset is not None:

@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 import dyngrasp_env  # noqa: F401 - registers the ids
 from dyngrasp_env.show import write_video
 from dyngrasp_eval.episodes import EpisodeResult, RolloutSummary, run_episode, summarize, wilson_interval
-from dyngrasp_eval.policy import Policy
+from dyngrasp_eval.policy import ClosablePolicy, Policy
 from dyngrasp_eval.seeds import episode_seeds
 
 __all__ = ["EpisodeResult", "Policy", "RolloutSummary", "evaluate", "replan_summary", "run_episode",
@@ -82,7 +82,7 @@ def evaluate(
             bar.set_postfix(success=f"{ok}/{len(results)}")
     finally:
         env.close()
-        if hasattr(policy, "close"):
+        if isinstance(policy, ClosablePolicy):
             policy.close()
     summary = summarize(results, env_id, policy_name, randomization, seed, env.unwrapped.dt,
                         time.perf_counter() - t0)

@@ -22,6 +22,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from dyngrasp_eval.datasets import load_dataset, write_dataset
+from dyngrasp_eval.policy import ObservesAppliedAction
 from training.algos import actor_parameters
 from training.base_policy import BasePolicy, make_base_policy
 from training.envs import train_seed
@@ -219,7 +220,7 @@ def dagger(
     seed_fn = seed_fn or (lambda k: train_seed(999, 9, DAGGER_SEED_OFFSET + k))
     env = gym.make(env_id, randomization=randomization)
     expert = make_base_policy(labeller, env, **(base_kwargs or {})) if isinstance(labeller, str) else labeller
-    observe = getattr(expert, "observe_applied_action", None)
+    observe = expert.observe_applied_action if isinstance(expert, ObservesAppliedAction) else None
     obs_all = [data["observations"]] if data else []
     act_all = [data["actions"]] if data else []
     rng = np.random.default_rng(0)

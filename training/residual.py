@@ -37,6 +37,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dyngrasp_eval.policy import ObservesAppliedAction
 from training.base_policy import BasePolicy
 
 
@@ -76,7 +77,8 @@ class ResidualActionWrapper(gym.Wrapper):
         self.phases = None if phases is None else frozenset(int(p) for p in phases)
         self._active = True
         self.base_policy = base_policy
-        self._observe_applied = getattr(base_policy, "observe_applied_action", None)
+        self._observe_applied = (base_policy.observe_applied_action
+                                 if isinstance(base_policy, ObservesAppliedAction) else None)
         self.scale = scale_a
         self.include_base_action = bool(include_base_action)
         self._low, self._high = space.low.astype(np.float64), space.high.astype(np.float64)
