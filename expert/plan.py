@@ -4,17 +4,28 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from dyngrasp_env.tasks import TaskSpec, get_task
+from dyngrasp_env.vocabulary import PlanStatus
+from dyngrasp_eval.interrupts import sigint_noted
 
-from .interrupts import sigint_noted
-from .model.dynamics import NQ, TwoBody
+from .model.dynamics import G_O, G_R, NQ, X_R, Z_R, TwoBody
 from .model.impact import impulse
 from .model.strike import StrikeMap
-from .ocp import FlightSettings, Margins, TaskOCP, build_ocp, initial_guess, solve_ipopt, to_solver_problem
+from .ocp import (
+    ConstraintKind,
+    FlightSettings,
+    Margins,
+    TaskOCP,
+    build_ocp,
+    initial_guess,
+    solve_ipopt,
+    to_solver_problem,
+)
 from .solver import FTCDDP, SolverOptions, SolverResult, SolverStatus
 from .strike_calibration import measure_plan_strike
 
@@ -25,14 +36,13 @@ FEAS_TOL = 1e-6
 class PlanResult:
     task: str
     solver: str
-    status: str
-    """``converged``, ``infeasible`` (a boundary condition or constraint cannot be met; see
-    ``violated_constraint``) or ``not_converged`` (the solver stopped early)."""
+    status: PlanStatus
     iterations: int
     cost: float
     durations: list[float]
     phase_end_times: list[float]
-    """Table I's switching times ``t_f = [t^[1], t^[2], t^[3], t^[4]]`` (colliding takes no time)."""
+    """Table I's switching times ``t_f = [t^[1], t^[2], t^[3], t^[4]]`` (colliding takes no time): the end of
+    each :class:`~dyngrasp_env.vocabulary.Phase`, ``phase_end_times[Phase.ROLL]`` the landing."""
     max_eq_violation: float
     max_ineq_violation: float
     solve_time_s: float
@@ -87,13 +97,24 @@ class PlanResult:
             lines.append(f"  {k}: {v}")
         if self.violated_constraint:
             lines.append(f"  violated: {self.violated_constraint}")
-        if self.status != "converged":
+        if self.status != PlanStatus.CONVERGED:
             lines.append(f"  solver message: {self.message}")
         return "\n".join(lines)
 
 
-def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]]:
-    """Worst violation of every named constraint block (dynamics defects and resets included)."""
+class Violation(NamedTuple):
+    """The worst violation of one constraint block of a plan (:func:`constraint_violations`)."""
+
+    label: str
+    """``"<phase>: <block>"`` (``"<phase> end: <block>"`` for a terminal one)."""
+    value: float
+    """Largest ``|g|`` of an equality, largest ``max(h, 0)`` of an inequality or bound."""
+    kind: ConstraintKind
+
+
+def constraint_violations(ocp: TaskOCP, xs, us, durations) -> list[Violation]:
+    """Worst violation of every named constraint block (dynamics defects and resets included), typed by
+    the block's :class:`~expert.ocp.ConstraintKind`."""
     out = []
     for i, ph in enumerate(ocp.phases):
         dt = durations[i] / ph.n_knots
@@ -113,26 +134,26 @@ def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]
             defect = max(defect, float(np.max(np.abs(xn - xs[i][k + 1]))))
             G.append(g)
             H.append(h)
-        out.append((f"{ph.name}: dynamics", defect))
-        for names, vals, kind in ((ph.eq_names, G, "eq"), (ph.ineq_names, H, "ineq")):
-            if not names:
-                continue
-            V = np.array(vals)
-            off = 0
-            for nm, n in names:
-                blk = V[:, off : off + n]
-                viol = np.abs(blk) if kind == "eq" else np.maximum(blk, 0.0)
-                out.append((f"{ph.name}: {nm}", float(viol.max())))
-                off += n
-        te = np.asarray(ft(xs[i][-1], dt)).ravel()
-        off = 0
-        for nm, n in ph.te_names:
-            out.append((f"{ph.name} end: {nm}", float(np.max(np.abs(te[off : off + n])))))
-            off += n
+        out.append(Violation(f"{ph.name}: dynamics", defect, ConstraintKind.DYNAMICS))
+        rows = {ConstraintKind.EQUALITY: np.array(G), ConstraintKind.INEQUALITY: np.array(H),
+                ConstraintKind.TERMINAL: np.asarray(ft(xs[i][-1], dt)).ravel()}
+        offset = dict.fromkeys(rows, 0)
+        for c in ph.constraints:
+            off = offset[c.kind]
+            blk = rows[c.kind][..., off : off + c.size]
+            viol = np.maximum(blk, 0.0) if c.kind.is_inequality else np.abs(blk)
+            end = " end" if c.kind is ConstraintKind.TERMINAL else ""
+            out.append(Violation(f"{ph.name}{end}: {c.name}", float(viol.max()), c.kind))
+            offset[c.kind] = off + c.size
         lo = np.maximum(ph.u_lb - us[i], 0).max() if len(us[i]) else 0.0
         hi = np.maximum(us[i] - ph.u_ub, 0).max() if len(us[i]) else 0.0
-        out.append((f"{ph.name}: control bounds", float(max(lo, hi))))
+        out.append(Violation(f"{ph.name}: control bounds", float(max(lo, hi)), ConstraintKind.BOUNDS))
     return out
+
+
+def constraint_report(ocp: TaskOCP, xs, us, durations) -> list[tuple[str, float]]:
+    """Worst violation of every named constraint block (dynamics defects and resets included)."""
+    return [(v.label, v.value) for v in constraint_violations(ocp, xs, us, durations)]
 
 
 def plan(
@@ -206,19 +227,17 @@ def plan(
         it, cost, st, msg = r.iterations, r.cost, r.solve_time_s, f"{r.status.value}: {r.message}"
     else:
         raise ValueError(f"unknown solver {solver!r}; valid: ftcddp, ipopt")
-    report = constraint_report(ocp, xs, us, T)
-    ineq = {f"{ph.name}: {nm}" for ph in ocp.phases for nm, _ in ph.ineq_names}
-    ineq |= {f"{ph.name}: control bounds" for ph in ocp.phases}
-    eqv = max(v for n, v in report if n not in ineq)
-    inv = max([v for n, v in report if n in ineq] or [0.0])
-    worst = max(report, key=lambda nv: nv[1])
+    report = constraint_violations(ocp, xs, us, T)
+    eqv = max(v.value for v in report if not v.kind.is_inequality)
+    inv = max([v.value for v in report if v.kind.is_inequality] or [0.0])
+    worst = max(report, key=lambda v: v.value)[:2]
     feasible = max(eqv, inv) <= FEAS_TOL
     # A sliding impact leaves the struck point moving relative to the palm's edge: the pin of the rolling
     # phase (Eq. 5) cannot start from it, whatever the solver reports (the flight model has no pin).
     (rx, rz), _, stick = (impulse(ocp.body, np.asarray(xs[0][-1], float)) if pinned
                           else ((0.0, 0.0), None, True))
     if not stick and (ok or solver_infeasible or solver == "ipopt"):
-        n = np.array([-np.sin(xs[0][-1][5]), np.cos(xs[0][-1][5])])
+        n = np.array([-np.sin(xs[0][-1][G_O]), np.cos(xs[0][-1][G_O])])
         rho = np.array([rx, rz])
         ratio = abs(rho @ np.array([n[1], -n[0]])) / max(rho @ n, 1e-12)
         worst = (
@@ -229,19 +248,20 @@ def plan(
         )
         ok, feasible, solver_infeasible = False, False, True
     if ok and feasible:
-        status, violated = "converged", None
+        status, violated = PlanStatus.CONVERGED, None
     elif solver_infeasible or (ok and not feasible):
-        status, violated = "infeasible", f"{worst[0]} (by {worst[1]:.3g})"
+        status, violated = PlanStatus.INFEASIBLE, f"{worst[0]} (by {worst[1]:.3g})"
     else:
-        status, violated = "not_converged", f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
+        status = PlanStatus.NOT_CONVERGED
+        violated = f"{worst[0]} (by {worst[1]:.3g})" if not feasible else None
     cum = np.cumsum(T)
     extras = {}
     k_imp = next(i for i, r in enumerate(ocp.resets) if r is not None)
     if r is not None:
         extras["stationarity"] = float(r.stationarity)  # the KKT residual the solver certified
-    if status == "converged":
-        extras["post_impact_object_spin"] = round(float(xs[k_imp][-1 if k_imp > 1 else 0, 11]), 4)
-        extras["landing_spin"] = round(float(xs[-2][-1, 11]), 4)
+    if status == PlanStatus.CONVERGED:
+        extras["post_impact_object_spin"] = round(float(xs[k_imp][-1 if k_imp > 1 else 0, NQ + G_O]), 4)
+        extras["landing_spin"] = round(float(xs[-2][-1, NQ + G_O]), 4)
     return PlanResult(
         task.name,
         solver,
@@ -256,8 +276,8 @@ def plan(
         msg,
         violated,
         list(task.paper_switching_times),
-        xs if status == "converged" else [],
-        us if status == "converged" else [],
+        xs if status == PlanStatus.CONVERGED else [],
+        us if status == PlanStatus.CONVERGED else [],
         extras,
         ocp=ocp,
         solver_result=r,
@@ -293,7 +313,7 @@ def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
     its, secs = its + r.iterations, secs + r.solve_time_s
     for _ in range(refine_strike if r.success else 0):
         x = r.xs[1][-1]  # the end of the coast: the strike's speed, lift and tilt
-        s, w, g = -x[NQ], x[NQ + 1], x[2]
+        s, w, g = -x[NQ + X_R], x[NQ + Z_R], x[G_R]
         offset = measure_plan_strike(ocp, r.xs, r.us, r.durations) - ocp.strike_map.predict(s, w, g)
         ocp = _flight_ocp(ocp, strike_map=ocp.strike_map.shifted(offset))
         r2 = solve_ipopt(ocp, init=(r.xs, r.us, r.durations), max_iter=max_iter)
@@ -329,10 +349,10 @@ def required_sticking_friction(ocp: TaskOCP, n_angles: int = 13) -> float:
     need = np.inf
     for g in np.linspace(lo, hi, n_angles):
         x = np.array(ocp.x0, float).copy()
-        x[0], x[1] = body.impact_palm_pose(float(g))
-        x[2] = g
+        x[X_R], x[Z_R] = body.impact_palm_pose(float(g))
+        x[G_R] = g
         x[NQ:] = 0.0
-        x[NQ] = -(ocp.impact_speed if ocp.impact_speed is not None else ocp.task.impact_speed)
+        x[NQ + X_R] = -(ocp.impact_speed if ocp.impact_speed is not None else ocp.task.impact_speed)
         need = min(need, _sticking_ratio(ocp, x))
     return float(need)
 
@@ -347,7 +367,7 @@ def _impact_infeasible(task: TaskSpec, ocp: TaskOCP, need: float, Ts) -> PlanRes
     return PlanResult(
         task.name,
         "ftcddp",
-        "infeasible",
+        PlanStatus.INFEASIBLE,
         0,
         float("nan"),
         [float(t) for t in Ts],
@@ -366,6 +386,6 @@ def _sticking_ratio(ocp: TaskOCP, x) -> float:
     """``|ρ_t| / ρ_n`` of the sticking (plastic) impulse at pre-impact state ``x``."""
     b = TwoBody(ocp.body.palm, dataclasses.replace(ocp.body.obj, friction=1e6))
     (rx, rz), _, _ = impulse(b, np.asarray(x, float))
-    n = np.array([-np.sin(x[5]), np.cos(x[5])])
+    n = np.array([-np.sin(x[G_O]), np.cos(x[G_O])])
     rho = np.array([rx, rz])
     return float(abs(rho @ np.array([n[1], -n[0]])) / (rho @ n))

@@ -11,8 +11,6 @@ as the expert.
 
 from __future__ import annotations
 
-import os
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,9 +21,12 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from dyngrasp_eval.datasets import load_dataset, write_dataset
+from dyngrasp_eval.policy import ObservesAppliedAction
 from training.algos import actor_parameters
 from training.base_policy import BasePolicy, make_base_policy
 from training.envs import train_seed
+from training.runs import RunSpec
 
 DAGGER_SEED_OFFSET = 50_000
 """DAgger rollouts use training seeds of env slot 9 from this episode on (training.envs scheme)."""
@@ -45,7 +46,7 @@ def collect_demos(
     max_attempts: int | None = None,
     description: str | None = None,
 ) -> Any:
-    """Roll out a base policy and write a Minari dataset with ``create_dataset_from_buffers``.
+    """Roll out a base policy and write a Minari dataset (:func:`dyngrasp_eval.datasets.write_dataset`).
 
     Written under ``$MINARI_DATASETS_PATH`` (Minari's default: ``~/.minari/datasets``). Seeds default
     to training seeds of run 999 (disjoint from evaluation seeds). Returns the ``MinariDataset``.
@@ -96,10 +97,10 @@ def collect_demos(
             f"only {len(buffers)} of {n_episodes} episodes collected in {k} attempts "
             f"(only_successful={only_successful})"
         )
-    ds = minari.create_dataset_from_buffers(
+    write_dataset(
         dataset_id,
         buffers,
-        env=env,
+        env,
         eval_env=env,
         algorithm_name=f"dyngrasp base policy {base!r}",
         description=description
@@ -109,7 +110,7 @@ def collect_demos(
         code_permalink="https://example.org/dyngrasp",
     )
     env.close()
-    return ds
+    return minari.load_dataset(dataset_id)
 
 
 def load_demos(
@@ -120,26 +121,7 @@ def load_demos(
     A dataset whose observation or action space differs raises ``ValueError`` naming both; one recorded
     on another env id with the same spaces only warns (CatchLow and CatchHigh share spaces).
     """
-    import minari  # h5py and its stack: only when demos are written or read
-
-    try:
-        ds = minari.load_dataset(dataset_id)
-    except (FileNotFoundError, ValueError) as e:
-        where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
-        raise FileNotFoundError(f"Minari dataset {dataset_id!r} not found under {where}: {e}") from e
-    if env is not None:
-        for name, ds_space, env_space in (
-            ("observation", ds.observation_space, env.observation_space),
-            ("action", ds.action_space, env.action_space),
-        ):
-            if ds_space != env_space:
-                raise ValueError(
-                    f"dataset {dataset_id!r} has {name} space {ds_space}, but the env "
-                    f"{env_id or ''} has {env_space}: it was recorded on another task or env version"
-                )
-    spec_id = getattr(ds.spec.env_spec, "id", None) if ds.spec.env_spec is not None else None
-    if env_id is not None and spec_id is not None and spec_id != env_id:
-        warnings.warn(f"dataset {dataset_id!r} was recorded on {spec_id}, used for {env_id}", stacklevel=2)
+    ds = load_dataset(dataset_id, env_id, env)
     obs, acts = [], []
     for ep in ds.iterate_episodes():
         obs.append(np.asarray(ep.observations)[:-1])
@@ -238,7 +220,7 @@ def dagger(
     seed_fn = seed_fn or (lambda k: train_seed(999, 9, DAGGER_SEED_OFFSET + k))
     env = gym.make(env_id, randomization=randomization)
     expert = make_base_policy(labeller, env, **(base_kwargs or {})) if isinstance(labeller, str) else labeller
-    observe = getattr(expert, "observe_applied_action", None)
+    observe = expert.observe_applied_action if isinstance(expert, ObservesAppliedAction) else None
     obs_all = [data["observations"]] if data else []
     act_all = [data["actions"]] if data else []
     rng = np.random.default_rng(0)
@@ -291,31 +273,32 @@ def dagger(
 def warm_start(
     model: BaseAlgorithm,
     venv: VecEnv,
-    meta: dict[str, Any],
+    spec: RunSpec,
     *,
     epochs: int = 50,
     dagger_episodes: int = 10,
     verbose: int = 0,
 ) -> dict[str, Any]:
-    """BC from ``meta['bc_dataset']`` and/or DAgger, before RL (used by :func:`training.train.train`)."""
-    if meta["residual"] is not None:
+    """BC from ``spec.bc_dataset`` and/or DAgger, before RL (used by :func:`training.train.train`); returns
+    what it did, for ``run.json``'s ``bc``."""
+    if spec.residual is not None:
         raise ValueError(
             "BC/DAgger warm starts are for the from-scratch policy: a residual policy is "
             "zero-initialised, i.e. it already is the base policy"
         )
-    env = gym.make(meta["env_id"])
+    env = gym.make(spec.env_id)
     data = None
     out: dict[str, Any] = {}
-    if meta["bc_dataset"]:
-        data = load_demos(meta["bc_dataset"], env, meta["env_id"])
+    if spec.bc_dataset:
+        data = load_demos(spec.bc_dataset, env, spec.env_id)
         if isinstance(venv, VecNormalize) and venv.norm_obs:
             venv.obs_rms.update(data["observations"])  # fit the normaliser to the demos first
         before = imitation_loss(model, data["observations"], data["actions"], venv)
         losses = bc_train(
-            model, data["observations"], data["actions"], venv, epochs=epochs, seed=meta["seed"]
+            model, data["observations"], data["actions"], venv, epochs=epochs, seed=spec.seed
         )
         out.update(
-            dataset=meta["bc_dataset"],
+            dataset=spec.bc_dataset,
             samples=len(data["actions"]),
             episodes=data["episodes"],
             loss_before=before,
@@ -324,21 +307,21 @@ def warm_start(
         )
         if verbose:
             print(
-                f"BC on {meta['bc_dataset']}: {len(data['actions'])} samples, "
+                f"BC on {spec.bc_dataset}: {len(data['actions'])} samples, "
                 f"loss {before:.4f} → {losses[-1]:.4f}"
             )
-    if meta["dagger_iterations"]:
+    if spec.dagger_iterations:
         out["dagger"] = dagger(
             model,
-            meta["env_id"],
-            meta["base"],
+            spec.env_id,
+            spec.base,
             venv,
-            iterations=meta["dagger_iterations"],
+            iterations=spec.dagger_iterations,
             episodes=dagger_episodes,
-            randomization=meta["randomization"],
+            randomization=spec.randomization,
             data=data,
             verbose=verbose,
-            base_kwargs=meta.get("base_kwargs"),
+            base_kwargs=spec.base_kwargs,
         )
     env.close()
     return out

@@ -1,18 +1,16 @@
 """Evaluation on held-out seeds: success rate with a Wilson 95 % interval, and catch quality from ``info``.
 
-Episodes are reset with the validation or test seeds of :mod:`training.envs` (never training seeds)
-and run with deterministic actions through SB3's ``evaluate_policy``, in this process or, with a
-``backend``, on the workers of :mod:`expert.parallel` (local processes or Ray: each loads the model once,
-:class:`HeldOutEpisodes`); an episode depends on its seed alone, so both give the same per-episode results.
-The base policy alone ("expert alone") is evaluated through the same residual wrapper with a zero
+Episodes are reset with the validation or test seeds of :mod:`training.envs` (never training seeds) and
+run with deterministic actions through SB3's ``evaluate_policy``, in this process or, with a ``backend``,
+on the workers of :mod:`dyngrasp_eval.parallel` (local processes or Ray: each loads the model once,
+:class:`HeldOutEpisodes`); an episode depends on its seed alone, so both give the same per-episode
+results. The base policy alone ("expert alone") is evaluated through the same residual wrapper with a zero
 residual, which is what a zero-initialised residual policy does at step 0.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,30 +23,19 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 from tqdm.auto import tqdm
 
-from dyngrasp_env.envs.base import FAILURES
 from dyngrasp_env.tasks import resolve_env_id
-from expert.parallel import Backend, run_seeds
+from dyngrasp_env.vocabulary import FAILURES
+from dyngrasp_eval.episodes import wilson_interval
+from dyngrasp_eval.parallel import Backend, run_seeds
+from dyngrasp_eval.seeds import seed_fn
 from training.algos import algo_class
 from training.envs import (
     EpisodeSeedWrapper,
-    eval_test_seed,
     find_wrapper,
     inner_envs,
     make_vec_env,
-    validation_seed,
 )
-from training.runs import check_env_id, model_files, read_run, write_json, write_test_eval
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % for z = 1.96)."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+from training.runs import RunSpec, check_env_id, model_files, write_json, write_test_eval
 
 
 class ZeroResidualAgent:
@@ -121,7 +108,8 @@ def run_episodes(agent: Any, venv: VecEnv, n_episodes: int, progress: bool = Fal
 
 @dataclass
 class HeldOutEpisodes:
-    """A task of :mod:`expert.parallel`: held-out episodes, by seed, of a trained run (``run_dir``, ``which``)
+    """A task of :mod:`dyngrasp_eval.parallel`: held-out episodes, by seed, of a trained run (``run_dir``,
+    ``which``)
     or of the base policy ``base`` alone; each worker loads the model and builds its eval env once."""
 
     env_id: str
@@ -158,7 +146,7 @@ class HeldOutEpisodes:
 def run_sharded(task: HeldOutEpisodes, n_episodes: int, backend: Backend, progress: bool = False
                 ) -> dict[str, Any]:
     """:func:`run_episodes` of ``task`` on ``backend``: the same held-out seeds and per-episode results, and
-    the run's :class:`~expert.parallel.RunStats` under ``parallel``."""
+    the run's :class:`~dyngrasp_eval.parallel.RunStats` under ``parallel``."""
     fn = seed_fn(task.seed_set)
     episodes, stats = run_seeds(task, [fn(k) for k in range(n_episodes)], backend, progress=progress,
                                 desc=f"eval {task.env_id}")
@@ -190,17 +178,6 @@ def summarize(episodes: list[dict[str, Any]], wall_s: float | None = None) -> di
     if wall_s is not None:
         out["wall_s"] = wall_s
     return out
-
-
-def seed_fn(seed_set: str) -> Callable[[int], int]:
-    if seed_set == "validation":
-        return validation_seed
-    if seed_set == "test":
-        return eval_test_seed
-    raise ValueError(
-        f"unknown seed set {seed_set!r}; valid: 'validation', 'test' (training seeds are never "
-        "used for evaluation)"
-    )
 
 
 def make_eval_env(
@@ -275,21 +252,22 @@ def load_trained(
     which: str | int = "final",
     randomization: Any = None,
     seed_set: str = "test",
-) -> tuple[BaseAlgorithm, VecEnv, dict]:
-    """Load a run's model with an eval env over held-out seeds (its VecNormalize statistics frozen)."""
-    meta = read_run(run_dir)
-    check_env_id(meta, None if env_id is None else resolve_env_id(env_id), run_dir)
+) -> tuple[BaseAlgorithm, VecEnv, RunSpec]:
+    """Load a run's model with an eval env over held-out seeds (its VecNormalize statistics frozen), and the
+    run's spec."""
+    spec = RunSpec.read(run_dir)
+    check_env_id(spec, None if env_id is None else resolve_env_id(env_id), run_dir)
     files = model_files(run_dir, which)
     venv = make_eval_env(
-        meta["env_id"],
-        residual=meta["residual"],
-        base=meta["base"],
-        randomization=meta["randomization"] if randomization is None else randomization,
+        spec.env_id,
+        residual=spec.residual_dict(),
+        base=spec.base,
+        randomization=spec.randomization if randomization is None else randomization,
         seed_set=seed_set,
-        base_kwargs=meta.get("base_kwargs"),
-        env_kwargs=meta.get("env_kwargs"),
+        base_kwargs=spec.base_kwargs,
+        env_kwargs=spec.env_kwargs,
     )
-    if meta["config"].get("normalize"):
+    if spec.config.get("normalize"):
         if not files["vecnormalize"].is_file():
             raise FileNotFoundError(
                 f"{files['vecnormalize']} is missing: the model of {run_dir} was trained "
@@ -297,8 +275,8 @@ def load_trained(
             )
         venv = VecNormalize.load(str(files["vecnormalize"]), venv)
         venv.training, venv.norm_reward = False, False
-    model = algo_class(meta["algo"]).load(str(files["model"]), env=venv, device="cpu")
-    return model, venv, meta
+    model = algo_class(spec.algo).load(str(files["model"]), env=venv, device="cpu")
+    return model, venv, spec
 
 
 def evaluate_run(
@@ -317,30 +295,30 @@ def evaluate_run(
     ``backend``: on its workers (the same per-episode results); ``progress``: a progress bar on stderr."""
     _check_episodes(n_episodes)
     if backend is not None:
-        meta = read_run(run_dir)
-        check_env_id(meta, None if env_id is None else resolve_env_id(env_id), run_dir)
+        spec = RunSpec.read(run_dir)
+        check_env_id(spec, None if env_id is None else resolve_env_id(env_id), run_dir)
         seed_fn(seed_set)
         model_zip = model_files(run_dir, which)["model"]
         timesteps = int(load_from_zip_file(str(model_zip), load_data=True)[0]["num_timesteps"])
-        task = HeldOutEpisodes(meta["env_id"], run_dir=str(run_dir), which=which, randomization=randomization,
+        task = HeldOutEpisodes(spec.env_id, run_dir=str(run_dir), which=which, randomization=randomization,
                                seed_set=seed_set)
         res = run_sharded(task, n_episodes, backend, progress=progress)
     else:
-        model, venv, meta = load_trained(run_dir, env_id, which, randomization, seed_set)
-        res = run_episodes(model, venv, n_episodes, progress, f"eval {meta['env_id']}")
+        model, venv, spec = load_trained(run_dir, env_id, which, randomization, seed_set)
+        res = run_episodes(model, venv, n_episodes, progress, f"eval {spec.env_id}")
         timesteps = int(model.num_timesteps)
         venv.close()
     out = {
-        "env_id": meta["env_id"],
-        "label": meta.get("label"),
-        "algo": meta["algo"],
-        "seed": meta["seed"],
-        "residual": meta["residual"] is not None,
-        "base": meta["base"],
+        "env_id": spec.env_id,
+        "label": spec.label,
+        "algo": spec.algo,
+        "seed": spec.seed,
+        "residual": spec.residual is not None,
+        "base": spec.base,
         "model": str(which),
         "timesteps": timesteps,
         "seed_set": seed_set,
-        "randomization": meta["randomization"] if randomization is None else randomization,
+        "randomization": spec.randomization if randomization is None else randomization,
         **res,
     }
     if write and seed_set == "test":

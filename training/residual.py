@@ -15,7 +15,8 @@ sees raw observations. ``action_penalty`` > 0 is a control-effort cost on the re
 raw action in [-1, 1]): a critic learns it exactly, so the actor leaves the base action only where the
 task return pays for it (``info["residual_penalty"]`` is what was subtracted).
 
-``phases`` (a set of the env's ``info["phase"]`` values: 0 approach, 1 collide, 2 roll, 3 catch/hold)
+``phases`` (a set of the env's ``info["phase"]``, :class:`~dyngrasp_env.vocabulary.Phase` values: 0 approach,
+1 collide, 2 roll, 3 catch/hold)
 gates the residual: in any other phase the base action is applied unchanged, obs' ends with the gate
 (1.0 on, 0.0 off) so a critic can tell inert steps apart, and no penalty is charged. Collide and roll
 only, because the expert's successes do not survive action noise in the approach (a 1 mm skim over the
@@ -36,6 +37,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dyngrasp_eval.policy import ObservesAppliedAction
 from training.base_policy import BasePolicy
 
 
@@ -75,7 +77,8 @@ class ResidualActionWrapper(gym.Wrapper):
         self.phases = None if phases is None else frozenset(int(p) for p in phases)
         self._active = True
         self.base_policy = base_policy
-        self._observe_applied = getattr(base_policy, "observe_applied_action", None)
+        self._observe_applied = (base_policy.observe_applied_action
+                                 if isinstance(base_policy, ObservesAppliedAction) else None)
         self.scale = scale_a
         self.include_base_action = bool(include_base_action)
         self._low, self._high = space.low.astype(np.float64), space.high.astype(np.float64)
