@@ -31,10 +31,11 @@ _OPTS = dict(cache=True, error_model="numpy", boundscheck=False)
 _WARM = [False]
 
 
-def warm_up() -> None:
-    """Load the kernels of fixed signature from numba's cache (compile them if it does not hold them):
-    numba's first call in a process costs about 0.4 s, once; :class:`.FTCDDP` calls this when built, so
-    no solve pays for it."""
+def warm_up(phases: tuple[int, ...] = (1, 2, 3)) -> None:
+    """Load the kernels from numba's cache (compile them if it does not hold them): numba's first call in a
+    process costs about 0.4 s and the multi-phase sweeps 30 ms each per phase count, once; :class:`.FTCDDP`
+    calls this when built (for problems of 1-3 phases: the Table I OCPs and their tails), so no solve
+    pays for it."""
     if _WARM[0]:
         return
     one, idx, none = np.ones((1, 1)), np.zeros(0, dtype=np.int64), np.zeros((1, 0))
@@ -44,6 +45,16 @@ def warm_up() -> None:
     row_rhs(0, none, none, 1e-8, one, one, one, 0.1, one)
     phase_measures(one, np.ones((2, 1)), np.ones(1), one, 0, one, one, np.zeros(0), np.zeros(0), np.zeros(0))
     adjoint(np.ones((1, 1, 2)), np.ones((1, 2)), np.ones((1, 1, 2)), one, idx, idx, 1.0, np.ones(1))
+    f3, f2, f1, i1 = np.zeros((1, 1, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1, dtype=np.int64)
+    for n in phases:  # the sweeps' signatures depend on the number of phases (tuples of n arrays)
+        t3, t2, t1, ti = (f3,) * n, (f2,) * n, (f1,) * n, (i1,) * n
+        free, ng = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64)
+        fa = (t3, t3, t3, ti, ti, ti, ti, t2, t2, t2, t2, free, t1, 1.0, t3, t3, t3, t3, t2, t1, f1)
+        sa = (t3, t3, t3, t3, t2, t1, f1, free, t2, t1, t2, t3, ti, ti, ti, ti, t2, ng,
+              t2, t2, t2, t2, t2, t2, t1, t1, t1, t1, t1, t1, 1.0, 1.0,
+              t2, t2, t2, t2, t2, t2, t2, t2, t2, f1, t1, t1, t1)  # fmt: skip
+        factor_all.compile(tuple(nb.typeof(a) for a in fa))
+        solve_all.compile(tuple(nb.typeof(a) for a in sa))
     _WARM[0] = True
 
 
