@@ -174,9 +174,9 @@ def plan(
     the IPOPT transcription (``"ipopt"``, from the same guess).
 
     ``jit`` (FT-CDDP): evaluate the OCP's compiled code (``True``: compile it now if the disk cache does not
-    hold it, once per machine; ``"auto"``: if it does; ``False``: casadi's virtual machine; the results are
-    bit-identical, only the time differs).  ``options``: the solver's settings (default
-    ``SolverOptions()``, ``max_iterations`` overrides its field).
+    hold it, once per machine; ``"auto"``: if it does; ``False``: casadi's virtual machine, 2-3x slower; the
+    two agree to the last bit in nearly every operation, not in all, and a cold path can follow that).
+    ``options``: the solver's settings (default ``SolverOptions()``, ``max_iterations`` overrides its field).
     """
     task = get_task(task) if isinstance(task, str) else task
     if max_iterations is not None and (int(max_iterations) != max_iterations or max_iterations < 1):

@@ -5,8 +5,9 @@ are returned row-major per knot, so a phase's ``(N, rows, cols)`` arrays are vie
 buffers (no copies).  ``jit=True`` evaluates compiled C code from the disk cache of :mod:`.codegen`
 (compiled on first use, 10-25 s for a Table I phase, then loaded in milliseconds); otherwise casadi's
 virtual machine runs the expanded expressions (measured 10-15x slower on the Table I phases);
-``jit="auto"`` uses the compiled code where the cache holds it.  Both round identically (no FMA
-contraction): a solve gives bit-identical results either way.
+``jit="auto"`` uses the compiled code where the cache holds it.  Both evaluate the same expressions without
+FMA contraction, but not to the same last bit everywhere (measured: 4e-16 apart in catch-exp's Lagrangian
+Hessian), and a cold solve's path can follow that.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ from pathlib import Path
 import casadi as ca
 
 FLAGS = ("-O2", "-march=native", "-ffp-contract=off")
-"""No FMA contraction: the compiled code rounds as casadi's virtual machine does."""
+"""No FMA contraction: the compiled code rounds as casadi's virtual machine does in nearly every operation."""
 
 
 def cache_dir() -> Path:
