@@ -106,17 +106,8 @@ def _measured(problem, cold, solver: FTCDDP, points, episodes: list[tuple[np.nda
                 continue
             x0 = X[int(np.argmin(np.abs(ts - t)))]
             init = _warm(problem, cold, "tail", phase, where)
-            r = solver.solve(_subproblem(problem, cold, "tail", phase, where, x0), init=init)
-            out.append(
-                {
-                    "time_s": r.solve_time_s,
-                    "iterations": r.iterations,
-                    "status": r.status.value,
-                    "feasibility": max(r.max_eq_violation, r.max_ineq_violation),
-                    "stationarity": r.stationarity,
-                    "phase": phase,
-                }
-            )
+            sub = _subproblem(problem, cold, "tail", phase, where, x0)
+            out.append(_record(solver.solve(sub, init=init), phase))
     return out
 
 
@@ -157,6 +148,18 @@ def _warm(problem, cold, mode: str, phase: int, where):
     return cold.remaining(where, phase)
 
 
+def _record(r, phase: int) -> dict:
+    """What a re-solve's row keeps."""
+    return {
+        "time_s": r.solve_time_s,
+        "iterations": r.iterations,
+        "status": r.status.value,
+        "feasibility": max(r.max_eq_violation, r.max_ineq_violation),
+        "stationarity": r.stationarity,
+        "phase": phase,
+    }
+
+
 def _resolves(problem, cold, solver: FTCDDP, mode: str, points, draws: int, rng, ipopt_every: int = 0):
     """Per point and draw: the problem left there (``mode``) from the plan's state, perturbed, solved warm
     from the plan; a row per re-solve, and IPOPT's rows."""
@@ -166,16 +169,7 @@ def _resolves(problem, cold, solver: FTCDDP, mode: str, points, draws: int, rng,
         for _ in range(draws):
             sub = _subproblem(problem, cold, mode, phase, where, _perturb(init.xs[0][0], rng, phase))
             r = solver.solve(sub, init=init)
-            out.append(
-                {
-                    "time_s": r.solve_time_s,
-                    "iterations": r.iterations,
-                    "status": r.status.value,
-                    "feasibility": max(r.max_eq_violation, r.max_ineq_violation),
-                    "stationarity": r.stationarity,
-                    "phase": phase,
-                }
-            )
+            out.append(_record(r, phase))
             if ipopt_every and n % ipopt_every == 0:
                 ri = transcribe_ipopt(sub, max_iter=IPOPT_MAX_ITER).solve(init.xs, init.us, init.durations)
                 ipopt.append(

@@ -456,6 +456,18 @@ def adjoint(fz, lz, cj, lam, ub_idx, lb_idx, s, piN):
 
 
 @nb.njit(**_OPTS)
+def _affine(A, x, y):
+    """``A x + y``."""
+    out = np.empty(A.shape[0])
+    for a in range(A.shape[0]):
+        acc = 0.0
+        for b in range(A.shape[1]):
+            acc += A[a, b] * x[b]
+        out[a] = y[a] + acc
+    return out
+
+
+@nb.njit(**_OPTS)
 def factor_all(fz, lzz, cz, rp, ci, ub, lb, W, PN0, J, Hr, free, sig, rho, Fy, P, L, K, V, KT, STT):
     """Factorise every phase, last to first: the end value's Hessian ``PN0[i]`` plus, before a later
     phase, ``J^T V J + H_r`` (``V`` the later phase's start value Hessian after its duration is
@@ -536,14 +548,9 @@ def solve_all(
                 acc += tey[i][j, a] * w[j]
             pN[a] = lfy[i][a] * (1.0 / N if a == nx else 1.0) + acc
         if i + 1 < n:
-            Ji, Vn, gp = J[i], V[i + 1], gap[i + 1]
+            Ji = J[i]
             m = Ji.shape[0]
-            u = np.empty(m)
-            for a in range(m):
-                acc = 0.0
-                for b in range(m):
-                    acc += Vn[a, b] * gp[b]
-                u[a] = v[a] + acc
+            u = _affine(V[i + 1], gap[i + 1], v)
             for a in range(nx):
                 acc = 0.0
                 for c in range(m):
@@ -598,13 +605,5 @@ def solve_all(
             acc += lfy[i][a] * xN[a]
         slope += acc + lfy[i][nx] * dT[i] / N
         if i + 1 < n:
-            Ji, gp = J[i], gap[i + 1]
-            m = Ji.shape[0]
-            nxt = np.empty(m)
-            for a in range(m):
-                acc = 0.0
-                for b in range(nx):
-                    acc += Ji[a, b] * xN[b]
-                nxt[a] = acc + gp[a]
-            dx0 = nxt
+            dx0 = _affine(J[i], xN, gap[i + 1])
     return slope
