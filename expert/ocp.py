@@ -25,9 +25,9 @@ Control bounds are the robot's limits in :data:`ROBOT_LIMITS`.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,7 +43,7 @@ from .model import spatial as sp
 from .model.dynamics import G_O, G_R, NQ, NX, OBJECT, PALM, X_O, X_R, Z_O, Z_R, TwoBody, initial_state
 from .model.impact import impact_map
 from .model.strike import StrikeMap, load_strike_map
-from .solver import CasadiActionModel, IpoptResult, Problem, ResetMap
+from .solver import CasadiActionModel, IpoptResult, IpoptTranscription, PhaseFunctions, Problem, ResetMap
 from .solver import Phase as SolverPhase
 
 ROBOT_LIMITS = {"force": 60.0, "torque": 6.0, "palm_spin": 18.0}
@@ -702,179 +702,24 @@ def solve_ipopt(
     print_level: int = 0,
     expand: bool = True,
 ) -> IpoptResult:
-    """Multiple shooting with exactly the discrete dynamics, costs, constraints, bounds and free
-    durations FT-CDDP sees (``x_{k+1} = f(x_k, u_k, T/N)`` as equality constraints).
+    """The task OCP through the project's one IPOPT transcription (:class:`expert.solver.IpoptTranscription`:
+    multiple shooting with exactly the discrete dynamics, costs, constraints, bounds and free durations
+    FT-CDDP sees), IPOPT's adaptive barrier, from ``init`` (default :func:`initial_guess`).
 
     ``expand``: casadi's ``expand`` option (the MX graph as one SX expression: 2-3x faster evaluation;
     ``False`` evaluates the MX graph, the slower reference of the benchmarks before 2026-12-21)."""
-    w, w0, lbw, ubw = [], [], [], []
-    g, lbg, ubg = [], [], []
-    J = 0
     Xs0, Us0, Ts0 = init if init is not None else initial_guess(ocp)
-    Xv, Uv, Tv = [], [], []
-    x_prev_end = None
-    dual_index = []  # per phase: (eq rows, ineq rows, te rows) as index arrays into g
-    ng_rows = 0
-
-    def _rows(n):
-        nonlocal ng_rows
-        r = np.arange(ng_rows, ng_rows + n)
-        ng_rows += n
-        return r
-
-    for i, ph in enumerate(ocp.phases):
-        N = ph.n_knots
-        eq_rows, in_rows = [], []
-        T = ca.MX.sym(f"T{i}")
-        w.append(T)
-        w0.append([Ts0[i]])
-        lbw.append([ph.t_min])
-        ubw.append([ph.t_max])
-        dt = T / N
-        F = ca.Function(
-            "f",
-            [ph.x, ph.u, ph.dt],
-            [
-                ph.x_next,
-                ph.running_cost,
-                ph.eq if ph.eq is not None else ca.SX(0, 1),
-                ph.ineq if ph.ineq is not None else ca.SX(0, 1),
-            ],
-        )
-        Ft = ca.Function(
-            "t",
-            [ph.x, ph.dt],
-            [ph.terminal_cost, ph.terminal_eq if ph.terminal_eq is not None else ca.SX(0, 1)],
-        )
-        X = [ca.MX.sym(f"X{i}_{k}", NX) for k in range(N + 1)]
-        U = [ca.MX.sym(f"U{i}_{k}", ph.nu) for k in range(N)]
-        for k in range(N + 1):
-            w.append(X[k])
-            w0.append(Xs0[i][k])
-            lbw.append([-np.inf] * NX)
-            ubw.append([np.inf] * NX)
-        for k in range(N):
-            w.append(U[k])
-            w0.append(Us0[i][k])
-            lbw.append(ph.u_lb)
-            ubw.append(ph.u_ub)
-        # initial condition / reset
-        if i == 0:
-            start = ocp.x0
-        elif ocp.resets[i] is None:
-            start = x_prev_end
-        else:
-            start = ca.Function("r", [ocp.resets[i][0]], [ocp.resets[i][1]])(x_prev_end)
-        g.append(X[0] - start)
-        lbg.append([0.0] * NX)
-        ubg.append([0.0] * NX)
-        _rows(NX)
-        for k in range(N):
-            xn, stage_cost, ge, gi = F(X[k], U[k], dt)
-            J = J + stage_cost
-            g.append(X[k + 1] - xn)
-            lbg.append([0.0] * NX)
-            ubg.append([0.0] * NX)
-            _rows(NX)
-            eq_rows.append(_rows(ge.numel()))
-            in_rows.append(_rows(gi.numel()))
-            if ge.numel():
-                g.append(ge)
-                lbg.append([0.0] * ge.numel())
-                ubg.append([0.0] * ge.numel())
-            if gi.numel():
-                g.append(gi)
-                lbg.append([-np.inf] * gi.numel())
-                ubg.append([0.0] * gi.numel())
-        lf, te = Ft(X[N], dt)
-        J = J + lf
-        te_rows = _rows(te.numel())
-        if te.numel():
-            g.append(te)
-            lbg.append([0.0] * te.numel())
-            ubg.append([0.0] * te.numel())
-        dual_index.append((np.array(eq_rows, dtype=int), np.array(in_rows, dtype=int), te_rows))
-        x_prev_end = X[N]
-        Xv.append(X)
-        Uv.append(U)
-        Tv.append(T)
-    wv = ca.vertcat(*w)
-    gv = ca.vertcat(*g)
-    nlp = {"x": wv, "f": J, "g": gv}
-    opts = {
-        "ipopt.tol": tol,
-        "ipopt.constr_viol_tol": 1e-9,
-        "ipopt.max_iter": max_iter,
-        "ipopt.print_level": print_level,
-        "ipopt.sb": "yes",  # no banner on stdout (a --json stdout holds the JSON only)
-        "print_time": False,
-        "ipopt.mu_strategy": "adaptive",
-        "expand": bool(expand),
-    }
-    solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
-    lbg_, ubg_ = np.concatenate(lbg), np.concatenate(ubg)
-    t0 = time.perf_counter()
-    sol = solver(
-        x0=np.concatenate([np.ravel(a) for a in w0]),
-        lbx=np.concatenate([np.ravel(a) for a in lbw]),
-        ubx=np.concatenate([np.ravel(a) for a in ubw]),
-        lbg=lbg_,
-        ubg=ubg_,
-    )
-    elapsed = time.perf_counter() - t0
-    st = solver.stats()
-    wopt = np.asarray(sol["x"]).ravel()
-    gval = np.asarray(sol["g"]).ravel()
-    eqm = lbg_ == ubg_
-    eqv = float(np.max(np.abs(gval[eqm] - lbg_[eqm]))) if eqm.any() else 0.0
-    inv = float(np.max(np.maximum(gval[~eqm] - ubg_[~eqm], 0.0))) if (~eqm).any() else 0.0
-    # unpack
-    fx = ca.Function(
-        "unpack",
-        [wv],
-        [
-            ca.vertcat(*[ca.vertcat(*X) for X in Xv]),
-            ca.vertcat(*[ca.vertcat(*U) for U in Uv]),
-            ca.vertcat(*Tv),
-        ],
-    )
-    Xa, Ua, Ta = (np.asarray(a).ravel() for a in fx(wopt))
-    xs, us = [], []
-    ox = ou = 0
-    for ph in ocp.phases:
-        N = ph.n_knots
-        xs.append(Xa[ox : ox + (N + 1) * NX].reshape(N + 1, NX))
-        us.append(Ua[ou : ou + N * ph.nu].reshape(N, ph.nu))
-        ox += (N + 1) * NX
-        ou += N * ph.nu
-    rs = st.get("return_status", "")
-    lam = np.asarray(sol["lam_g"]).ravel()
-    lam_x = np.asarray(sol["lam_x"]).ravel()
-    lbx_, ubx_ = np.concatenate([np.ravel(a) for a in lbw]), np.concatenate([np.ravel(a) for a in ubw])
-    residual_g = gval - np.clip(gval, lbg_, ubg_)
-    residual_x = wopt - np.clip(wopt, lbx_, ubx_)
-    # first order: dJ = -λᵀ dc, and removing the residual r moves c by -r
-    at_feasibility = float(sol["f"]) + float(lam @ residual_g + lam_x @ residual_x)
-    duals = {
-        "eq": [lam[e] for e, _, _ in dual_index],
-        "ineq": [lam[h] for _, h, _ in dual_index],
-        "te": [lam[t] for _, _, t in dual_index],
-    }
-    return IpoptResult(
-        status=rs,
-        success=bool(st.get("success", False)),
-        xs=xs,
-        us=us,
-        durations=[float(t) for t in Ta],
-        cost=float(sol["f"]),
-        iterations=int(st.get("iter_count", -1)),
-        solve_time_s=elapsed,
-        max_eq_violation=eqv,
-        max_ineq_violation=inv,
-        message=rs,
-        multipliers=duals,
-        cost_at_feasibility=at_feasibility,
-    )
+    phases = [
+        PhaseFunctions(ph.x, ph.u, ph.dt, ph.x_next, ph.running_cost, ph.eq, ph.ineq, ph.terminal_cost,
+                       ph.terminal_eq, ph.n_knots, np.asarray(ph.u_lb, float), np.asarray(ph.u_ub, float),
+                       ph.t_min, ph.t_max)
+        for ph in ocp.phases
+    ]  # fmt: skip
+    resets = [None if r is None else (r[0], r[1]) for r in ocp.resets[1:]]  # ocp.resets[i] enters phase i
+    tr = IpoptTranscription(phases, ocp.x0, resets, tol=tol, constr_viol_tol=1e-9, max_iter=max_iter,
+                            print_level=print_level, expand=expand, options={"ipopt.mu_strategy": "adaptive"})
+    r = tr.solve(Xs0, Us0, Ts0)
+    return dataclasses.replace(r, durations=[float(t) for t in r.durations])
 
 
 __all__ = [

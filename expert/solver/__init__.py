@@ -9,7 +9,7 @@ Public API::
 from .casadi_model import CasadiActionModel
 from .derivcheck import check_action_model, check_reset_map
 from .ftcddp import FTCDDP, SolverOptions
-from .ipopt_reference import IpoptResult, transcribe_ipopt
+from .ipopt_reference import IpoptResult, IpoptTranscription, PhaseFunctions, transcribe_ipopt
 from .problem import ActionModel, Phase, Problem, ResetMap
 from .result import IterationRecord, SolverResult, SolverStatus
 
@@ -18,8 +18,10 @@ __all__ = [
     "CasadiActionModel",
     "FTCDDP",
     "IpoptResult",
+    "IpoptTranscription",
     "IterationRecord",
     "Phase",
+    "PhaseFunctions",
     "Problem",
     "ResetMap",
     "SolverOptions",

@@ -1,13 +1,19 @@
-"""Independent reference: the same multi-phase problem transcribed for IPOPT (casadi ``nlpsol``).
+"""Independent reference: a multi-phase problem transcribed for IPOPT (casadi ``nlpsol``), the one
+transcription the project has (the solver's :class:`~expert.solver.problem.Problem` and the task OCPs of
+:func:`expert.ocp.solve_ipopt` both go through :class:`IpoptTranscription`).
 
 Multiple shooting with exactly the discrete dynamics, costs, constraints, bounds and reset maps of the
-:class:`~expert.solver.problem.Problem` (its casadi models); a free duration ``T_i`` is a decision
-variable in ``[t_min, t_max]`` with ``dt_i = T_i / N_i``.  Only casadi models / casadi reset maps.
+phases: per phase the duration ``T_i`` (bounds ``[t_min, t_max]``, equal for a fixed phase: IPOPT treats it
+as a parameter), the states ``X_0..X_N`` and the controls ``U_0..U_{N-1}`` are variables, ``dt_i = T_i /
+N_i``; the rows are the phase start (``X_0 = x0`` or the reset map of the previous end), then per knot the
+dynamics defect, ``g = 0`` and ``h <= 0``, then the terminal equality.  ``x0`` is a parameter, so one
+transcription serves re-solves from other initial states.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -19,9 +25,7 @@ from .problem import Problem
 
 @dataclass
 class IpoptResult:
-    """IPOPT's answer: this reference transcription's (:class:`IpoptTranscription`) and the task OCP's
-    (:func:`expert.ocp.solve_ipopt`, which also fills ``message``, ``multipliers`` and
-    ``cost_at_feasibility``)."""
+    """IPOPT's answer (:meth:`IpoptTranscription.solve`, :func:`expert.ocp.solve_ipopt`)."""
 
     success: bool
     status: str
@@ -43,145 +47,209 @@ class IpoptResult:
     to 1e7 at the impact this differs from ``cost`` by up to 1e-4 relative."""
 
 
+@dataclass
+class PhaseFunctions:
+    """One phase as IPOPT sees it: the symbols ``x``, ``u``, ``dt`` and the expressions of them (``None``:
+    no such rows), the knot count, the control bounds and the duration's bounds."""
+
+    x: ca.SX
+    u: ca.SX
+    dt: ca.SX
+    x_next: ca.SX
+    running_cost: ca.SX
+    eq: ca.SX | None
+    ineq: ca.SX | None
+    terminal_cost: ca.SX
+    terminal_eq: ca.SX | None
+    n_knots: int
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    t_min: float
+    t_max: float
+
+    @staticmethod
+    def of_model(
+        m: CasadiActionModel, n_knots: int, u_lb, u_ub, t_min: float, t_max: float
+    ) -> PhaseFunctions:
+        """A :class:`CasadiActionModel`'s expressions (``sym``) as a phase of the transcription."""
+        s = m.sym
+        return PhaseFunctions(s["x"], s["u"], s["dt"], s["f"], s["l"], s["g"] if m.ng else None,
+                              s["h"] if m.nh else None, s["lf"], s["te"] if m.nte else None, n_knots,
+                              np.asarray(u_lb, float), np.asarray(u_ub, float), float(t_min), float(t_max))
+
+
 class IpoptTranscription:
-    """Built once (``transcribe_ipopt``), solved many times with different guesses / initial states."""
+    """Built once, solved many times from different guesses and initial states.
+
+    ``phases`` and ``resets`` (``resets[i]``: ``(x, x_plus)`` casadi SX entering phase ``i + 1``, or None
+    for a continuous state) with the initial state ``x0``; or :meth:`of_problem`.  ``expand``: casadi's
+    ``expand`` (the MX graph as one SX expression, 2-3x faster evaluation); ``options``: more nlpsol
+    options (``ipopt.*``)."""
 
     def __init__(
         self,
-        problem: Problem,
+        phases: Sequence[PhaseFunctions],
+        x0,
+        resets: Sequence[tuple | None] = (),
         tol: float = 1e-10,
         constr_viol_tol: float = 1e-9,
         max_iter: int = 3000,
+        print_level: int = 0,
+        expand: bool = True,
         options: dict | None = None,
     ) -> None:
-        self.problem = problem
-        w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
-        self._slices = []
-        x0p = ca.SX.sym("x0", problem.phases[0].nx)
+        self.phases, self.x0 = list(phases), np.asarray(x0, dtype=float).reshape(-1)
+        nx0 = int(self.phases[0].x.numel())
+        p = ca.MX.sym("x0", nx0)
+        w, w_lb, w_ub, g, g_lb, g_ub = [], [], [], [], [], []
         J = 0
-        eq_rows, in_rows = [], []
-        prev_end = None
-        off = 0
-        goff = 0
+        self._dual_index = []  # per phase: (eq rows, ineq rows, te rows) as index arrays into g
+        self._slices = []  # per phase: (T, X, U) as index ranges into w, and (nx, nu, N)
+        n_w = n_g = 0
 
         def add_var(sym, lb, ub):
-            nonlocal off
-            w.append(ca.vec(sym))
-            lbw.append(np.asarray(lb, float).reshape(-1))
-            ubw.append(np.asarray(ub, float).reshape(-1))
-            sl = slice(off, off + sym.numel())
-            off += sym.numel()
-            return sl
+            nonlocal n_w
+            w.append(sym)
+            w_lb.append(np.broadcast_to(np.asarray(lb, float), (sym.numel(),)))
+            w_ub.append(np.broadcast_to(np.asarray(ub, float), (sym.numel(),)))
+            n_w += sym.numel()
+            return n_w - sym.numel()
 
-        def add_con(expr, lb, ub, kind):
-            nonlocal goff
-            expr = ca.vec(expr)
+        def add_row(expr, lb, ub):
+            nonlocal n_g
             n = expr.numel()
-            g.append(expr)
-            lbg.append(np.broadcast_to(lb, (n,)).astype(float))
-            ubg.append(np.broadcast_to(ub, (n,)).astype(float))
-            if kind == "eq":
-                eq_rows.append(slice(goff, goff + n))
-            elif kind == "in":
-                in_rows.append(slice(goff, goff + n))
-            goff += n
+            if n:
+                g.append(expr)
+                g_lb.append(np.full(n, lb))
+                g_ub.append(np.full(n, ub))
+            n_g += n
+            return np.arange(n_g - n, n_g)
 
-        for i, ph in enumerate(problem.phases):
-            m = ph.model
-            if not isinstance(m, CasadiActionModel):
-                raise ValueError(
-                    f"transcribe_ipopt: phase {i} ('{ph.name}') model is not a CasadiActionModel"
-                )
-            N, nx, nu = ph.n_knots, m.nx, m.nu
-            X = ca.SX.sym(f"X{i}", nx, N + 1)
-            U = ca.SX.sym(f"U{i}", nu, N)
-            sx = add_var(X, -np.inf * np.ones(nx * (N + 1)), np.inf * np.ones(nx * (N + 1)))
-            su = add_var(U, np.tile(ph.u_lb, N), np.tile(ph.u_ub, N))
-            if ph.free:
-                Tsym = ca.SX.sym(f"T{i}")
-                st = add_var(Tsym, [ph.t_min], [ph.t_max])
-                T = Tsym
-            else:
-                st = None
-                T = ph.duration
-            self._slices.append((sx, su, st, nx, nu, N))
+        prev_end = None
+        for i, ph in enumerate(self.phases):
+            N, nx, nu = ph.n_knots, int(ph.x.numel()), int(ph.u.numel())
+            T = ca.MX.sym(f"T{i}")
+            t_at = add_var(T, ph.t_min, ph.t_max)
             dt = T / N
+            F = ca.Function(
+                "f", [ph.x, ph.u, ph.dt], [ph.x_next, ph.running_cost, _rows(ph.eq), _rows(ph.ineq)]
+            )
+            Ft = ca.Function("t", [ph.x, ph.dt], [ph.terminal_cost, _rows(ph.terminal_eq)])
+            X = [ca.MX.sym(f"X{i}_{k}", nx) for k in range(N + 1)]
+            U = [ca.MX.sym(f"U{i}_{k}", nu) for k in range(N)]
+            x_at = [add_var(x, -np.inf, np.inf) for x in X][0]
+            u_at = [add_var(u, ph.u_lb, ph.u_ub) for u in U][0] if N else n_w
+            sx, su = slice(x_at, x_at + (N + 1) * nx), slice(u_at, u_at + N * nu)
+            self._slices.append((t_at, sx, su, nx, nu, N))
             if i == 0:
-                add_con(X[:, 0] - x0p, 0.0, 0.0, "dyn")
+                start = p
+            elif resets[i - 1] is None:
+                start = prev_end
             else:
-                r = problem.resets[i - 1]
-                if r is not None and r.casadi_function is None:
-                    raise ValueError(f"transcribe_ipopt: resets[{i - 1}] is not a casadi ResetMap")
-                x_plus = prev_end if r is None else r.casadi_function(prev_end)
-                add_con(X[:, 0] - x_plus, 0.0, 0.0, "dyn")
-            Xk, Xn = X[:, :N], X[:, 1:]
-            add_con(Xn - m.f_dyn.map(N)(Xk, U, dt), 0.0, 0.0, "dyn")
-            J += ca.sum2(m.f_cost.map(N)(Xk, U, dt)) + m.f_term(X[:, N], dt)
-            if m.ng:
-                add_con(m.f_eq.map(N)(Xk, U, dt), 0.0, 0.0, "eq")
-            if m.nh:
-                add_con(m.f_ineq.map(N)(Xk, U, dt), -np.inf, 0.0, "in")
-            if m.nte:
-                add_con(m.f_teq(X[:, N], dt), 0.0, 0.0, "eq")
-            prev_end = X[:, N]
-        self._eq_rows, self._in_rows = eq_rows, in_rows
-        self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        nlp = {"x": ca.vertcat(*w), "p": x0p, "f": J, "g": ca.vertcat(*g)}
+                start = ca.Function("r", [resets[i - 1][0]], [resets[i - 1][1]])(prev_end)
+            add_row(X[0] - start, 0.0, 0.0)
+            eq_rows, in_rows = [], []
+            for k in range(N):
+                xn, cost, ge, gi = F(X[k], U[k], dt)
+                J = J + cost
+                add_row(X[k + 1] - xn, 0.0, 0.0)
+                eq_rows.append(add_row(ge, 0.0, 0.0))
+                in_rows.append(add_row(gi, -np.inf, 0.0))
+            lf, te = Ft(X[N], dt)
+            J = J + lf
+            te_rows = add_row(te, 0.0, 0.0)
+            self._dual_index.append((np.array(eq_rows, dtype=int), np.array(in_rows, dtype=int), te_rows))
+            prev_end = X[N]
+        self.w_lb, self.w_ub = np.concatenate(w_lb), np.concatenate(w_ub)
+        self.g_lb, self.g_ub = np.concatenate(g_lb), np.concatenate(g_ub)
         opts = {
             "ipopt.tol": tol,
             "ipopt.constr_viol_tol": constr_viol_tol,
             "ipopt.max_iter": max_iter,
-            "ipopt.print_level": 0,
+            "ipopt.print_level": print_level,
+            "ipopt.sb": "yes",  # no banner on stdout (a --json stdout holds the JSON only)
             "print_time": False,
-            "ipopt.sb": "yes",
+            "expand": bool(expand),
         }
         opts.update(options or {})
-        self.solver = ca.nlpsol("ref", "ipopt", nlp, opts)
+        nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
+        self.solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
 
-    def solve(self, xs: list[np.ndarray], us: list[np.ndarray], durations=None, x0=None) -> IpoptResult:
-        """Solve from the guess ``(xs, us, durations)`` (e.g. the DDP's initial rollout)."""
-        pr = self.problem
-        durations = pr.durations() if durations is None else np.asarray(durations, float)
-        w0 = np.zeros(self.lbw.shape)
-        for i, (sx, su, st, _nx, _nu, _N) in enumerate(self._slices):
-            w0[sx] = np.asarray(xs[i]).reshape(-1)  # casadi vec of (nx, N+1) is knot-major
-            w0[su] = np.asarray(us[i]).reshape(-1)
-            if st is not None:
-                w0[st] = durations[i]
-        w0 = np.clip(w0, self.lbw, self.ubw)
-        x0 = pr.x0 if x0 is None else np.asarray(x0, float)
+    @staticmethod
+    def of_problem(problem: Problem, **kwargs) -> IpoptTranscription:
+        """The transcription of a solver :class:`Problem` (casadi models and casadi reset maps only)."""
+        phases = []
+        for i, ph in enumerate(problem.phases):
+            if not isinstance(ph.model, CasadiActionModel):
+                raise ValueError(
+                    f"transcribe_ipopt: phase {i} ('{ph.name}') model is not a CasadiActionModel"
+                )
+            phases.append(PhaseFunctions.of_model(ph.model, ph.n_knots, ph.u_lb, ph.u_ub, ph.t_min, ph.t_max))
+        resets = []
+        for i, r in enumerate(problem.resets):
+            if r is not None and not r.is_casadi:
+                raise ValueError(f"transcribe_ipopt: resets[{i}] is not a casadi ResetMap")
+            resets.append(None if r is None else (r._x_sym, r._x_plus))
+        tr = IpoptTranscription(phases, problem.x0, resets, **kwargs)
+        tr.problem = problem
+        return tr
+
+    def solve(self, xs, us, durations, x0=None) -> IpoptResult:
+        """Solve from the guess ``(xs, us, durations)`` (per phase; IPOPT moves a guess outside the bounds
+        inside), from ``x0`` (default: the transcription's)."""
+        w0 = np.zeros(self.w_lb.shape)
+        for i, (t_at, sx, su, _nx, _nu, _N) in enumerate(self._slices):
+            w0[t_at] = durations[i]
+            w0[sx] = np.asarray(xs[i], dtype=float).reshape(-1)  # knot-major, as the variables
+            w0[su] = np.asarray(us[i], dtype=float).reshape(-1)
+        x0 = self.x0 if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
         t = time.perf_counter()
-        sol = self.solver(x0=w0, p=x0, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        sol = self.solver(x0=w0, p=x0, lbx=self.w_lb, ubx=self.w_ub, lbg=self.g_lb, ubg=self.g_ub)
         elapsed = time.perf_counter() - t
-        st_ = self.solver.stats()
-        w = sol["x"].full().reshape(-1)
-        gv = sol["g"].full().reshape(-1)
+        st = self.solver.stats()
+        wopt = np.asarray(sol["x"]).ravel()
+        gval = np.asarray(sol["g"]).ravel()
+        eqm = self.g_lb == self.g_ub
+        eqv = float(np.max(np.abs(gval[eqm] - self.g_lb[eqm]))) if eqm.any() else 0.0
+        inv = float(np.max(np.maximum(gval[~eqm] - self.g_ub[~eqm], 0.0))) if (~eqm).any() else 0.0
+        bnd = float(np.max(np.maximum(wopt - self.w_ub, self.w_lb - wopt), initial=0.0))
         xs_o, us_o, T = [], [], []
-        for i, (sx, su, st, nx, nu, N) in enumerate(self._slices):
-            xs_o.append(w[sx].reshape(N + 1, nx))
-            us_o.append(w[su].reshape(N, nu))
-            T.append(w[st][0] if st is not None else pr.phases[i].duration)
-        eq = max([float(np.max(np.abs(gv[s]))) for s in self._eq_rows] or [0.0])
-        ineq = max([float(np.max(gv[s])) for s in self._in_rows] or [0.0])
-        bnd = max(
-            [float(np.max(np.maximum(u - p.u_ub, p.u_lb - u))) for u, p in zip(us_o, pr.phases, strict=False)]
-            or [0.0]
-        )
+        for t_at, sx, su, nx, nu, N in self._slices:
+            xs_o.append(wopt[sx].reshape(N + 1, nx))
+            us_o.append(wopt[su].reshape(N, nu))
+            T.append(float(wopt[t_at]))
+        lam = np.asarray(sol["lam_g"]).ravel()
+        lam_x = np.asarray(sol["lam_x"]).ravel()
+        residual_g = gval - np.clip(gval, self.g_lb, self.g_ub)
+        residual_x = wopt - np.clip(wopt, self.w_lb, self.w_ub)
+        # first order: dJ = -λᵀ dc, and removing the residual r moves c by -r
+        at_feasibility = float(sol["f"]) + float(lam @ residual_g + lam_x @ residual_x)
+        rs = str(st.get("return_status", ""))
         return IpoptResult(
-            success=bool(st_["success"]),
-            status=str(st_["return_status"]),
+            success=bool(st.get("success", False)),
+            status=rs,
             xs=xs_o,
             us=us_o,
             durations=np.array(T),
             cost=float(sol["f"]),
-            max_eq_violation=eq,
-            max_ineq_violation=max(ineq, bnd, 0.0),
-            iterations=int(st_["iter_count"]),
+            max_eq_violation=eqv,
+            max_ineq_violation=max(inv, bnd, 0.0),
+            iterations=int(st.get("iter_count", -1)),
             solve_time_s=elapsed,
+            message=rs,
+            multipliers={
+                "eq": [lam[e] for e, _, _ in self._dual_index],
+                "ineq": [lam[h] for _, h, _ in self._dual_index],
+                "te": [lam[t] for _, _, t in self._dual_index],
+            },
+            cost_at_feasibility=at_feasibility,
         )
+
+
+def _rows(expr) -> ca.SX:
+    return expr if expr is not None else ca.SX(0, 1)
 
 
 def transcribe_ipopt(problem: Problem, **kwargs) -> IpoptTranscription:
     """Build the IPOPT transcription of ``problem`` (see :class:`IpoptTranscription`)."""
-    return IpoptTranscription(problem, **kwargs)
+    return IpoptTranscription.of_problem(problem, **kwargs)
