@@ -41,7 +41,7 @@ import dyngrasp_env  # noqa: F401  (registers the envs)
 from dyngrasp_env.tasks import TASKS, get_task
 from expert.cli_args import randomization
 from expert.cli_output import print_json
-from expert.model.dynamics import NQ
+from expert.model.dynamics import NQ, X_O, X_R, Z_O
 from expert.ocp import initial_guess, to_solver_problem
 from expert.plan import plan
 from expert.replay import replay_states
@@ -56,7 +56,6 @@ MODES = ("tail", "remaining", "measured")
 EVENT_ENDED = {"roll"}
 REPLAY_ENV = {"frame_skip": 1, "max_episode_steps": 1500}  # the plan's timing at 1 ms, as open_loop_replay
 IPOPT_MAX_ITER = 500  # IPOPT runs to 3000 iterations (minutes) on some perturbed remaining problems
-PALM_X = 0  # the palm's horizontal position in the state (q = palm x, z, angle, object x, z, angle)
 
 
 def _advance(result, t: float):
@@ -77,11 +76,11 @@ def _perturb(x: np.ndarray, rng: np.random.Generator, phase: int) -> np.ndarray:
     palm's spin (the palm's edge is its frame's origin), which keep the contact's relative velocity, as
     an estimator that knows the contact would."""
     x = x.copy()
-    x[PALM_X] += NOISE_POS * rng.standard_normal()
+    x[X_R] += NOISE_POS * rng.standard_normal()
     e = NOISE_VEL * rng.standard_normal(3)
-    x[NQ : NQ + 3] += e
+    x[NQ + X_R : NQ + X_R + 3] += e  # the palm's velocities (x, z, angle)
     if phase > 0:
-        x[NQ + 3 : NQ + 5] += e[:2]
+        x[NQ + X_O : NQ + Z_O + 1] += e[:2]  # the object's linear velocity
     return x
 
 

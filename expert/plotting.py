@@ -77,8 +77,8 @@ def plot_plan(res, path: str, frames: int = 8) -> None:
 
     # Fig. 4: poses
     ax = fig.add_subplot(gs[1, 0])
-    ax.plot(t, X[:, 0], label="x_r (m)")
-    ax.plot(t, X[:, 1], label="y_r (m)")
+    ax.plot(t, X[:, X_R], label="x_r (m)")
+    ax.plot(t, X[:, Z_R], label="y_r (m)")
     ax.set_xlabel("t (s)")
     ax.legend(fontsize=8)
     phases(ax)
@@ -92,8 +92,8 @@ def plot_plan(res, path: str, frames: int = 8) -> None:
     phases(ax)
     ax.set_title("attitudes")
     ax = fig.add_subplot(gs[2, 0])
-    ax.plot(t, X[:, NQ + 2], label="γ̇_r")
-    ax.plot(t, X[:, NQ + 5], label="γ̇_o")
+    ax.plot(t, X[:, NQ + G_R], label="γ̇_r")
+    ax.plot(t, X[:, NQ + G_O], label="γ̇_o")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("rad/s")
     ax.legend(fontsize=8)
