@@ -234,8 +234,9 @@ class Factorization:
     regularisation ``delta`` and a trust-region term ``rho``; ``ok`` is False if some ``Q_uu`` or
     ``V_TT`` is not positive definite (wrong inertia).  :meth:`step` solves it for a right-hand side.
 
-    ``compiled``: the sweeps over all phases in one numba call each (:mod:`.sweep`); else phase by phase
-    from Python (the reference path: the same recursion, the same iterates to round-off)."""
+    ``compiled``: the sweeps over all phases in one numba call each (:func:`.lq.factor_all`,
+    :func:`.lq.solve_all`); else phase by phase from Python (the reference path: the same recursion, the
+    same iterates to round-off)."""
 
     def __init__(
         self,
