@@ -172,8 +172,9 @@ class FTCDDP:
         )
 
     def _step(self, problem, it: Iterate, models, rho: float, mu_min: float, kkt: KKT):
-        """A step accepted by the progress test: ``(iterate, alpha, rho for the next iteration, mu)``; None
-        past the largest regularisation.
+        """A step accepted by the progress test: ``(iterate, alpha, rho for the next iteration, mu, failed)``
+        with ``failed`` the largest rho of the wrong inertia in this iteration (0: none); None past the
+        largest regularisation.
 
         One factorisation serves the iteration: the KKT matrix does not depend on ``mu`` (only the
         right-hand side does), so the barrier probe's affine step (``mu = 0``) and the step itself are two
@@ -347,11 +348,12 @@ class FTCDDP:
         # slacks consistent with the rows (h + s = 0 where h < 0), at least the warm start's own (s z = mu
         # with its multipliers: a slack raised to mu where the optimum left it at 1e-12 would break that
         # by 1e5) or the cold start's push away from the bound
-        floor = mu if s is not None else SLACK_PUSH
-        if s is not None:
-            s = [np.maximum(-v.cI, np.where(sw > 0.0, sw, mu)) for v, sw in zip(values, s, strict=True)]
-        else:
+        if s is None:
+            floor = SLACK_PUSH
             s = [np.maximum(-v.cI, floor) for v in values]
+        else:
+            floor = mu
+            s = [np.maximum(-v.cI, np.where(sw > 0.0, sw, mu)) for v, sw in zip(values, s, strict=True)]
         sT = [np.maximum(-v.cT, floor * (p.t_max - p.t_min)) for v, p in zip(values, phases, strict=True)]
         z = [_safeguard(zi, si, mu) for zi, si in zip(z, s, strict=True)]
         zT = [_safeguard(zi, si, mu) for zi, si in zip(zT, sT, strict=True)]
@@ -400,7 +402,7 @@ class FTCDDP:
         while (
             not fact.ok and r < self.options.trust_region.rho_max
         ):  # the gains of the least regularised step
-            r = max(r * 8.0, 1e-8)
+            r = self.options.trust_region.grow(r)
             fact = self._factorize(problem, it, models, mu, r)
         step = fact.step() if fact.ok else None
         if status == SolverStatus.CONVERGED:

@@ -59,7 +59,7 @@ class Residuals:
         return Residuals(
             [np.ascontiguousarray(v[i].f - it.X[i][1:]) for i in n],
             [v[i].start - it.X[i][0] for i in n],
-            [v[i].c[:, : problem.phases[i].model.ng] for i in n],
+            [np.ascontiguousarray(v[i].c[:, : problem.phases[i].model.ng]) for i in n],
             [v[i].te for i in n],
             [v[i].cI + it.s[i] for i in n],
             [v[i].cT + it.sT[i] for i in n],

@@ -56,7 +56,8 @@ class ProbingBarrier:
             mu = max(mu, min(mu_avg, error / self.kkt_ratio))
             if infeasible:
                 xi = float(sz.min()) / mu_avg
-                mu = max(mu, 0.1 * min(0.05 * (1.0 - xi) / xi, 2.0) ** 3 * mu_avg)
+                spread = 0.05 * (1.0 - xi) / xi if xi > 0.0 else 2.0  # xi = 0: s z underflowed somewhere
+                mu = max(mu, 0.1 * min(spread, 2.0) ** 3 * mu_avg)
         return float(np.clip(mu, mu_min, self.mu_max))
 
     def tau(self, mu: float) -> float:
