@@ -40,13 +40,28 @@ def sigint_noted() -> Iterator[Callable[[], bool]]:
 
 @contextmanager
 def sigint_blocked() -> Iterator[None]:
-    """SIGINT held back from this thread while the body runs (e.g. ``Process.start()``: a child forked
-    meanwhile starts with it blocked and decides itself); delivered when the body ends."""
-    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    """SIGINT held back while the body runs (e.g. ``Process.start()``) and handled as before once it ends.
+
+    Two layers: the signal is masked in this thread, so a child forked meanwhile starts with it blocked
+    and decides itself; and the Python handler only notes it, because a process-directed SIGINT that
+    another thread (tqdm's monitor, a BLAS pool) takes still runs the handler in the main thread, inside
+    the body, where an at-fork hook would swallow its ``KeyboardInterrupt``."""
+    seen: list[tuple[int, object]] = []
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT)
+    if main:
+        signal.signal(signal.SIGINT, lambda signum, frame: seen.append((signum, frame)))
+    masked = hasattr(signal, "pthread_sigmask")  # POSIX
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if masked else None
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if masked:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    if seen:
+        if callable(previous):
+            previous(*seen[0])
+        elif previous == signal.SIG_DFL:
+            raise KeyboardInterrupt

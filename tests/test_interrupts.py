@@ -131,10 +131,13 @@ def test_main_turns_a_keyboard_interrupt_into_one_line_and_130(capsys, monkeypat
     parser.set_defaults(func=interrupted)
     for sub in parser._subparsers._group_actions[0].choices.values():
         sub.set_defaults(func=interrupted)
+    previous = signal.getsignal(signal.SIGINT)
     try:
         rc = cli.main(["plan", "--task", "catch-low"])
     except KeyboardInterrupt:
         pytest.fail("main let the KeyboardInterrupt through (a traceback)")
+    finally:
+        signal.signal(signal.SIGINT, previous)  # main ignores a second Ctrl-C from then on: not this process
     assert rc == 130
     assert capsys.readouterr().err == "dyngrasp plan: interrupted\n"
 
@@ -167,3 +170,30 @@ def test_ctrl_c_during_the_experts_ipopt_plan_is_an_interruption(monkeypatch):
     env = gym.make("dyngrasp/CatchLow-v0")
     with pytest.raises(KeyboardInterrupt):
         policy_mod.ExpertPolicy(env)
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="POSIX signal masks")
+def test_sigint_taken_by_another_thread_is_raised_after_the_blocked_body_not_inside_it():
+    """A process-directed SIGINT that an unmasked thread takes still runs the Python handler in the main
+    thread; inside ``sigint_blocked`` it must wait for the body's end (an at-fork hook would swallow it)."""
+    import threading
+
+    from dyngrasp_eval.interrupts import sigint_blocked
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)  # started before the mask: takes the signal
+    other.start()
+    reached_end = False
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with sigint_blocked():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.2)  # the handler runs in the main thread here, unless it only notes
+                reached_end = True
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        stop.set()
+        other.join()
+    assert reached_end
