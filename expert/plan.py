@@ -269,7 +269,7 @@ def plan(
         int(it),
         float(cost),
         [float(t) for t in T],
-        _switching_times(ocp, cum),
+        switching_times(ocp, cum),
         float(eqv),
         float(inv),
         float(st),
@@ -286,7 +286,7 @@ def plan(
     )
 
 
-def _flight_ocp(ocp: TaskOCP, **changes) -> TaskOCP:
+def flight_ocp(ocp: TaskOCP, **changes) -> TaskOCP:
     """``ocp`` rebuilt with its margins or strike map changed."""
     margins = dataclasses.replace(ocp.margins, **changes.pop("margins", {}))
     return build_ocp(ocp.task, ocp.object_name, ocp.weights, impact_speed=ocp.impact_speed,
@@ -303,7 +303,7 @@ def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
     summed over the solves)."""
     its, secs = 0, 0.0
     for spin0, slope, curv in FlightSettings.load().funnel_schedule:
-        o = _flight_ocp(ocp, margins={"landing_spin": spin0, "landing_slope": slope,
+        o = flight_ocp(ocp, margins={"landing_spin": spin0, "landing_slope": slope,
                                       "landing_curvature": curv})
         r = solve_ipopt(o, init=init, max_iter=max_iter)
         its, secs = its + r.iterations, secs + r.solve_time_s
@@ -315,7 +315,7 @@ def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
         x = r.xs[1][-1]  # the end of the coast: the strike's speed, lift and tilt
         s, w, g = -x[NQ + X_R], x[NQ + Z_R], x[G_R]
         offset = measure_plan_strike(ocp, r.xs, r.us, r.durations) - ocp.strike_map.predict(s, w, g)
-        ocp = _flight_ocp(ocp, strike_map=ocp.strike_map.shifted(offset))
+        ocp = flight_ocp(ocp, strike_map=ocp.strike_map.shifted(offset))
         r2 = solve_ipopt(ocp, init=(r.xs, r.us, r.durations), max_iter=max_iter)
         its, secs = its + r2.iterations, secs + r2.solve_time_s
         if not r2.success:
@@ -326,7 +326,7 @@ def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
     return ocp, r
 
 
-def _switching_times(ocp: TaskOCP, cum) -> list[float]:
+def switching_times(ocp: TaskOCP, cum) -> list[float]:
     """Table I's four switching times ``t_f`` from the phases' cumulative durations: the pinned model's
     colliding phase takes no time; the flight model's approach is its ``approach`` and ``coast``, its
     rolling phase the ``flight``."""

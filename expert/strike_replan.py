@@ -1,0 +1,247 @@
+"""The plan re-made at the strike: the flight model's plan, re-planned from the measured post-strike state.
+
+:class:`StrikeReplanReplay` drives the env like :class:`~expert.replay.PlanReplay` (the planned palm pose
+onto the servo reference each step, with the servo lead), with three closed-loop parts:
+
+* **the object where it stands.** The plan is made for the nominal object position; the palm's x follows
+  it shifted by ``Δx = x̂_o − x̄_o`` (the state estimate of the standing object against the plan's), blended
+  in with a smoothstep over ``shift_blend`` s;
+* **the strike event.** The plan's clock runs from ``t = 0``; the strike is the estimator's first observed
+  palm–object contact, and the re-plan is made ``hold`` s after it (the flight model's hold: the contact
+  MuJoCo spreads over 9–17 ms has ended, and the object flies free);
+* **the re-plan.** The remaining phases (flight, then catch or grasp) from ``x_0 = (x̄_r(t), x̂_o(t))``: the
+  palm's own planned state (a position-servoed palm follows its plan; its measured velocity rings with the
+  contact) and the object's estimate, in the plan's frame (``− Δx``). The tail is posed with an elastic
+  start (:func:`~expert.solver.elastic.elastic_start`: the measured state may already violate the first
+  knot's clearance rows) and solved by IPOPT warm from the plan's tail (``x_0`` a parameter: the
+  transcription is built once per policy). A re-plan that IPOPT does not solve is not adopted: the
+  current plan is kept and :attr:`StrikeReplanReplay.replan` says so.
+
+Latency: ``latency=0`` adopts the re-plan at the step it is made (the solve takes no simulated time: an
+ideal bound, not a real-time controller); ``latency=L`` adopts it ``L`` s later (rounded up to control
+periods; the palm follows the current plan meanwhile) and marks it ``late`` where the measured solve took
+longer; ``latency=None`` adopts it after its measured solve time (rounded up; not reproducible from a seed).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dyngrasp_env.envs.base import OBS_INDEX
+from dyngrasp_env.vocabulary import PlanStatus
+
+from .estimation import StateEstimator
+from .model.dynamics import NQ, X_O
+from .ocp import to_solver_problem
+from .plan import PlanResult, flight_ocp
+from .replay import PlanReplay
+from .solver import IpoptTranscription
+from .solver.elastic import elastic_guess, elastic_start, merge_start, start_relaxation
+
+
+@dataclass
+class StrikeReplan:
+    """One re-plan: when the strike was seen, when the re-plan was made and adopted (episode time, s)."""
+
+    contact_t: float
+    made_t: float
+    adopt_t: float = math.nan
+    status: str = "pending"
+    solve_time_s: float = math.nan
+    iterations: int = 0
+    start_relaxation: float = math.nan
+    adopted: bool = False
+    late: bool = False
+    x0: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in self.__dict__.items() if k != "x0"}
+
+
+class StrikeReplanner:
+    """The tail of a flight-model plan (its ``flight`` phase on) as an elastic-start IPOPT transcription with
+    ``x_0`` a parameter, built once; :meth:`solve` re-plans it from a state."""
+
+    def __init__(self, result: PlanResult, weight: float = 1e3, max_iter: int = 500,
+                 margins: dict[str, float] | None = None) -> None:
+        names = [ph.name for ph in result.ocp.phases]
+        if "flight" not in names:
+            raise ValueError(f"StrikeReplanner needs a flight-model plan, got phases {names}")
+        self.result, self.i = result, names.index("flight")
+        ph = result.ocp.phases
+        self.durations = [min(max(float(d), p.t_min), p.t_max)
+                          for d, p in zip(result.durations, ph, strict=True)]
+        ocp = flight_ocp(result.ocp, margins=margins) if margins else result.ocp
+        full = to_solver_problem(ocp, durations=self.durations)
+        x_start = np.asarray(result.xs[self.i][0], float)
+        tail = full.tail(self.i, 0, x_start, self.durations, free_current=True, free_later=True)
+        self.problem = elastic_start(tail, weight)
+        self.nu = tail.phases[0].model.nu
+        self.transcription = IpoptTranscription.of_problem(self.problem, max_iter=max_iter)
+        self.tail = tail
+        self.guess = (result.xs[self.i:], result.us[self.i:], self.durations[self.i:])
+
+    def solve(self, x0: np.ndarray, guess: tuple | None = None):
+        """IPOPT from ``guess`` (the tail's ``(xs, us, durations)``; default the plan's own tail), from
+        ``x0``: the IPOPT result and the tail's ``xs, us, durations`` (the elastic start joined back)."""
+        xs, us, T = guess or self.guess
+        n = self.tail.phases[0].n_knots
+        durations = [T[0] / n, T[0] * (n - 1) / n, *T[1:]]
+        r = self.transcription.solve(*elastic_guess(self.tail, xs, us), durations, x0=x0)
+        xs, us, T = merge_start(r.xs, r.us, r.durations, self.nu)
+        return r, xs, us, T
+
+
+def _knots(plan: Any, phase: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A plan's knot times and states (phases in order), and the start times and controls of ``phase``'s
+    control intervals (the phases' controls differ in size)."""
+    ts, X, t0 = [], [], 0.0
+    for xs, T in zip(plan.xs, plan.durations, strict=True):
+        ts.append(t0 + np.linspace(0.0, T, len(xs)))
+        X.append(np.asarray(xs))
+        t0 += T
+    n, T = len(plan.us[phase]), float(plan.durations[phase])
+    tu = float(np.sum(plan.durations[:phase])) + np.arange(n) * T / n
+    return np.concatenate(ts), np.vstack(X), tu, np.asarray(plan.us[phase])
+
+
+def _at(t, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
+    return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])]).T
+
+
+class StrikeReplanReplay(PlanReplay):
+    """The plan replayed with its x shifted to the observed object and re-planned at the strike (module
+    docstring)."""
+
+    name = "strike-replan"
+
+    def __init__(self, env: gym.Env, result: PlanResult, latency: float | None = 0.0,
+                 shift_blend: float = 0.1, replanner: StrikeReplanner | None = None) -> None:
+        if latency is not None and not (math.isfinite(latency) and latency >= 0):
+            raise ValueError(
+                f"StrikeReplanReplay: latency must be None or a finite time >= 0 (s), got {latency!r}"
+            )
+        super().__init__(env, result)
+        self.env, self.plan, self.latency, self.shift_blend = env, result, latency, shift_blend
+        self.replanner = replanner or StrikeReplanner(result)
+        self.hold = float(result.durations[self.replanner.i - 1])
+        self.estimator = StateEstimator.for_env(env)
+        self.x_object = float(np.asarray(result.xs[0])[0, X_O])
+        self._base = (self.t.copy(), self.pose.copy(), self.lead.copy(), self.t_landing)
+
+    def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
+        self.t, self.pose, self.lead, self.t_landing = (a.copy() if isinstance(a, np.ndarray) else a
+                                                         for a in self._base)
+        super().reset(obs, info)
+        self.estimator.reset(obs)
+        self.replans: list[StrikeReplan] = []
+        self.current = self._timeline(self.plan, self.replanner.i)
+        self._pending: tuple | None = None
+        self._contact_t: float | None = None
+        self._next_t = math.inf
+        self._dx, self._command = 0.0, np.zeros(3)
+
+    @property
+    def replan(self) -> StrikeReplan | None:
+        """The first re-plan (at the strike), None before it."""
+        return self.replans[0] if self.replans else None
+
+    def _shift(self, t: float) -> float:
+        s = min(max(t / self.shift_blend, 0.0), 1.0) if self.shift_blend > 0 else 1.0
+        return (3 * s * s - 2 * s * s * s) * self._dx
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        t = float(obs[OBS_INDEX["time"]]) * self.t_max
+        if t > 0:
+            self.estimator.update(obs, self._command)
+        x_hat = self.estimator.state
+        if self._contact_t is None:
+            if t < self.plan.phase_end_times[0]:  # the standing object, until the planned strike
+                self._dx = float(x_hat[6]) - self.x_object  # x̂ = [p_r, v_r, p_o, v_o]
+            if obs[OBS_INDEX["contact_palm_object"]] > 0.5:
+                self._contact_t, self._next_t = t, t + self.hold
+        if self._pending is not None and t >= self.replans[-1].adopt_t - 1e-9:
+            self.current, (self.t, self.pose, self.lead, self.t_landing) = self._pending
+            self._pending, self.replans[-1].adopted = None, True
+        if self._pending is None and t >= self._next_t - 1e-9:
+            self._make(t, x_hat)
+        return self._act(t)
+
+    def _act(self, t: float) -> np.ndarray:
+        dx = self._shift(t)
+        ref = self.reference_at(t + self.dt) + np.array([dx, 0.0, 0.0])
+        a = (ref - self.reference) / (self.dt * self.scale)
+        if np.any(np.abs(a) > 1.0):
+            self.clipped_steps += 1
+            a = np.clip(a, -1.0, 1.0)
+        self.reference = self.reference + a * self.dt * self.scale
+        self._command = a * self.scale
+        if self.n_action == 4:
+            a = np.r_[a, 1.0 if t >= self.t_landing else -1.0]
+        return a.astype(np.float32)
+
+    def _timeline(self, plan: Any, flight: int) -> SimpleNamespace:
+        """What a re-plan reads of the plan it replaces: its states on its knot times, its flight's
+        controls, its touchdown, and the phases after the flight."""
+        ts, X, tu, U = _knots(plan, flight)
+        return SimpleNamespace(ts=ts, X=X, tu=tu, U=U, t_touch=float(np.sum(plan.durations[:flight + 1])),
+                               later=(list(plan.xs[flight + 1:]), list(plan.us[flight + 1:]),
+                                      [float(d) for d in plan.durations[flight + 1:]]))
+
+    def _make(self, t: float, x_hat: np.ndarray) -> None:
+        i, tl = self.replanner.i, self.current
+        x0 = _at(t, tl.ts, tl.X)  # the palm's planned state; the object's estimate, in the plan's frame
+        x0[3:6], x0[NQ + 3:] = x_hat[6:9], x_hat[9:12]
+        x0[X_O] -= self._dx
+        rp = StrikeReplan(contact_t=float(self._contact_t), made_t=t, x0=x0)
+        self.replans.append(rp)
+        self._next_t = math.inf
+        left = tl.t_touch - t
+        if left <= self.replanner.problem.phases[1].t_min + 1e-3:
+            rp.status = f"not made: {left:.4f} s of flight left"
+            return
+        N = self.replanner.tail.phases[0].n_knots
+        tk = np.linspace(t, tl.t_touch, N + 1)
+        later_x, later_u, later_T = tl.later
+        guess = ([_at(tk, tl.ts, tl.X), *later_x], [_at(tk[:-1], tl.tu, tl.U), *later_u], [left, *later_T])
+        t0 = time.perf_counter()
+        r, xs, us, T = self.replanner.solve(x0, guess)
+        rp.solve_time_s, rp.iterations, rp.status = time.perf_counter() - t0, r.iterations, r.status
+        rp.start_relaxation = start_relaxation(r.us, self.replanner.nu)
+        lat = rp.solve_time_s if self.latency is None else self.latency
+        rp.adopt_t = t + math.ceil(lat / self.dt - 1e-9) * self.dt
+        rp.late = self.latency is not None and rp.solve_time_s > self.latency
+        if not r.success:
+            return
+        # the plan's phases before the flight, its hold ending at the first re-plan, the flight flown since
+        # (from the plans it followed), then this re-plan
+        t1 = self.replans[0].made_t
+        head_T = [float(d) for d in self.plan.durations[:i]]
+        head_T[-1] += t1 - sum(head_T)
+        if head_T[-1] <= 0:
+            rp.status = f"not adopted: the strike came {-head_T[-1]:.4f} s before the plan's hold"
+            return
+        xs_h, us_h, names = list(self.plan.xs[:i]), list(self.plan.us[:i]), list(self.plan.ocp.phases[:i])
+        if t > t1 + 1e-9:
+            n = max(1, round((t - t1) / self.dt))
+            flown = np.linspace(t1, t, n + 1)
+            xs_h.append(_at(flown, tl.ts, tl.X))
+            us_h.append(_at(flown[:-1], tl.tu, tl.U))
+            head_T.append(t - t1)
+            names.append(self.plan.ocp.phases[i])
+        composite = SimpleNamespace(status=PlanStatus.CONVERGED, xs=[*xs_h, *xs], us=[*us_h, *us],
+                                    durations=[*head_T, *T],
+                                    ocp=SimpleNamespace(phases=[*names, *self.plan.ocp.phases[i:]]))
+        f = len(xs_h)  # the re-planned flight's index in the composite
+        cum = np.cumsum(composite.durations)
+        composite.phase_end_times = [float(cum[1]), float(cum[2]), float(cum[f]), float(cum[-1])]
+        tail = PlanReplay(self.env, composite)
+        self._pending = (self._timeline(composite, f), (tail.t, tail.pose, tail.lead, tail.t_landing))
