@@ -83,6 +83,8 @@ nav:
       - notes/index.md
       - 2026-12-13 Env definitions: notes/2026-12-13-scene-and-rewards.md
       - 2026-12-25 Plans that MuJoCo follows: notes/2026-12-25-plans-that-mujoco-follows.md
+      - 2026-12-25 The flight plan re-planned at the strike: notes/2026-12-25-strike-replan.md
+      - 2026-12-25 FT-CDDP speed: notes/2026-12-25-ftcddp-speed.md
       - 2026-12-21 FT-CDDP, interior point: notes/2026-12-21-ftcddp-interior-point.md
       - 2026-12-13 FT-CDDP, test problems: notes/2026-12-13-ftcddp-test-problems.md
       - 2026-12-13 FT-CDDP, polish and continuation: notes/2026-12-13-ftcddp-polish-and-continuation.md

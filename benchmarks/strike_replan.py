@@ -2,13 +2,14 @@
 
 Per task (flight model, IPOPT), three policies on the same seeds at 1 ms control: ``plan-replay`` (the plan
 open loop, :class:`expert.replay.PlanReplay`), ``strike-replan/ideal`` (one re-plan from the measured
-post-strike state, adopted at once: the solve takes no simulated time, an upper bound) and
+post-strike state, adopted at once: the solve takes no simulated time, an upper bound),
+``strike-replan/5ms`` and ``/10ms`` (made from the state predicted that far ahead and adopted then) and
 ``strike-replan/measured`` (adopted after its measured solve time: what a real-time loop would get);
 :class:`expert.strike_replan.StrikeReplanReplay`. The nominal episode (``none``) and ``--episodes``
 held-out seeds per randomised preset, with Wilson 95 % intervals, and for the nominal episode the re-plan's
 solve time, IPOPT iterations and start relaxation.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/strike_replan.py [--tasks ...] [--episodes 20] [--seed 2000]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/strike_replan.py [--tasks ...] [--episodes 20] [--seed 3000]
         [--presets default] [--json]
 
 Prints a table and a JSON line (``--json``: one JSON document on stdout only); progress on stderr.
@@ -31,7 +32,10 @@ from expert.rollout import evaluate
 from expert.strike_replan import StrikeReplanner, StrikeReplanReplay
 
 REPLAY_ENV = {"frame_skip": 1, "max_episode_steps": 1500}
-POLICIES = {"plan-replay": None, "strike-replan/ideal": 0.0, "strike-replan/measured": None}
+POLICIES = {"plan-replay": None, "strike-replan/ideal": 0.0, "strike-replan/5ms": 0.005,
+            "strike-replan/10ms": 0.01, "strike-replan/measured": None}
+"""Latency per policy (s): the re-plan is made at the event from the state predicted that far ahead and
+adopted then (10 ms: the env's own control period); ``measured``: adopted after its measured solve time."""
 
 
 def _factory(name: str, res, replanner):
@@ -59,7 +63,8 @@ def main() -> None:
     p.add_argument("--tasks", nargs="*", default=[t for t in TASKS if t != "grasp-exp"],
                    help="Table I tasks (grasp-exp has no flight plan)")
     p.add_argument("--episodes", type=int, default=20, help="held-out episodes per randomised preset")
-    p.add_argument("--seed", type=int, default=2000, help="first held-out seed")
+    p.add_argument("--seed", type=int, default=3000,
+                   help="first held-out seed (the settings were chosen on 2000-2011)")
     p.add_argument("--presets", nargs="*", default=["default"], help="randomised presets")
     p.add_argument("--json", action="store_true", help="stdout: one JSON document")
     p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")

@@ -1,8 +1,12 @@
 """The plan re-made at the strike: the flight model's plan, re-planned from the measured post-strike state.
 
 :class:`StrikeReplanReplay` drives the env like :class:`~expert.replay.PlanReplay` (the planned palm pose
-onto the servo reference each step, with the servo lead), with three closed-loop parts:
+onto the servo reference each step, with the servo lead), with four closed-loop parts:
 
+* **the servos where they start.** The command moves the servo reference *as estimated*
+  (:attr:`~expert.estimation.StateEstimator.reference`: our commands integrated plus the estimated start
+  offset) onto the target, and the target blends the start offset out (smoothstep over ``shift_blend`` s):
+  a palm that starts off the plan's start pose joins the plan instead of tracking it with that offset;
 * **the object where it stands.** The plan is made for the nominal object position; the palm's x follows
   it shifted by ``Δx = x̂_o − x̄_o`` (the state estimate of the standing object against the plan's), blended
   in with a smoothstep over ``shift_blend`` s;
@@ -11,16 +15,20 @@ onto the servo reference each step, with the servo lead), with three closed-loop
   MuJoCo spreads over 9–17 ms has ended, and the object flies free);
 * **the re-plan.** The remaining phases (flight, then catch or grasp) from ``x_0 = (x̄_r(t), x̂_o(t))``: the
   palm's own planned state (a position-servoed palm follows its plan; its measured velocity rings with the
-  contact) and the object's estimate, in the plan's frame (``− Δx``). The tail is posed with an elastic
-  start (:func:`~expert.solver.elastic.elastic_start`: the measured state may already violate the first
-  knot's clearance rows) and solved by IPOPT warm from the plan's tail (``x_0`` a parameter: the
+  contact) and the object's estimate, in the plan's frame (``− Δx``). The tail keeps the plan's OCP but
+  its own margins (:class:`StrikeReplanSettings`: clearance to the face through the flight and to the
+  table after the landing, which the plan itself cannot afford from the end of the hold). It is posed
+  with an elastic start (:func:`~expert.solver.elastic.elastic_start`: the measured state may already
+  violate the first knot's rows) and solved by IPOPT warm from the plan's tail (``x_0`` a parameter: the
   transcription is built once per policy). A re-plan that IPOPT does not solve is not adopted: the
   current plan is kept and :attr:`StrikeReplanReplay.replan` says so.
 
-Latency: ``latency=0`` adopts the re-plan at the step it is made (the solve takes no simulated time: an
-ideal bound, not a real-time controller); ``latency=L`` adopts it ``L`` s later (rounded up to control
-periods; the palm follows the current plan meanwhile) and marks it ``late`` where the measured solve took
-longer; ``latency=None`` adopts it after its measured solve time (rounded up; not reproducible from a seed).
+Latency: ``latency=L`` (rounded up to control periods) re-plans at the event from the state predicted
+``L`` s ahead (the palm's planned state then, the object's estimate carried ballistically) and adopts the
+re-plan ``L`` s later, the palm following the current plan meanwhile; it is ``late`` where the measured
+solve took longer. ``latency=0`` is the ideal bound (the solve takes no simulated time, not a real-time
+controller); ``latency=None`` re-plans from the state at the event and adopts after the measured solve time
+(rounded up; not reproducible from a seed).
 """
 
 from __future__ import annotations
@@ -28,14 +36,16 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import yaml
 
 from dyngrasp_env.envs.base import OBS_INDEX
-from dyngrasp_env.vocabulary import PlanStatus
+from dyngrasp_env.vocabulary import GRAVITY, PlanStatus
 
 from .estimation import StateEstimator
 from .model.dynamics import NQ, X_O
@@ -44,6 +54,25 @@ from .plan import PlanResult, flight_ocp
 from .replay import PlanReplay
 from .solver import IpoptTranscription
 from .solver.elastic import elastic_guess, elastic_start, merge_start, start_relaxation
+
+SETTINGS_FILE = Path(__file__).parent / "configs" / "strike_replan.yaml"
+
+
+@dataclass(frozen=True)
+class StrikeReplanSettings:
+    """``expert/configs/strike_replan.yaml``: the re-planned tail's margins (in place of the plan's), the
+    elastic start's penalty, IPOPT's iteration limit and the start blend (s)."""
+
+    margins: dict[str, float]
+    elastic_weight: float
+    max_iter: int
+    shift_blend: float
+
+    @classmethod
+    def load(cls, path: Path = SETTINGS_FILE) -> StrikeReplanSettings:
+        d = yaml.safe_load(Path(path).read_text())
+        return cls({k: float(v) for k, v in d["margins"].items()}, float(d["elastic_weight"]),
+                   int(d["max_iter"]), float(d["shift_blend"]))
 
 
 @dataclass
@@ -70,22 +99,22 @@ class StrikeReplanner:
     """The tail of a flight-model plan (its ``flight`` phase on) as an elastic-start IPOPT transcription with
     ``x_0`` a parameter, built once; :meth:`solve` re-plans it from a state."""
 
-    def __init__(self, result: PlanResult, weight: float = 1e3, max_iter: int = 500,
-                 margins: dict[str, float] | None = None) -> None:
+    def __init__(self, result: PlanResult, settings: StrikeReplanSettings | None = None) -> None:
+        settings = settings or StrikeReplanSettings.load()
         names = [ph.name for ph in result.ocp.phases]
         if "flight" not in names:
             raise ValueError(f"StrikeReplanner needs a flight-model plan, got phases {names}")
-        self.result, self.i = result, names.index("flight")
+        self.result, self.i, self.settings = result, names.index("flight"), settings
         ph = result.ocp.phases
         self.durations = [min(max(float(d), p.t_min), p.t_max)
                           for d, p in zip(result.durations, ph, strict=True)]
-        ocp = flight_ocp(result.ocp, margins=margins) if margins else result.ocp
+        ocp = flight_ocp(result.ocp, margins=settings.margins)
         full = to_solver_problem(ocp, durations=self.durations)
         x_start = np.asarray(result.xs[self.i][0], float)
         tail = full.tail(self.i, 0, x_start, self.durations, free_current=True, free_later=True)
-        self.problem = elastic_start(tail, weight)
+        self.problem = elastic_start(tail, settings.elastic_weight)
         self.nu = tail.phases[0].model.nu
-        self.transcription = IpoptTranscription.of_problem(self.problem, max_iter=max_iter)
+        self.transcription = IpoptTranscription.of_problem(self.problem, max_iter=settings.max_iter)
         self.tail = tail
         self.guess = (result.xs[self.i:], result.us[self.i:], self.durations[self.i:])
 
@@ -124,14 +153,15 @@ class StrikeReplanReplay(PlanReplay):
     name = "strike-replan"
 
     def __init__(self, env: gym.Env, result: PlanResult, latency: float | None = 0.0,
-                 shift_blend: float = 0.1, replanner: StrikeReplanner | None = None) -> None:
+                 replanner: StrikeReplanner | None = None) -> None:
         if latency is not None and not (math.isfinite(latency) and latency >= 0):
             raise ValueError(
                 f"StrikeReplanReplay: latency must be None or a finite time >= 0 (s), got {latency!r}"
             )
-        super().__init__(env, result)
-        self.env, self.plan, self.latency, self.shift_blend = env, result, latency, shift_blend
         self.replanner = replanner or StrikeReplanner(result)
+        super().__init__(env, result)
+        self.env, self.plan, self.latency = env, result, latency
+        self.shift_blend = self.replanner.settings.shift_blend
         self.hold = float(result.durations[self.replanner.i - 1])
         self.estimator = StateEstimator.for_env(env)
         self.x_object = float(np.asarray(result.xs[0])[0, X_O])
@@ -148,15 +178,17 @@ class StrikeReplanReplay(PlanReplay):
         self._contact_t: float | None = None
         self._next_t = math.inf
         self._dx, self._command = 0.0, np.zeros(3)
+        self._offset = self.estimator.reference - self.pose[0]  # the servos' start against the plan's
 
     @property
     def replan(self) -> StrikeReplan | None:
         """The first re-plan (at the strike), None before it."""
         return self.replans[0] if self.replans else None
 
-    def _shift(self, t: float) -> float:
+    def _blend(self, t: float) -> float:
+        """The smoothstep from 0 at ``t = 0`` to 1 at ``shift_blend``."""
         s = min(max(t / self.shift_blend, 0.0), 1.0) if self.shift_blend > 0 else 1.0
-        return (3 * s * s - 2 * s * s * s) * self._dx
+        return 3 * s * s - 2 * s * s * s
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         t = float(obs[OBS_INDEX["time"]]) * self.t_max
@@ -176,13 +208,14 @@ class StrikeReplanReplay(PlanReplay):
         return self._act(t)
 
     def _act(self, t: float) -> np.ndarray:
-        dx = self._shift(t)
-        ref = self.reference_at(t + self.dt) + np.array([dx, 0.0, 0.0])
-        a = (ref - self.reference) / (self.dt * self.scale)
+        s = self._blend(t)
+        ref = self.reference_at(t + self.dt) + np.array([s * self._dx, 0.0, 0.0]) + (1.0 - s) * self._offset
+        base = self.estimator.reference  # the servos' reference as estimated (dead reckoning + its offset)
+        a = (ref - base) / (self.dt * self.scale)
         if np.any(np.abs(a) > 1.0):
             self.clipped_steps += 1
             a = np.clip(a, -1.0, 1.0)
-        self.reference = self.reference + a * self.dt * self.scale
+        self.reference = base + a * self.dt * self.scale
         self._command = a * self.scale
         if self.n_action == 4:
             a = np.r_[a, 1.0 if t >= self.t_landing else -1.0]
@@ -197,46 +230,51 @@ class StrikeReplanReplay(PlanReplay):
                                       [float(d) for d in plan.durations[flight + 1:]]))
 
     def _make(self, t: float, x_hat: np.ndarray) -> None:
+        """Re-plan at ``t`` from ``t_s = t + L`` (a fixed latency ``L``; the measured one: ``t_s = t``): the
+        palm's planned state there and the object's estimate carried ballistically over ``L``."""
         i, tl = self.replanner.i, self.current
-        x0 = _at(t, tl.ts, tl.X)  # the palm's planned state; the object's estimate, in the plan's frame
-        x0[3:6], x0[NQ + 3:] = x_hat[6:9], x_hat[9:12]
+        lag = 0.0 if self.latency is None else math.ceil(self.latency / self.dt - 1e-9) * self.dt
+        t_s = t + lag
+        x0 = _at(t_s, tl.ts, tl.X)  # the palm's planned state; the object's estimate, in the plan's frame
+        x0[3:6], x0[NQ + 3:] = x_hat[6:9] + lag * x_hat[9:12], x_hat[9:12]
+        x0[3 + 1] -= 0.5 * GRAVITY * lag * lag
+        x0[NQ + 4] -= GRAVITY * lag
         x0[X_O] -= self._dx
         rp = StrikeReplan(contact_t=float(self._contact_t), made_t=t, x0=x0)
         self.replans.append(rp)
         self._next_t = math.inf
-        left = tl.t_touch - t
+        left = tl.t_touch - t_s
         if left <= self.replanner.problem.phases[1].t_min + 1e-3:
             rp.status = f"not made: {left:.4f} s of flight left"
             return
         N = self.replanner.tail.phases[0].n_knots
-        tk = np.linspace(t, tl.t_touch, N + 1)
+        tk = np.linspace(t_s, tl.t_touch, N + 1)
         later_x, later_u, later_T = tl.later
         guess = ([_at(tk, tl.ts, tl.X), *later_x], [_at(tk[:-1], tl.tu, tl.U), *later_u], [left, *later_T])
         t0 = time.perf_counter()
         r, xs, us, T = self.replanner.solve(x0, guess)
         rp.solve_time_s, rp.iterations, rp.status = time.perf_counter() - t0, r.iterations, r.status
         rp.start_relaxation = start_relaxation(r.us, self.replanner.nu)
-        lat = rp.solve_time_s if self.latency is None else self.latency
-        rp.adopt_t = t + math.ceil(lat / self.dt - 1e-9) * self.dt
+        rp.adopt_t = t_s if self.latency is not None else t + math.ceil(rp.solve_time_s / self.dt) * self.dt
         rp.late = self.latency is not None and rp.solve_time_s > self.latency
         if not r.success:
             return
-        # the plan's phases before the flight, its hold ending at the first re-plan, the flight flown since
-        # (from the plans it followed), then this re-plan
-        t1 = self.replans[0].made_t
+        # the plan's phases before the flight, the flight flown until t_s (the plan's), then the re-plan
+        t_hold = float(np.sum(self.plan.durations[:i]))
         head_T = [float(d) for d in self.plan.durations[:i]]
-        head_T[-1] += t1 - sum(head_T)
-        if head_T[-1] <= 0:
-            rp.status = f"not adopted: the strike came {-head_T[-1]:.4f} s before the plan's hold"
-            return
         xs_h, us_h, names = list(self.plan.xs[:i]), list(self.plan.us[:i]), list(self.plan.ocp.phases[:i])
-        if t > t1 + 1e-9:
-            n = max(1, round((t - t1) / self.dt))
-            flown = np.linspace(t1, t, n + 1)
+        if t_s > t_hold + 1e-9:
+            n = max(1, round((t_s - t_hold) / self.dt))
+            flown = np.linspace(t_hold, t_s, n + 1)
             xs_h.append(_at(flown, tl.ts, tl.X))
             us_h.append(_at(flown[:-1], tl.tu, tl.U))
-            head_T.append(t - t1)
+            head_T.append(t_s - t_hold)
             names.append(self.plan.ocp.phases[i])
+        else:  # an early strike: the hold is cut short
+            head_T[-1] -= t_hold - t_s
+            if head_T[-1] <= 0:
+                rp.status = f"not adopted: the re-plan starts {-head_T[-1]:.4f} s before the plan's hold"
+                return
         composite = SimpleNamespace(status=PlanStatus.CONVERGED, xs=[*xs_h, *xs], us=[*us_h, *us],
                                     durations=[*head_T, *T],
                                     ocp=SimpleNamespace(phases=[*names, *self.plan.ocp.phases[i:]]))
