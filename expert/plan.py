@@ -326,6 +326,13 @@ def _solve_flight(ocp: TaskOCP, init, max_iter: int, refine_strike: int):
     return ocp, r
 
 
+def durations_in_bounds(result: PlanResult) -> list[float]:
+    """A plan's phase durations clamped into the phases' bounds (IPOPT's bound relaxation leaves them up to
+    1e-8 relative outside), as a solver :class:`~expert.solver.Problem` accepts them."""
+    return [min(max(float(d), ph.t_min), ph.t_max) for d, ph in zip(result.durations, result.ocp.phases,
+                                                                    strict=True)]
+
+
 def switching_times(ocp: TaskOCP, cum) -> list[float]:
     """Table I's four switching times ``t_f`` from the phases' cumulative durations: the pinned model's
     colliding phase takes no time; the flight model's approach is its ``approach`` and ``coast``, its

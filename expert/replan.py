@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from .ocp import to_solver_problem
-from .plan import PlanResult
+from .plan import PlanResult, durations_in_bounds
 from .solver import FTCDDP, Phase, Problem, SolverOptions
 
 _WARM_CACHE: dict[tuple, Any] = {}
@@ -82,9 +82,7 @@ class Replan:
 
 def _solver_problem(result: PlanResult):
     """The FT-CDDP problem of a plan (its durations, clamped into the phases' bounds, as the guess)."""
-    ocp = result.ocp
-    T = [min(max(float(d), ph.t_min), ph.t_max) for d, ph in zip(result.durations, ocp.phases, strict=True)]
-    return to_solver_problem(ocp, durations=T)
+    return to_solver_problem(result.ocp, durations=durations_in_bounds(result))
 
 
 def warm_start_for(result: PlanResult, key: tuple, max_iterations: int = 1000) -> Any:

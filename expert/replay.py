@@ -35,18 +35,22 @@ from dyngrasp_env.vocabulary import Phase, PlanStatus
 from .model.dynamics import G_O, G_R, NQ, X_O, Z_O
 
 
-def plan_timeline(result: Any, velocities: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Knot times (s, from t = 0) and palm poses ``(x_r, z_r, γ_r)`` (``velocities``: their rates) of a
-    converged plan, all phases in order (a phase's first knot repeats the previous one's last: the impact
-    moves no position)."""
-    ts, poses, t0 = [], [], 0.0
-    cols = slice(NQ, NQ + 3) if velocities else slice(0, 3)
-    for X, T in zip(result.xs, result.durations, strict=True):
-        n = len(X) - 1
-        ts.append(t0 + np.linspace(0.0, T, n + 1))
-        poses.append(np.asarray(X)[:, cols])
+def plan_states(result: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Knot times (s, from t = 0) and states of a converged plan, all phases in order (a phase's first knot
+    repeats the previous one's last: the impact moves no position)."""
+    ts, X, t0 = [], [], 0.0
+    for xs, T in zip(result.xs, result.durations, strict=True):
+        ts.append(t0 + np.linspace(0.0, T, len(xs)))
+        X.append(np.asarray(xs))
         t0 += T
-    return np.concatenate(ts), np.vstack(poses)
+    return np.concatenate(ts), np.vstack(X)
+
+
+def plan_timeline(result: Any, velocities: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Knot times and palm poses ``(x_r, z_r, γ_r)`` (``velocities``: their rates) of a converged plan
+    (:func:`plan_states`)."""
+    ts, X = plan_states(result)
+    return ts, X[:, slice(NQ, NQ + 3) if velocities else slice(0, 3)]
 
 
 class PlanReplay:
@@ -117,11 +121,17 @@ class PlanReplay:
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         t = float(obs[OBS_INDEX["time"]]) * self.t_max
-        a = (self.reference_at(t + self.dt) - self.reference) / (self.dt * self.scale)
+        return self._command(t, self.reference_at(t + self.dt), self.reference)
+
+    def _command(self, t: float, target: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """The action that moves the servo ``reference`` onto ``target`` in one control period (clipped
+        to the action box and counted), the finger's from the planned landing (strategy II)."""
+        a = (target - reference) / (self.dt * self.scale)
         if np.any(np.abs(a) > 1.0):
             self.clipped_steps += 1
             a = np.clip(a, -1.0, 1.0)
-        self.reference = self.reference + a * self.dt * self.scale
+        self.velocity = a * self.scale  # the palm velocity command (m/s, m/s, rad/s)
+        self.reference = reference + a * self.dt * self.scale
         if self.n_action == 4:  # strategy II: the finger closes from the planned landing
             a = np.r_[a, 1.0 if t >= self.t_landing else -1.0]
         return a.astype(np.float32)
@@ -190,7 +200,7 @@ class ReplayReport:
                 for k, v in asdict(self).items()}
 
 
-def _state_at(t, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
+def state_at(t, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
     """``X`` (rows at times ``ts``) linear in time at ``t`` (a time: one row; an array: one row each)."""
     return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])]).T
 
@@ -235,9 +245,9 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
     # the flight model's strike is compared where its measured map holds, at the end of the hold
     window = float(result.phase_end_times[Phase.COLLIDE] - t_c0) if "collide" in names else STRIKE_WINDOW
     t_pl, X_pl = np.concatenate(ts_plan), np.vstack(X_plan)
-    xp = _state_at(t_c0 + window, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
+    xp = state_at(t_c0 + window, np.concatenate(ts_plan[after]), np.vstack(X_plan[after]))
     if math.isfinite(t_c_sim):
-        xs_ = _state_at(t_c0 + window, ts_sim, X_sim)
+        xs_ = state_at(t_c0 + window, ts_sim, X_sim)
         spin_sim, vel_sim = float(xs_[NQ + G_O]), [float(xs_[NQ + X_O]), float(xs_[NQ + Z_O])]
     else:
         spin_sim, vel_sim = math.nan, [math.nan, math.nan]
@@ -246,7 +256,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         i = names.index("flight")
         flight_w, contact_w = [float(ends[i - 1]), float(ends[i])], [float(ends[i]), float(ends[i]) + 0.05]
         fw = (ts_sim > flight_w[0] + 1e-9) & (ts_sim <= flight_w[1] + 1e-9)
-        planned = _state_at(ts_sim[fw], t_pl, X_pl)
+        planned = state_at(ts_sim[fw], t_pl, X_pl)
         flight_err = (float(np.max(np.hypot(*(X_sim[fw, X_O : Z_O + 1] - planned[:, X_O : Z_O + 1]).T)) * 1e3)
                       if fw.any() else math.nan)
         palm_err = float(np.max(np.abs(X_sim[fw, G_R] - planned[:, G_R]))) if fw.any() else math.nan
@@ -261,7 +271,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         pin.append(math.hypot(cr[0] - co[0], cr[1] - co[1]))
     pin_a = np.array(pin) * 1e3 if pin else np.array([math.nan])
     last = np.asarray(result.xs[-1])[-1]
-    spin_land_plan = float(_state_at(t_land - 1e-9, t_pl, X_pl)[NQ + G_O])
+    spin_land_plan = float(state_at(t_land - 1e-9, t_pl, X_pl)[NQ + G_O])
     after_impact = t_pl > t_c0 + 1e-9
     low = np.nonzero(after_impact & (np.abs(X_pl[:, G_O] - X_pl[:, G_R]) < u.landing_angle))[0]
     detect_plan = float(t_pl[low[0]]) if len(low) else math.nan
@@ -279,7 +289,7 @@ def replay_episode(env: gym.Env, result: Any, seed: int = 0, randomization: str 
         landing_time_plan=t_land, landing_time_sim=float(u._landing_time) if landed else math.nan,
         landing_detect_time_plan=detect_plan,
         landing_object_spin_plan=spin_land_plan,
-        landing_object_spin_sim=(float(_state_at(float(u._landing_time), ts_sim, X_sim)[NQ + G_O]) if landed
+        landing_object_spin_sim=(float(state_at(float(u._landing_time), ts_sim, X_sim)[NQ + G_O]) if landed
                                  else math.nan),
         landing_spin_sim=float(info["landing_spin"]) if landed else math.nan,
         final_palm_plan=[float(v) for v in last[:3]], final_palm_sim=[float(v) for v in X_sim[-1, :3]],

@@ -48,10 +48,10 @@ from dyngrasp_env.envs.base import OBS_INDEX
 from dyngrasp_env.vocabulary import GRAVITY, PlanStatus
 
 from .estimation import StateEstimator
-from .model.dynamics import NQ, X_O
+from .model.dynamics import NQ, X_O, Z_O
 from .ocp import to_solver_problem
-from .plan import PlanResult, flight_ocp
-from .replay import PlanReplay
+from .plan import PlanResult, durations_in_bounds, flight_ocp
+from .replay import PlanReplay, plan_states, state_at
 from .solver import IpoptTranscription
 from .solver.elastic import elastic_guess, elastic_start, merge_start, start_relaxation
 
@@ -105,9 +105,7 @@ class StrikeReplanner:
         if "flight" not in names:
             raise ValueError(f"StrikeReplanner needs a flight-model plan, got phases {names}")
         self.result, self.i, self.settings = result, names.index("flight"), settings
-        ph = result.ocp.phases
-        self.durations = [min(max(float(d), p.t_min), p.t_max)
-                          for d, p in zip(result.durations, ph, strict=True)]
+        self.durations = durations_in_bounds(result)
         ocp = flight_ocp(result.ocp, margins=settings.margins)
         full = to_solver_problem(ocp, durations=self.durations)
         x_start = np.asarray(result.xs[self.i][0], float)
@@ -127,23 +125,6 @@ class StrikeReplanner:
         r = self.transcription.solve(*elastic_guess(self.tail, xs, us), durations, x0=x0)
         xs, us, T = merge_start(r.xs, r.us, r.durations, self.nu)
         return r, xs, us, T
-
-
-def _knots(plan: Any, phase: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A plan's knot times and states (phases in order), and the start times and controls of ``phase``'s
-    control intervals (the phases' controls differ in size)."""
-    ts, X, t0 = [], [], 0.0
-    for xs, T in zip(plan.xs, plan.durations, strict=True):
-        ts.append(t0 + np.linspace(0.0, T, len(xs)))
-        X.append(np.asarray(xs))
-        t0 += T
-    n, T = len(plan.us[phase]), float(plan.durations[phase])
-    tu = float(np.sum(plan.durations[:phase])) + np.arange(n) * T / n
-    return np.concatenate(ts), np.vstack(X), tu, np.asarray(plan.us[phase])
-
-
-def _at(t, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
-    return np.array([np.interp(t, ts, X[:, j]) for j in range(X.shape[1])]).T
 
 
 class StrikeReplanReplay(PlanReplay):
@@ -166,24 +147,18 @@ class StrikeReplanReplay(PlanReplay):
         self.estimator = StateEstimator.for_env(env)
         self.x_object = float(np.asarray(result.xs[0])[0, X_O])
         self._base = (self.t.copy(), self.pose.copy(), self.lead.copy(), self.t_landing)
+        self._ts, self._X = plan_states(result)  # what the re-plan reads of the plan
+        self._t_touch = float(np.sum(result.durations[:self.replanner.i + 1]))  # the planned touchdown
 
     def reset(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> None:
         self.t, self.pose, self.lead, self.t_landing = (a.copy() if isinstance(a, np.ndarray) else a
                                                          for a in self._base)
         super().reset(obs, info)
         self.estimator.reset(obs)
-        self.replans: list[StrikeReplan] = []
-        self.current = self._timeline(self.plan, self.replanner.i)
+        self.replan: StrikeReplan | None = None
         self._pending: tuple | None = None
-        self._contact_t: float | None = None
-        self._next_t = math.inf
-        self._dx, self._command = 0.0, np.zeros(3)
+        self._dx, self._command_v = 0.0, np.zeros(3)
         self._offset = self.estimator.reference - self.pose[0]  # the servos' start against the plan's
-
-    @property
-    def replan(self) -> StrikeReplan | None:
-        """The first re-plan (at the strike), None before it."""
-        return self.replans[0] if self.replans else None
 
     def _blend(self, t: float) -> float:
         """The smoothstep from 0 at ``t = 0`` to 1 at ``shift_blend``."""
@@ -193,64 +168,48 @@ class StrikeReplanReplay(PlanReplay):
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         t = float(obs[OBS_INDEX["time"]]) * self.t_max
         if t > 0:
-            self.estimator.update(obs, self._command)
-        x_hat = self.estimator.state
-        if self._contact_t is None:
+            self.estimator.update(obs, self._command_v)
+        x_hat = self.estimator.state  # [p_r, v_r, p_o, v_o]
+        rp = self.replan
+        if rp is None:
             if t < self.plan.phase_end_times[0]:  # the standing object, until the planned strike
-                self._dx = float(x_hat[6]) - self.x_object  # x̂ = [p_r, v_r, p_o, v_o]
+                self._dx = float(x_hat[6]) - self.x_object
             if obs[OBS_INDEX["contact_palm_object"]] > 0.5:
-                self._contact_t, self._next_t = t, t + self.hold
-        if self._pending is not None and t >= self.replans[-1].adopt_t - 1e-9:
-            self.current, (self.t, self.pose, self.lead, self.t_landing) = self._pending
-            self._pending, self.replans[-1].adopted = None, True
-        if self._pending is None and t >= self._next_t - 1e-9:
+                self.replan = rp = StrikeReplan(contact_t=t, made_t=t + self.hold)
+        if self._pending is not None and t >= rp.adopt_t - 1e-9:  # at the earliest the step after it is made
+            self.t, self.pose, self.lead, self.t_landing = self._pending
+            self._pending, rp.adopted = None, True
+        elif rp is not None and rp.status == "pending" and t >= rp.made_t - 1e-9:
             self._make(t, x_hat)
-        return self._act(t)
-
-    def _act(self, t: float) -> np.ndarray:
         s = self._blend(t)
-        ref = self.reference_at(t + self.dt) + np.array([s * self._dx, 0.0, 0.0]) + (1.0 - s) * self._offset
-        base = self.estimator.reference  # the servos' reference as estimated (dead reckoning + its offset)
-        a = (ref - base) / (self.dt * self.scale)
-        if np.any(np.abs(a) > 1.0):
-            self.clipped_steps += 1
-            a = np.clip(a, -1.0, 1.0)
-        self.reference = base + a * self.dt * self.scale
-        self._command = a * self.scale
-        if self.n_action == 4:
-            a = np.r_[a, 1.0 if t >= self.t_landing else -1.0]
-        return a.astype(np.float32)
-
-    def _timeline(self, plan: Any, flight: int) -> SimpleNamespace:
-        """What a re-plan reads of the plan it replaces: its states on its knot times, its flight's
-        controls, its touchdown, and the phases after the flight."""
-        ts, X, tu, U = _knots(plan, flight)
-        return SimpleNamespace(ts=ts, X=X, tu=tu, U=U, t_touch=float(np.sum(plan.durations[:flight + 1])),
-                               later=(list(plan.xs[flight + 1:]), list(plan.us[flight + 1:]),
-                                      [float(d) for d in plan.durations[flight + 1:]]))
+        shift = np.array([s * self._dx, 0.0, 0.0]) + (1.0 - s) * self._offset
+        a = self._command(t, self.reference_at(t + self.dt) + shift, self.estimator.reference)
+        self._command_v = self.velocity  # what the servos integrate, for the estimator's next prediction
+        return a
 
     def _make(self, t: float, x_hat: np.ndarray) -> None:
         """Re-plan at ``t`` from ``t_s = t + L`` (a fixed latency ``L``; the measured one: ``t_s = t``): the
         palm's planned state there and the object's estimate carried ballistically over ``L``."""
-        i, tl = self.replanner.i, self.current
+        i, rp = self.replanner.i, self.replan
         lag = 0.0 if self.latency is None else math.ceil(self.latency / self.dt - 1e-9) * self.dt
         t_s = t + lag
-        x0 = _at(t_s, tl.ts, tl.X)  # the palm's planned state; the object's estimate, in the plan's frame
+        x0 = state_at(t_s, self._ts, self._X)  # the palm's planned state; the object's estimate, plan's frame
         x0[3:6], x0[NQ + 3:] = x_hat[6:9] + lag * x_hat[9:12], x_hat[9:12]
-        x0[3 + 1] -= 0.5 * GRAVITY * lag * lag
-        x0[NQ + 4] -= GRAVITY * lag
+        x0[Z_O] -= 0.5 * GRAVITY * lag * lag
+        x0[NQ + Z_O] -= GRAVITY * lag
         x0[X_O] -= self._dx
-        rp = StrikeReplan(contact_t=float(self._contact_t), made_t=t, x0=x0)
-        self.replans.append(rp)
-        self._next_t = math.inf
-        left = tl.t_touch - t_s
+        rp.made_t, rp.x0 = t, x0
+        left = self._t_touch - t_s
         if left <= self.replanner.problem.phases[1].t_min + 1e-3:
             rp.status = f"not made: {left:.4f} s of flight left"
             return
-        N = self.replanner.tail.phases[0].n_knots
-        tk = np.linspace(t_s, tl.t_touch, N + 1)
-        later_x, later_u, later_T = tl.later
-        guess = ([_at(tk, tl.ts, tl.X), *later_x], [_at(tk[:-1], tl.tu, tl.U), *later_u], [left, *later_T])
+        tk = np.linspace(t_s, self._t_touch, self.replanner.tail.phases[0].n_knots + 1)
+        n, T_f = len(self.plan.us[i]), float(self.plan.durations[i])
+        tu = float(np.sum(self.plan.durations[:i])) + np.arange(n) * T_f / n  # the flight's control intervals
+        U_f = np.asarray(self.plan.us[i])
+        guess = ([state_at(tk, self._ts, self._X), *self.plan.xs[i + 1:]],
+                 [state_at(tk[:-1], tu, U_f), *self.plan.us[i + 1:]],
+                 [left, *map(float, self.plan.durations[i + 1:])])
         t0 = time.perf_counter()
         r, xs, us, T = self.replanner.solve(x0, guess)
         rp.solve_time_s, rp.iterations, rp.status = time.perf_counter() - t0, r.iterations, r.status
@@ -266,8 +225,8 @@ class StrikeReplanReplay(PlanReplay):
         if t_s > t_hold + 1e-9:
             n = max(1, round((t_s - t_hold) / self.dt))
             flown = np.linspace(t_hold, t_s, n + 1)
-            xs_h.append(_at(flown, tl.ts, tl.X))
-            us_h.append(_at(flown[:-1], tl.tu, tl.U))
+            xs_h.append(state_at(flown, self._ts, self._X))
+            us_h.append(state_at(flown[:-1], tu, U_f))
             head_T.append(t_s - t_hold)
             names.append(self.plan.ocp.phases[i])
         else:  # an early strike: the hold is cut short
@@ -282,4 +241,4 @@ class StrikeReplanReplay(PlanReplay):
         cum = np.cumsum(composite.durations)
         composite.phase_end_times = [float(cum[1]), float(cum[2]), float(cum[f]), float(cum[-1])]
         tail = PlanReplay(self.env, composite)
-        self._pending = (self._timeline(composite, f), (tail.t, tail.pose, tail.lead, tail.t_landing))
+        self._pending = (tail.t, tail.pose, tail.lead, tail.t_landing)
